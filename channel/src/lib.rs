@@ -1,0 +1,1 @@
+//! chaomask-channel: wire format, transports and impairments (work in progress).
