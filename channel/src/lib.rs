@@ -1,1 +1,47 @@
-//! chaomask-channel: wire format, transports and impairments (work in progress).
+//! chaomask-channel: the wire format and the transports that carry a
+//! chaotic-masking stream (a sync signal and a masked signal per sample)
+//! from transmitter to receiver.
+//!
+//! A stream is a [`Frame::Header`], Data frames of `[sync, masked]` pairs,
+//! and a [`Frame::End`] with totals and a CRC. The same sans-IO frame code
+//! serves TCP (a `tokio_util` codec), UDP (one frame per datagram) and WAV
+//! files (the Header in a `cmsk` chunk).
+//!
+//! # Layout
+//!
+//! - [`frame`]: the versioned [`Frame`] type, its byte layout, bounds,
+//!   [`Crc`] and the PCM16 quantiser. No I/O.
+//! - [`codec`]: [`FrameCodec`], the `tokio_util::codec` shim over `frame`.
+//! - [`endpoint`]: [`Endpoint`], parsed from `tcp://`, `udp://`, `file:`.
+//! - [`transport`]: [`FrameSender`] / [`FrameReceiver`] over the `tcp`,
+//!   `udp` and `file` transports, with their options and [`UdpStats`].
+//! - [`error`]: [`ChannelError`].
+//!
+//! # Example
+//!
+//! ```
+//! use bytes::BytesMut;
+//! use chaomask_channel::{Data, Frame, SampleKind};
+//!
+//! let frame = Frame::Data(Data { seq: 0, first_sample: 0, format: SampleKind::F32,
+//!                                pairs: vec![[0.5, -1.25]] });
+//! let mut buf = BytesMut::new();
+//! frame.encode(&mut buf);
+//! assert_eq!(Frame::decode(&mut buf).unwrap(), Some(frame));
+//! assert_eq!(Frame::decode(&mut buf).unwrap(), None); // nothing left
+//! ```
+
+pub mod codec;
+pub mod endpoint;
+pub mod error;
+pub mod frame;
+pub mod transport;
+
+pub use codec::FrameCodec;
+pub use endpoint::Endpoint;
+pub use error::ChannelError;
+pub use frame::{
+    Crc, Data, End, Frame, FrameError, Header, MAX_FRAME_BYTES, MAX_PAIRS_PER_FRAME, MessageKind,
+    SampleKind, VERSION, WireFormat, pcm16_quantize, pcm16_value,
+};
+pub use transport::{FrameReceiver, FrameSender, RecvOptions, SendOptions, UdpStats};

@@ -1,0 +1,76 @@
+//! [`ChannelError`]: everything that can go wrong moving frames through a
+//! transport, each variant carrying the values a user needs to act on it.
+
+use std::io;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use thiserror::Error;
+
+use crate::frame::FrameError;
+
+/// Errors from endpoints and transports.
+#[derive(Debug, Error)]
+pub enum ChannelError {
+    #[error(
+        "cannot parse endpoint {input:?}: {why} (expected tcp://HOST:PORT, udp://HOST:PORT or file:PATH.wav)"
+    )]
+    BadEndpoint { input: String, why: String },
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    #[error("nobody is listening at {addr} (connection refused)")]
+    ConnectionRefused { addr: String },
+    #[error("cannot connect to {addr}: {source}")]
+    Connect {
+        addr: String,
+        #[source]
+        source: io::Error,
+    },
+    #[error("cannot bind {addr}: {source}")]
+    Bind {
+        addr: String,
+        #[source]
+        source: io::Error,
+    },
+    #[error("timed out after {after:?} while {during}")]
+    Timeout {
+        during: &'static str,
+        after: Duration,
+    },
+    #[error("stream ended in the middle of a frame ({pending} bytes of it received)")]
+    Truncated { pending: usize },
+    #[error("peer closed the connection after {frames} frames, before the End frame")]
+    ClosedMidStream { frames: u64 },
+    #[error("UDP datagram from {from} is not exactly one frame: {why}")]
+    BadDatagram { from: SocketAddr, why: String },
+    #[error("{path}: file exists; pass force to overwrite it")]
+    FileExists { path: PathBuf },
+    #[error("{path}: {source}")]
+    File {
+        path: PathBuf,
+        #[source]
+        source: io::Error,
+    },
+    #[error("{path}: not a usable chaomask WAV file: {why}")]
+    BadWav { path: PathBuf, why: String },
+    #[error(
+        "{path}: WAV file is truncated: the data chunk declares {declared} bytes but only {available} are present"
+    )]
+    TruncatedWav {
+        path: PathBuf,
+        declared: u64,
+        available: u64,
+    },
+    #[error("{path}: WAV data would reach {bytes} bytes, beyond the 4 GiB RIFF limit")]
+    WavTooLarge { path: PathBuf, bytes: u64 },
+    #[error("{transport} cannot carry {what}")]
+    Unsupported {
+        transport: &'static str,
+        what: String,
+    },
+    #[error("frame out of order: {what}")]
+    OutOfOrder { what: String },
+    #[error("I/O error: {0}")]
+    Io(#[from] io::Error),
+}

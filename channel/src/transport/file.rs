@@ -1,0 +1,570 @@
+//! WAV file transport: a stereo WAV (left = sync, right = masked) with the
+//! stream's Header frame in a chunk of its own.
+//!
+//! # File layout
+//!
+//! ```text
+//! RIFF <size> WAVE
+//!   fmt  16 bytes (PCM, 16-bit)   or 18 bytes (IEEE float, 32-bit, cbSize 0)
+//!   fact 4 bytes: frames per channel            (float files only)
+//!   cmsk the encoded Header frame (CMSK prefix + payload), padded to even
+//!   data interleaved little-endian samples: sync, masked, sync, masked, ...
+//! ```
+//!
+//! `WireFormat::Pcm16` writes 16-bit PCM codes from
+//! [`pcm16_quantize`](crate::frame::pcm16_quantize) with the header's
+//! scales; `WireFormat::F32` writes 32-bit float. `F64` has no widely
+//! readable WAV form and is refused. The sample rate in `fmt ` is
+//! `Header::sample_rate`. Readers that don't know `cmsk` (hound, sox) skip
+//! it, as RIFF requires.
+//!
+//! The writer streams to a temporary file in the target directory and
+//! renames it into place on `finish`, so no half-written output remains; it
+//! refuses to replace an existing file unless forced. The reader validates
+//! every size against the file length before allocating, yields the Header,
+//! Data frames of at most [`FILE_FRAME_PAIRS`] pairs, and a synthesised End
+//! whose CRC covers exactly the values it yielded.
+//!
+//! File I/O here is blocking std I/O in bounded chunks; a caller that
+//! cares can run it under `spawn_blocking`.
+
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use bytes::BytesMut;
+use tempfile::NamedTempFile;
+
+use crate::error::ChannelError;
+use crate::frame::{
+    Crc, Data, End, Frame, Header, MAX_FRAME_BYTES, PREFIX_LEN, SampleKind, WireFormat,
+    pcm16_quantize, pcm16_value,
+};
+
+/// Pairs per Data frame yielded by the reader.
+pub const FILE_FRAME_PAIRS: usize = 4096;
+/// Name of the chunk holding the Header frame.
+pub const CMSK_CHUNK: [u8; 4] = *b"cmsk";
+
+const FMT_PCM: u16 = 1;
+const FMT_FLOAT: u16 = 3;
+
+/// Writes one stream to a WAV file.
+#[derive(Debug)]
+pub struct FileSender {
+    path: PathBuf,
+    force: bool,
+    out: Option<BufWriter<NamedTempFile>>,
+    wire: Option<WireFormat>,
+    riff_len_at: u64,
+    fact_at: Option<u64>,
+    data_len_at: u64,
+    data_bytes: u64,
+    bytes_per_pair: u64,
+    scratch: Vec<u8>,
+}
+
+impl FileSender {
+    /// Prepares to write `path`. Fails now if the file exists and `force`
+    /// is false (checked again, race-free, on `finish`).
+    pub fn create(path: &Path, force: bool) -> Result<FileSender, ChannelError> {
+        if !force && path.exists() {
+            return Err(ChannelError::FileExists {
+                path: path.to_path_buf(),
+            });
+        }
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!(".{name}."))
+            .suffix(".part")
+            .tempfile_in(dir)
+            .map_err(|source| ChannelError::File {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        Ok(FileSender {
+            path: path.to_path_buf(),
+            force,
+            out: Some(BufWriter::with_capacity(256 * 1024, tmp)),
+            wire: None,
+            riff_len_at: 4,
+            fact_at: None,
+            data_len_at: 0,
+            data_bytes: 0,
+            bytes_per_pair: 0,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// Writes the Header (first, exactly once) or Data; End is accepted and
+    /// ignored, since the reader recomputes totals from the file itself.
+    pub fn send(&mut self, frame: &Frame) -> Result<(), ChannelError> {
+        frame.validate()?;
+        let res = match frame {
+            Frame::Header(h) => self.write_header(h),
+            Frame::Data(d) => self.write_data(d),
+            Frame::End(_) => Ok(Ok(())),
+        };
+        res.unwrap_or_else(|e| Err(self.file_err(e)))
+    }
+
+    /// Patches the RIFF sizes and renames the file into place.
+    pub fn finish(mut self) -> Result<(), ChannelError> {
+        if self.wire.is_none() {
+            return Err(ChannelError::OutOfOrder {
+                what: "finish called before any Header frame was sent".into(),
+            });
+        }
+        let out = self.out.take().expect("open until finish");
+        let tmp = self.patch(out).map_err(|e| self.file_err(e))?;
+        let persisted = if self.force {
+            tmp.persist(&self.path)
+        } else {
+            tmp.persist_noclobber(&self.path)
+        };
+        match persisted {
+            Ok(_) => Ok(()),
+            Err(e) if e.error.kind() == io::ErrorKind::AlreadyExists => {
+                Err(ChannelError::FileExists { path: self.path })
+            }
+            Err(e) => Err(ChannelError::File {
+                path: self.path,
+                source: e.error,
+            }),
+        }
+    }
+
+    fn file_err(&self, source: io::Error) -> ChannelError {
+        ChannelError::File {
+            path: self.path.clone(),
+            source,
+        }
+    }
+
+    fn write_header(&mut self, h: &Header) -> io::Result<Result<(), ChannelError>> {
+        if self.wire.is_some() {
+            return Ok(Err(ChannelError::OutOfOrder {
+                what: "a second Header frame for the same WAV file".into(),
+            }));
+        }
+        let (tag, bits) = match h.wire {
+            WireFormat::Pcm16 { .. } => (FMT_PCM, 16u16),
+            WireFormat::F32 => (FMT_FLOAT, 32),
+            WireFormat::F64 => {
+                return Ok(Err(ChannelError::Unsupported {
+                    transport: "a WAV file",
+                    what: "the F64 wire format (use F32 or Pcm16 for files, F64 over TCP/UDP)"
+                        .into(),
+                }));
+            }
+        };
+        let mut cmsk = BytesMut::new();
+        Frame::Header(h.clone()).encode(&mut cmsk);
+        let block = 2 * (bits / 8);
+        let out = self.out.as_mut().expect("open");
+        let mut pos = 0u64;
+        let mut put = |out: &mut BufWriter<NamedTempFile>, b: &[u8]| -> io::Result<u64> {
+            out.write_all(b)?;
+            let at = pos;
+            pos += b.len() as u64;
+            Ok(at)
+        };
+        put(out, b"RIFF")?;
+        self.riff_len_at = put(out, &0u32.to_le_bytes())?;
+        put(out, b"WAVE")?;
+        put(out, b"fmt ")?;
+        let fmt_len: u32 = if tag == FMT_FLOAT { 18 } else { 16 };
+        put(out, &fmt_len.to_le_bytes())?;
+        put(out, &tag.to_le_bytes())?;
+        put(out, &2u16.to_le_bytes())?;
+        put(out, &h.sample_rate.to_le_bytes())?;
+        put(out, &(h.sample_rate * block as u32).to_le_bytes())?;
+        put(out, &block.to_le_bytes())?;
+        put(out, &bits.to_le_bytes())?;
+        if tag == FMT_FLOAT {
+            put(out, &0u16.to_le_bytes())?;
+            put(out, b"fact")?;
+            put(out, &4u32.to_le_bytes())?;
+            self.fact_at = Some(put(out, &0u32.to_le_bytes())?);
+        }
+        put(out, &CMSK_CHUNK)?;
+        put(out, &(cmsk.len() as u32).to_le_bytes())?;
+        put(out, &cmsk)?;
+        if cmsk.len() % 2 == 1 {
+            put(out, &[0])?;
+        }
+        put(out, b"data")?;
+        self.data_len_at = put(out, &0u32.to_le_bytes())?;
+        self.bytes_per_pair = u64::from(block);
+        self.wire = Some(h.wire);
+        Ok(Ok(()))
+    }
+
+    fn write_data(&mut self, d: &Data) -> io::Result<Result<(), ChannelError>> {
+        let Some(wire) = self.wire else {
+            return Ok(Err(ChannelError::OutOfOrder {
+                what: "a Data frame before the Header frame".into(),
+            }));
+        };
+        let add = d.pairs.len() as u64 * self.bytes_per_pair;
+        // The RIFF size field must hold everything after its own 8 bytes.
+        if self.data_len_at + 4 + self.data_bytes + add > u64::from(u32::MAX) {
+            return Ok(Err(ChannelError::WavTooLarge {
+                path: self.path.clone(),
+                bytes: self.data_bytes + add,
+            }));
+        }
+        self.scratch.clear();
+        match wire {
+            WireFormat::F32 => {
+                for p in &d.pairs {
+                    self.scratch.extend_from_slice(&(p[0] as f32).to_le_bytes());
+                    self.scratch.extend_from_slice(&(p[1] as f32).to_le_bytes());
+                }
+            }
+            WireFormat::Pcm16 {
+                sync_scale,
+                masked_center,
+                masked_scale,
+            } => {
+                for p in &d.pairs {
+                    let s = pcm16_quantize(p[0], sync_scale, 0.0);
+                    let m = pcm16_quantize(p[1], masked_scale, masked_center);
+                    self.scratch.extend_from_slice(&s.to_le_bytes());
+                    self.scratch.extend_from_slice(&m.to_le_bytes());
+                }
+            }
+            WireFormat::F64 => unreachable!("refused in write_header"),
+        }
+        self.out.as_mut().expect("open").write_all(&self.scratch)?;
+        self.data_bytes += add;
+        Ok(Ok(()))
+    }
+
+    fn patch(&self, out: BufWriter<NamedTempFile>) -> io::Result<NamedTempFile> {
+        let mut tmp = out.into_inner().map_err(|e| e.into_error())?;
+        let f = tmp.as_file_mut();
+        let end = self.data_len_at + 4 + self.data_bytes;
+        let riff = (end - 8) as u32;
+        let mut at = |pos: u64, v: u32| -> io::Result<()> {
+            f.seek(SeekFrom::Start(pos))?;
+            f.write_all(&v.to_le_bytes())
+        };
+        at(self.riff_len_at, riff)?;
+        at(self.data_len_at, self.data_bytes as u32)?;
+        if let Some(fact) = self.fact_at {
+            at(fact, (self.data_bytes / self.bytes_per_pair) as u32)?;
+        }
+        f.sync_all()?;
+        Ok(tmp)
+    }
+}
+
+/// Reads a stream back from a WAV file written by [`FileSender`].
+#[derive(Debug)]
+pub struct FileReceiver {
+    path: PathBuf,
+    input: BufReader<File>,
+    pending_header: Option<Header>,
+    wire: WireFormat,
+    pairs_left: u64,
+    next_sample: u64,
+    seq: u64,
+    crc: Crc,
+    done: bool,
+    raw: Vec<u8>,
+}
+
+impl FileReceiver {
+    /// Opens `path` and validates its RIFF structure and `cmsk` header.
+    pub fn open(path: &Path) -> Result<FileReceiver, ChannelError> {
+        let file_err = |source| ChannelError::File {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = File::open(path).map_err(file_err)?;
+        let file_len = file.metadata().map_err(file_err)?.len();
+        let mut input = BufReader::with_capacity(64 * 1024, file);
+        let layout = match parse_until_data(&mut input, file_len) {
+            Ok(Ok(l)) => l,
+            Ok(Err(why)) => {
+                return Err(ChannelError::BadWav {
+                    path: path.to_path_buf(),
+                    why,
+                });
+            }
+            Err(e) if e.kind() == io::ErrorKind::UnexpectedEof => {
+                return Err(ChannelError::BadWav {
+                    path: path.to_path_buf(),
+                    why: "file ends inside the WAV header (truncated)".into(),
+                });
+            }
+            Err(e) => return Err(file_err(e)),
+        };
+        let available = file_len - layout.data_start;
+        if u64::from(layout.data_len) > available {
+            return Err(ChannelError::TruncatedWav {
+                path: path.to_path_buf(),
+                declared: layout.data_len.into(),
+                available,
+            });
+        }
+        let wire = layout.header.wire;
+        let block = bytes_per_pair(wire);
+        if layout.data_len as usize % block != 0 {
+            return Err(ChannelError::BadWav {
+                path: path.to_path_buf(),
+                why: format!(
+                    "data chunk of {} bytes is not a whole number of {block}-byte frames",
+                    layout.data_len
+                ),
+            });
+        }
+        Ok(FileReceiver {
+            path: path.to_path_buf(),
+            input,
+            pending_header: Some(layout.header),
+            wire,
+            pairs_left: u64::from(layout.data_len) / block as u64,
+            next_sample: 0,
+            seq: 0,
+            crc: Crc::new(),
+            done: false,
+            raw: Vec::with_capacity(FILE_FRAME_PAIRS * block),
+        })
+    }
+
+    /// Header, then Data frames of ≤ [`FILE_FRAME_PAIRS`] pairs, then an End
+    /// computed from what was read; `Ok(None)` afterwards.
+    pub fn recv(&mut self) -> Result<Option<Frame>, ChannelError> {
+        if let Some(h) = self.pending_header.take() {
+            return Ok(Some(Frame::Header(h)));
+        }
+        if self.done {
+            return Ok(None);
+        }
+        if self.pairs_left == 0 {
+            self.done = true;
+            return Ok(Some(Frame::End(End {
+                total_samples: self.next_sample,
+                total_frames: self.seq,
+                crc32: self.crc.value(),
+            })));
+        }
+        let n = self.pairs_left.min(FILE_FRAME_PAIRS as u64) as usize;
+        let block = bytes_per_pair(self.wire);
+        self.raw.resize(n * block, 0);
+        if let Err(source) = self.input.read_exact(&mut self.raw) {
+            return Err(if source.kind() == io::ErrorKind::UnexpectedEof {
+                ChannelError::BadWav {
+                    path: self.path.clone(),
+                    why: "file shrank while being read".into(),
+                }
+            } else {
+                ChannelError::File {
+                    path: self.path.clone(),
+                    source,
+                }
+            });
+        }
+        let (format, pairs): (SampleKind, Vec<[f64; 2]>) = match self.wire {
+            WireFormat::F32 => (
+                SampleKind::F32,
+                self.raw
+                    .chunks_exact(8)
+                    .map(|c| {
+                        [
+                            f32::from_le_bytes([c[0], c[1], c[2], c[3]]) as f64,
+                            f32::from_le_bytes([c[4], c[5], c[6], c[7]]) as f64,
+                        ]
+                    })
+                    .collect(),
+            ),
+            WireFormat::Pcm16 {
+                sync_scale,
+                masked_center,
+                masked_scale,
+            } => (
+                SampleKind::F64,
+                self.raw
+                    .chunks_exact(4)
+                    .map(|c| {
+                        [
+                            pcm16_value(i16::from_le_bytes([c[0], c[1]]), sync_scale, 0.0),
+                            pcm16_value(
+                                i16::from_le_bytes([c[2], c[3]]),
+                                masked_scale,
+                                masked_center,
+                            ),
+                        ]
+                    })
+                    .collect(),
+            ),
+            WireFormat::F64 => unreachable!("rejected by check_fmt"),
+        };
+        self.crc.update(format, &pairs);
+        let data = Data {
+            seq: self.seq,
+            first_sample: self.next_sample,
+            format,
+            pairs,
+        };
+        self.seq += 1;
+        self.next_sample += n as u64;
+        self.pairs_left -= n as u64;
+        Ok(Some(Frame::Data(data)))
+    }
+}
+
+fn bytes_per_pair(wire: WireFormat) -> usize {
+    match wire {
+        WireFormat::Pcm16 { .. } => 4,
+        WireFormat::F32 | WireFormat::F64 => 8,
+    }
+}
+
+struct Layout {
+    header: Header,
+    data_start: u64,
+    data_len: u32,
+}
+
+struct Fmt {
+    tag: u16,
+    channels: u16,
+    sample_rate: u32,
+    bits: u16,
+}
+
+/// Walks the chunks up to `data`. The outer `io::Result` is for read
+/// failures; the inner `Err(String)` says why the file is unusable.
+fn parse_until_data<R: Read + Seek>(
+    r: &mut R,
+    file_len: u64,
+) -> io::Result<Result<Layout, String>> {
+    let mut riff = [0u8; 12];
+    if file_len < 12 {
+        return Ok(Err(format!(
+            "{file_len} bytes is too short for a WAV file (truncated or empty)"
+        )));
+    }
+    r.read_exact(&mut riff)?;
+    if &riff[..4] != b"RIFF" || &riff[8..] != b"WAVE" {
+        return Ok(Err("not a RIFF/WAVE file".into()));
+    }
+    let mut pos = 12u64;
+    let mut fmt: Option<Fmt> = None;
+    let mut header: Option<Header> = None;
+    loop {
+        if pos + 8 > file_len {
+            return Ok(Err("no data chunk before the end of the file".into()));
+        }
+        let mut ch = [0u8; 8];
+        r.read_exact(&mut ch)?;
+        pos += 8;
+        let id = [ch[0], ch[1], ch[2], ch[3]];
+        let len = u32::from_le_bytes([ch[4], ch[5], ch[6], ch[7]]);
+        let padded = u64::from(len) + u64::from(len % 2);
+        match &id {
+            b"data" => {
+                let Some(fmt) = fmt else {
+                    return Ok(Err("data chunk before the fmt chunk".into()));
+                };
+                let Some(header) = header else {
+                    return Ok(Err(
+                        "no cmsk chunk before the data chunk: not written by chaomask".into(),
+                    ));
+                };
+                if let Err(why) = check_fmt(&fmt, &header) {
+                    return Ok(Err(why));
+                }
+                return Ok(Ok(Layout {
+                    header,
+                    data_start: pos,
+                    data_len: len,
+                }));
+            }
+            _ if pos + padded > file_len => {
+                return Ok(Err(format!(
+                    "chunk {:?} declares {len} bytes but the file ends after {} more",
+                    String::from_utf8_lossy(&id),
+                    file_len - pos
+                )));
+            }
+            b"fmt " => {
+                if !(16..=64).contains(&len) {
+                    return Ok(Err(format!("fmt chunk of {len} bytes (expected 16..=64)")));
+                }
+                let mut b = vec![0u8; padded as usize];
+                r.read_exact(&mut b)?;
+                fmt = Some(Fmt {
+                    tag: u16::from_le_bytes([b[0], b[1]]),
+                    channels: u16::from_le_bytes([b[2], b[3]]),
+                    sample_rate: u32::from_le_bytes([b[4], b[5], b[6], b[7]]),
+                    bits: u16::from_le_bytes([b[14], b[15]]),
+                });
+            }
+            b"cmsk" => {
+                let max = PREFIX_LEN + MAX_FRAME_BYTES;
+                if len as usize > max {
+                    return Ok(Err(format!(
+                        "cmsk chunk of {len} bytes exceeds the {max}-byte frame limit"
+                    )));
+                }
+                let mut b = vec![0u8; padded as usize];
+                r.read_exact(&mut b)?;
+                let mut bytes = BytesMut::from(&b[..len as usize]);
+                match Frame::decode(&mut bytes) {
+                    Ok(Some(Frame::Header(h))) if bytes.is_empty() => header = Some(h),
+                    Ok(Some(_)) => {
+                        return Ok(Err(
+                            "cmsk chunk does not hold exactly one Header frame".into()
+                        ));
+                    }
+                    Ok(None) => return Ok(Err("cmsk chunk holds a truncated frame".into())),
+                    Err(e) => return Ok(Err(format!("cmsk chunk: {e}"))),
+                }
+            }
+            _ => {
+                r.seek(SeekFrom::Current(padded as i64))?;
+            }
+        }
+        pos += padded;
+    }
+}
+
+fn check_fmt(fmt: &Fmt, h: &Header) -> Result<(), String> {
+    if fmt.channels != 2 {
+        return Err(format!(
+            "{} channels; a chaomask file is stereo (left sync, right masked)",
+            fmt.channels
+        ));
+    }
+    let want = match h.wire {
+        WireFormat::Pcm16 { .. } => (FMT_PCM, 16),
+        WireFormat::F32 => (FMT_FLOAT, 32),
+        WireFormat::F64 => {
+            return Err("header declares the F64 wire, which files don't carry".into());
+        }
+    };
+    if (fmt.tag, fmt.bits) != want {
+        return Err(format!(
+            "unsupported sample format (format tag {}, {} bits); the header's {:?} wire needs tag {}, {} bits",
+            fmt.tag, fmt.bits, h.wire, want.0, want.1
+        ));
+    }
+    if fmt.sample_rate != h.sample_rate {
+        return Err(format!(
+            "fmt sample rate {} Hz disagrees with the cmsk header's {} Hz",
+            fmt.sample_rate, h.sample_rate
+        ));
+    }
+    Ok(())
+}
