@@ -475,6 +475,7 @@ fn decode_header(mut p: &[u8]) -> Result<Header, FrameError> {
             expected: HEADER_LEN,
         });
     }
+    let total = p.len();
     let sample_rate = p.get_u32_le();
     let kind = match p.get_u8() {
         0 => MessageKind::Audio,
@@ -494,10 +495,10 @@ fn decode_header(mut p: &[u8]) -> Result<Header, FrameError> {
             ));
         }
     };
-    if p.len() + 8 != expected {
+    if total != expected {
         return Err(FrameError::BadLength {
             frame: "header",
-            len: p.len() + 8,
+            len: total,
             expected,
         });
     }
