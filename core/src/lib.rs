@@ -1,0 +1,32 @@
+//! chaomask-core: the numerics of chaotic masking with partial linear
+//! feedback (Mistry, Dash & Tallur). Pure: no I/O, no async, no audio.
+//!
+//! # Layout
+//! - [`params`]: the two-piece affine jerk oscillator's parameters, presets,
+//!   circuit mapping and the TOML key file.
+//! - [`system`]: dynamics as types: [`system::Jerk`] (master, slave),
+//!   [`system::Coupled`] (master + slave), controller laws.
+//! - [`stepper`]: fixed-step RK4 and the exact per-mode reference
+//!   integrator with event location.
+//! - [`design`]: mode matrices, eigenvalues, Routh–Hurwitz gain intervals,
+//!   root loci.
+//! - [`lyapunov`]: largest and conditional Lyapunov exponents.
+//! - [`sync`]: the synchronisation experiment and envelope fit.
+//! - [`link`]: the discrete-time transmitter/receiver maps at the sample clock.
+//! - [`text`]: text framing as symbols.
+//! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
+
+pub mod design;
+pub mod error;
+pub mod link;
+pub mod lyapunov;
+pub mod metrics;
+pub mod params;
+pub mod stepper;
+pub mod sync;
+pub mod system;
+pub mod text;
+
+pub use error::CoreError;
+pub use params::{Circuit, Key, Params};
+pub use system::{ControlLaw, Gains};

@@ -1,0 +1,479 @@
+//! The discrete-time link that the transmitter and receiver both step at
+//! the sample clock.
+//!
+//! The master is the map `x_{n+1} = Q(Φ_h(x_n))`: one RK4 step of the free
+//! oscillator, then x2 rounded to exactly what the wire can carry (`Q`), so
+//! the sync signal arrives bit-exact. The slave is the same map with the
+//! paper's control `u = β (y2 − x2)` sampled at the sample instant and
+//! held over the step (a digital controller's zero-order hold):
+//! `y_{n+1} = Q(Φ_h(y_n; u_n))`. If `y_n = x_n` then `u_n = 0` exactly and
+//! `y_{n+1} = x_{n+1}` bit for bit: "receiver equals transmitter" is an
+//! exact fixed point of the error map, so recovery is limited only by what
+//! the channel does to the samples.
+
+use crate::error::CoreError;
+use crate::params::Params;
+use crate::stepper::rk4_step;
+use crate::system::Jerk;
+
+/// Which state carries the message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum MaskState {
+    X1,
+    X3,
+}
+
+impl MaskState {
+    pub fn index(&self) -> usize {
+        match self {
+            MaskState::X1 => 0,
+            MaskState::X3 => 2,
+        }
+    }
+    pub fn number(&self) -> u8 {
+        match self {
+            MaskState::X1 => 1,
+            MaskState::X3 => 3,
+        }
+    }
+    pub fn from_number(n: u8) -> Option<MaskState> {
+        match n {
+            1 => Some(MaskState::X1),
+            3 => Some(MaskState::X3),
+            _ => None,
+        }
+    }
+    pub fn parse(s: &str) -> Option<MaskState> {
+        match s {
+            "x1" | "1" => Some(MaskState::X1),
+            "x3" | "3" => Some(MaskState::X3),
+            _ => None,
+        }
+    }
+}
+
+/// What the wire can represent exactly; applied to x2 inside both loops.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Quant {
+    /// f64 on the wire: nothing to round.
+    None,
+    /// f32 on the wire.
+    F32,
+    /// 16-bit PCM: `center + round((v - center) / scale * 32767) * scale / 32767`,
+    /// clamped to ±32767 steps.
+    Pcm16 { scale: f64, center: f64 },
+}
+
+impl Quant {
+    #[inline(always)]
+    pub fn apply(&self, v: f64) -> f64 {
+        match *self {
+            Quant::None => v,
+            Quant::F32 => v as f32 as f64,
+            Quant::Pcm16 { scale, center } => {
+                pcm16_value(pcm16_quantize(v, scale, center), scale, center)
+            }
+        }
+    }
+}
+
+/// 16-bit code of `v` on a grid of full scale `scale` around `center`.
+#[inline(always)]
+pub fn pcm16_quantize(v: f64, scale: f64, center: f64) -> i16 {
+    let q = ((v - center) / scale * 32767.0).round();
+    q.clamp(-32767.0, 32767.0) as i16
+}
+
+/// The value a 16-bit code stands for.
+#[inline(always)]
+pub fn pcm16_value(q: i16, scale: f64, center: f64) -> f64 {
+    center + q as f64 * scale / 32767.0
+}
+
+/// The transmitter's oscillator.
+#[derive(Clone, Debug)]
+pub struct MasterMap {
+    sys: Jerk,
+    h: f64,
+    q: Quant,
+    pub x: [f64; 3],
+}
+
+impl MasterMap {
+    pub fn new(p: Params, h: f64, q: Quant, x0: [f64; 3]) -> MasterMap {
+        let mut x = x0;
+        x[1] = q.apply(x[1]);
+        MasterMap {
+            sys: Jerk::free(p),
+            h,
+            q,
+            x,
+        }
+    }
+    /// Advance one sample.
+    #[inline(always)]
+    pub fn step(&mut self) {
+        rk4_step(&self.sys, &mut self.x, self.h);
+        self.x[1] = self.q.apply(self.x[1]);
+    }
+}
+
+/// The receiver's oscillator, driven by the received x2 alone.
+#[derive(Clone, Debug)]
+pub struct SlaveMap {
+    p: Params,
+    beta: f64,
+    h: f64,
+    q: Quant,
+    pub y: [f64; 3],
+}
+
+impl SlaveMap {
+    pub fn new(p: Params, beta: f64, h: f64, q: Quant, y0: [f64; 3]) -> SlaveMap {
+        let mut y = y0;
+        y[1] = q.apply(y[1]);
+        SlaveMap { p, beta, h, q, y }
+    }
+    /// Advance one sample given the master's x2 at this sample.
+    #[inline(always)]
+    pub fn step(&mut self, x2: f64) {
+        let u = self.beta * (self.y[1] - x2);
+        let sys = Jerk { p: self.p, u };
+        rk4_step(&sys, &mut self.y, self.h);
+        self.y[1] = self.q.apply(self.y[1]);
+    }
+}
+
+/// One coupled master+slave step (the hot loop the benchmark measures).
+#[inline(always)]
+pub fn coupled_step(m: &mut MasterMap, s: &mut SlaveMap) {
+    let x2 = m.x[1];
+    m.step();
+    s.step(x2);
+}
+
+/// Transmitter: for each message sample, emit `[x2, x_k + m]` and advance.
+#[derive(Clone, Debug)]
+pub struct Transmitter {
+    pub master: MasterMap,
+    pub mask: MaskState,
+}
+
+impl Transmitter {
+    /// Fill `out[i] = [sync, masked]` for `msg[i]` (already scaled; zeros
+    /// for the lead-in). Allocation-free.
+    #[inline]
+    pub fn process_into(&mut self, msg: &[f64], out: &mut [[f64; 2]]) {
+        let k = self.mask.index();
+        for (m, o) in msg.iter().zip(out.iter_mut()) {
+            *o = [self.master.x[1], self.master.x[k] + m];
+            self.master.step();
+        }
+    }
+}
+
+/// Receiver: for each received `[sync, masked]`, emit `masked - y_k` and
+/// advance the slave with the received sync.
+#[derive(Clone, Debug)]
+pub struct Receiver {
+    pub slave: SlaveMap,
+    pub mask: MaskState,
+}
+
+impl Receiver {
+    /// Allocation-free; also returns the largest |y2 - x2| seen in the block.
+    #[inline]
+    pub fn process_into(&mut self, input: &[[f64; 2]], out: &mut [f64]) -> f64 {
+        let k = self.mask.index();
+        let mut e2max: f64 = 0.0;
+        for (i, o) in input.iter().zip(out.iter_mut()) {
+            *o = i[1] - self.slave.y[k];
+            e2max = e2max.max((self.slave.y[1] - i[0]).abs());
+            self.slave.step(i[0]);
+        }
+        e2max
+    }
+}
+
+/// Statistics of the attractor seen through the link's own map.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct AttractorStats {
+    pub mean: [f64; 3],
+    pub std: [f64; 3],
+    pub rms: [f64; 3],
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+impl AttractorStats {
+    /// Run the free map for `transient` then `duration` time units.
+    pub fn measure(
+        p: &Params,
+        h: f64,
+        x0: [f64; 3],
+        transient: f64,
+        duration: f64,
+    ) -> Result<AttractorStats, CoreError> {
+        let mut x = x0;
+        crate::lyapunov::settle(p, &mut x, h, transient)?;
+        let sys = Jerk::free(*p);
+        let n = (duration / h).round().max(1.0) as usize;
+        let (mut s1, mut s2) = ([0.0; 3], [0.0; 3]);
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for _ in 0..n {
+            rk4_step(&sys, &mut x, h);
+            for i in 0..3 {
+                s1[i] += x[i];
+                s2[i] += x[i] * x[i];
+                lo[i] = lo[i].min(x[i]);
+                hi[i] = hi[i].max(x[i]);
+            }
+        }
+        let nf = n as f64;
+        let mean = s1.map(|v| v / nf);
+        let rms = s2.map(|v| (v / nf).sqrt());
+        let std = [0, 1, 2].map(|i| (s2[i] / nf - mean[i] * mean[i]).max(0.0).sqrt());
+        if rms
+            .iter()
+            .any(|v| !v.is_finite() || *v > crate::lyapunov::DIVERGENCE_NORM)
+        {
+            return Err(CoreError::Diverged {
+                t: transient + duration,
+                norm: rms[0],
+            });
+        }
+        Ok(AttractorStats {
+            mean,
+            std,
+            rms,
+            min: lo,
+            max: hi,
+        })
+    }
+}
+
+/// Spectral peak of x2 in cycles per time unit: averaged, Hann-windowed
+/// periodograms evaluated on a frequency grid (Goertzel), no FFT crate.
+pub fn peak_frequency(p: &Params, x0: [f64; 3]) -> Result<f64, CoreError> {
+    let h = 0.05;
+    let mut x = x0;
+    crate::lyapunov::settle(p, &mut x, 0.01, 200.0)?;
+    let sys = Jerk::free(*p);
+    let seg = 4096usize; // 204.8 time units per segment
+    let segs = 8;
+    let mut data = Vec::with_capacity(seg * segs);
+    for _ in 0..seg * segs {
+        // four RK4 sub-steps per sample for accuracy
+        for _ in 0..4 {
+            rk4_step(&sys, &mut x, h / 4.0);
+        }
+        data.push(x[1]);
+    }
+    let window: Vec<f64> = (0..seg)
+        .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / seg as f64).cos())
+        .collect();
+    let (f_lo, f_hi, nf) = (0.01, 1.0, 400usize);
+    let mut best = (0.0, f64::NEG_INFINITY);
+    for j in 0..nf {
+        let f = f_lo + (f_hi - f_lo) * j as f64 / (nf - 1) as f64;
+        let w = 2.0 * std::f64::consts::PI * f * h;
+        let coeff = 2.0 * w.cos();
+        let mut power = 0.0;
+        for s in 0..segs {
+            let (mut s1, mut s2) = (0.0, 0.0);
+            for (i, v) in data[s * seg..(s + 1) * seg].iter().enumerate() {
+                let s0 = v * window[i] + coeff * s1 - s2;
+                s2 = s1;
+                s1 = s0;
+            }
+            power += s1 * s1 + s2 * s2 - coeff * s1 * s2;
+        }
+        if power > best.1 {
+            best = (f, power);
+        }
+    }
+    Ok(best.0)
+}
+
+/// Time units per sample that put the chaos's spectral peak (`nu_peak`
+/// cycles per time unit) at `carrier_hz` for a sample clock `fs`.
+pub fn dt_for_carrier(nu_peak: f64, carrier_hz: f64, fs: f64) -> Result<f64, CoreError> {
+    if !(carrier_hz.is_finite() && carrier_hz > 0.0 && carrier_hz < fs / 2.0) {
+        return Err(CoreError::OutOfRange {
+            what: "carrier frequency (Hz)".into(),
+            value: carrier_hz,
+            why: format!("must lie in (0, {}) for a {fs} Hz sample clock", fs / 2.0),
+        });
+    }
+    Ok(nu_peak * carrier_hz / fs)
+}
+
+/// Largest conditional Lyapunov exponent of the *discrete* receiver map
+/// (per time unit): how fast the receiver locks at this dt and beta.
+pub fn link_conditional_lyapunov(
+    p: &Params,
+    beta: f64,
+    h: f64,
+    x0: [f64; 3],
+    duration: f64,
+) -> Result<f64, CoreError> {
+    let mut x = x0;
+    crate::lyapunov::settle(p, &mut x, h, 100.0)?;
+    let d0 = 1e-7;
+    let mut m = MasterMap::new(*p, h, Quant::None, x);
+    let mut s = SlaveMap::new(*p, beta, h, Quant::None, [x[0] + d0, x[1], x[2]]);
+    let per = ((1.0 / h).round() as usize).max(1);
+    let blocks = ((duration / (per as f64 * h)).round() as usize).max(1);
+    let mut sum = 0.0;
+    for _ in 0..blocks {
+        for _ in 0..per {
+            coupled_step(&mut m, &mut s);
+        }
+        let d = [s.y[0] - m.x[0], s.y[1] - m.x[1], s.y[2] - m.x[2]];
+        let dn = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        if !dn.is_finite() {
+            return Ok(f64::INFINITY);
+        }
+        let dn = dn.max(1e-300);
+        sum += (dn / d0).ln();
+        for i in 0..3 {
+            s.y[i] = m.x[i] + d[i] * d0 / dn;
+        }
+    }
+    Ok(sum / (blocks as f64 * per as f64 * h))
+}
+
+/// Lead-in (samples) for the receiver to lock: the time for an O(10)
+/// initial error to fall by `decades` decades at the conditional exponent
+/// `cle` (< 0), times a safety factor of 1.5.
+pub fn lead_in_samples(cle: f64, h: f64, decades: f64) -> Result<u64, CoreError> {
+    if !(cle < 0.0) {
+        return Err(CoreError::OutOfRange {
+            what: "conditional Lyapunov exponent of the receiver".into(),
+            value: cle,
+            why: "must be negative for the receiver to lock: choose another beta or time scale"
+                .into(),
+        });
+    }
+    let t = 1.5 * (decades + 1.0) * std::f64::consts::LN_10 / -cle;
+    Ok((t / h).ceil() as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const H: f64 = 0.0096;
+
+    #[test]
+    fn synchronised_state_is_an_exact_fixed_point() {
+        for q in [
+            Quant::None,
+            Quant::F32,
+            Quant::Pcm16 {
+                scale: 6.0,
+                center: 0.0,
+            },
+        ] {
+            let x0 = [0.3, 0.1, -0.2];
+            let mut m = MasterMap::new(Params::PAPER, H, q, x0);
+            let mut s = SlaveMap::new(Params::PAPER, -10.0, H, q, m.x);
+            for _ in 0..100_000 {
+                coupled_step(&mut m, &mut s);
+                assert_eq!(m.x, s.y, "{q:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn slave_locks_from_a_different_state_and_message_comes_back() {
+        // f64 wire: exact after the lead-in. In-loop f32 rounding of x2 leaves
+        // a dead zone: once |e2| is below the f32 quantum the control is 0 and
+        // e1, e3 drift until e2 shows again, so the floor is ~1e-7, not 0.
+        for (q, tol) in [(Quant::None, 1e-9), (Quant::F32, 2e-6)] {
+            check_lock(q, tol);
+        }
+    }
+
+    fn check_lock(q: Quant, tol: f64) {
+        let p = Params::PAPER;
+        let mut tx = Transmitter {
+            master: MasterMap::new(p, H, q, [0.3, 0.1, -0.2]),
+            mask: MaskState::X1,
+        };
+        let mut rx = Receiver {
+            slave: SlaveMap::new(p, -10.0, H, q, [-0.5, 0.4, 0.9]),
+            mask: MaskState::X1,
+        };
+        let n = 120_000;
+        let msg: Vec<f64> = (0..n)
+            .map(|i| {
+                if i < 80_000 {
+                    0.0
+                } else {
+                    0.05 * (i as f64 * 0.01).sin()
+                }
+            })
+            .collect();
+        let mut wire = vec![[0.0; 2]; n];
+        tx.process_into(&msg, &mut wire);
+        let mut out = vec![0.0; n];
+        rx.process_into(&wire, &mut out);
+        let err: f64 = (80_000..n)
+            .map(|i| (out[i] - msg[i]).abs())
+            .fold(0.0, f64::max);
+        assert!(err < tol, "{q:?}: max error {err:e}");
+    }
+
+    #[test]
+    fn wrong_key_does_not_recover() {
+        let p = Params::PAPER;
+        let q = p.perturbed("c", 0.01).unwrap();
+        let mut tx = Transmitter {
+            master: MasterMap::new(p, H, Quant::None, [0.3, 0.1, -0.2]),
+            mask: MaskState::X1,
+        };
+        let mut rx = Receiver {
+            slave: SlaveMap::new(q, -10.0, H, Quant::None, [-0.5, 0.4, 0.9]),
+            mask: MaskState::X1,
+        };
+        let n = 100_000;
+        let msg: Vec<f64> = (0..n).map(|i| 0.05 * (i as f64 * 0.01).sin()).collect();
+        let mut wire = vec![[0.0; 2]; n];
+        tx.process_into(&msg, &mut wire);
+        let mut out = vec![0.0; n];
+        rx.process_into(&wire, &mut out);
+        let (mut se, mut ss) = (0.0, 0.0);
+        for i in 50_000..n {
+            se += (out[i] - msg[i]).powi(2);
+            ss += msg[i] * msg[i];
+        }
+        let snr = 10.0 * (ss / se).log10();
+        assert!(snr < 40.0, "wrong key still gives {snr:.1} dB");
+    }
+
+    #[test]
+    fn pcm16_grid_round_trips() {
+        for v in [-3.0, -0.1234, 0.0, 2.5, 5.9] {
+            let q = pcm16_quantize(v, 6.0, 0.0);
+            let back = pcm16_value(q, 6.0, 0.0);
+            assert!((back - v).abs() <= 6.0 / 32767.0 / 2.0 + 1e-15);
+            assert_eq!(pcm16_quantize(back, 6.0, 0.0), q);
+        }
+        assert_eq!(pcm16_quantize(1e9, 6.0, 0.0), 32767);
+    }
+
+    #[test]
+    fn paper_peak_frequency_matches_the_notes() {
+        let f = peak_frequency(&Params::PAPER, [0.1, 0.0, 0.0]).unwrap();
+        assert!((f - 0.154).abs() < 0.02, "peak {f}");
+    }
+
+    #[test]
+    fn carrier_bounds() {
+        assert!(dt_for_carrier(0.154, 9000.0, 16000.0).is_err());
+        assert!(dt_for_carrier(0.154, -1.0, 16000.0).is_err());
+        let dt = dt_for_carrier(0.154, 1000.0, 16000.0).unwrap();
+        assert!((dt - 0.009625).abs() < 1e-12);
+    }
+}

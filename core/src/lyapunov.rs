@@ -1,0 +1,204 @@
+//! Lyapunov exponents by the two-trajectory (Benettin) method with periodic
+//! renormalisation: the largest exponent of the free master, and the
+//! largest conditional exponent of the driven slave (Pecora & Carroll,
+//! PRL 64, 821, 1990), negative when the synchronised state is stable.
+//!
+//! Two trajectories rather than the variational equation because f jumps
+//! at x1 = 0: a finite, tiny separation sees the jump the way the real
+//! system does.
+
+use crate::error::CoreError;
+use crate::params::Params;
+use crate::stepper::rk4_step;
+use crate::system::{ControlLaw, Coupled, Jerk};
+
+/// Settings shared by the exponent estimators (dimensionless time).
+#[derive(Clone, Copy, Debug)]
+pub struct LyapunovConfig {
+    pub h: f64,
+    pub transient: f64,
+    pub duration: f64,
+    pub renorm_every: f64,
+    pub d0: f64,
+}
+
+impl Default for LyapunovConfig {
+    fn default() -> Self {
+        LyapunovConfig {
+            h: 0.01,
+            transient: 200.0,
+            duration: 2000.0,
+            renorm_every: 1.0,
+            d0: 1e-8,
+        }
+    }
+}
+
+/// Bound past which a trajectory counts as divergent.
+pub const DIVERGENCE_NORM: f64 = 1e6;
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// Run the free master for `t` time units, failing on divergence.
+pub fn settle(p: &Params, x: &mut [f64; 3], h: f64, t: f64) -> Result<(), CoreError> {
+    let sys = Jerk::free(*p);
+    let n = (t / h).round() as usize;
+    for i in 0..n {
+        rk4_step(&sys, x, h);
+        if i % 64 == 0 {
+            let r = norm(x);
+            if !(r < DIVERGENCE_NORM) {
+                return Err(CoreError::Diverged {
+                    t: i as f64 * h,
+                    norm: r,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Largest Lyapunov exponent of the free master (per time unit).
+pub fn master_lyapunov(p: &Params, x0: [f64; 3], cfg: &LyapunovConfig) -> Result<f64, CoreError> {
+    let mut x = x0;
+    settle(p, &mut x, cfg.h, cfg.transient)?;
+    let sys = Jerk::free(*p);
+    let mut y = [x[0] + cfg.d0, x[1], x[2]];
+    let per = (cfg.renorm_every / cfg.h).round().max(1.0) as usize;
+    let blocks = (cfg.duration / cfg.renorm_every).round().max(1.0) as usize;
+    let mut sum = 0.0;
+    for b in 0..blocks {
+        for _ in 0..per {
+            rk4_step(&sys, &mut x, cfg.h);
+            rk4_step(&sys, &mut y, cfg.h);
+        }
+        let r = norm(&x);
+        if !(r < DIVERGENCE_NORM) {
+            return Err(CoreError::Diverged {
+                t: cfg.transient + b as f64 * cfg.renorm_every,
+                norm: r,
+            });
+        }
+        let d = [y[0] - x[0], y[1] - x[1], y[2] - x[2]];
+        let dn = norm(&d).max(1e-300);
+        sum += (dn / cfg.d0).ln();
+        for i in 0..3 {
+            y[i] = x[i] + d[i] * cfg.d0 / dn;
+        }
+    }
+    Ok(sum / (blocks as f64 * per as f64 * cfg.h))
+}
+
+/// Largest conditional Lyapunov exponent of the slave driven by the master
+/// through `law`, continuous-time coupling (per time unit).
+pub fn conditional_lyapunov(
+    p: &Params,
+    law: ControlLaw,
+    x0: [f64; 3],
+    cfg: &LyapunovConfig,
+) -> Result<f64, CoreError> {
+    let mut x = x0;
+    settle(p, &mut x, cfg.h, cfg.transient)?;
+    let sys = Coupled {
+        master: *p,
+        slave: *p,
+        law,
+        on: true,
+    };
+    let mut s = [x[0], x[1], x[2], x[0] + cfg.d0, x[1], x[2]];
+    let per = (cfg.renorm_every / cfg.h).round().max(1.0) as usize;
+    let blocks = (cfg.duration / cfg.renorm_every).round().max(1.0) as usize;
+    let mut sum = 0.0;
+    for _ in 0..blocks {
+        for _ in 0..per {
+            rk4_step(&sys, &mut s, cfg.h);
+        }
+        let d = [s[3] - s[0], s[4] - s[1], s[5] - s[2]];
+        let dn = norm(&d);
+        if !dn.is_finite() {
+            return Ok(f64::INFINITY);
+        }
+        let dn = dn.max(1e-300);
+        sum += (dn / cfg.d0).ln();
+        for i in 0..3 {
+            s[3 + i] = s[i] + d[i] * cfg.d0 / dn;
+        }
+    }
+    Ok(sum / (blocks as f64 * per as f64 * cfg.h))
+}
+
+/// Check that the free master is chaotic: bounded and with a positive
+/// largest exponent (above `min_exponent`). Returns the exponent.
+pub fn require_chaotic(p: &Params, x0: [f64; 3], cfg: &LyapunovConfig) -> Result<f64, CoreError> {
+    let l = master_lyapunov(p, x0, cfg)?;
+    if l < 0.01 {
+        return Err(CoreError::NotChaotic {
+            why: "no positive Lyapunov exponent (the motion settles to a fixed point or a cycle)"
+                .to_string(),
+            lyapunov: l,
+        });
+    }
+    Ok(l)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::system::Gains;
+
+    const X0: [f64; 3] = [0.1, 0.0, 0.0];
+
+    #[test]
+    fn paper_master_is_chaotic() {
+        let cfg = LyapunovConfig::default();
+        let l = master_lyapunov(&Params::PAPER, X0, &cfg).unwrap();
+        // science notes: about +0.15 per time unit
+        assert!((0.08..0.25).contains(&l), "lambda = {l}");
+    }
+
+    #[test]
+    fn a_stable_parameter_set_is_rejected() {
+        // a weak slope a = -1 settles onto a cycle (exponent about -0.2).
+        let mut p = Params::PAPER;
+        p.a_neg = -1.0;
+        let err = require_chaotic(&p, X0, &LyapunovConfig::default()).unwrap_err();
+        assert!(
+            matches!(
+                err,
+                CoreError::NotChaotic { .. } | CoreError::Diverged { .. }
+            ),
+            "{err}"
+        );
+        // Positive c makes it blow up.
+        let mut q = Params::PAPER;
+        q.c = 0.5;
+        let err = require_chaotic(&q, X0, &LyapunovConfig::default()).unwrap_err();
+        assert!(matches!(err, CoreError::Diverged { .. }), "{err}");
+    }
+
+    #[test]
+    fn paper_design_has_negative_conditional_exponent_and_no_control_does_not() {
+        let cfg = LyapunovConfig {
+            duration: 1000.0,
+            ..LyapunovConfig::default()
+        };
+        let with = conditional_lyapunov(
+            &Params::PAPER,
+            ControlLaw::Linear(Gains::beta(-10.0)),
+            X0,
+            &cfg,
+        )
+        .unwrap();
+        assert!(with < -0.01, "CLE with beta=-10: {with}");
+        let without = conditional_lyapunov(
+            &Params::PAPER,
+            ControlLaw::Linear(Gains::default()),
+            X0,
+            &cfg,
+        )
+        .unwrap();
+        assert!(without > 0.05, "CLE without control: {without}");
+    }
+}

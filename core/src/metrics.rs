@@ -1,0 +1,114 @@
+//! Recovery metrics: SNR, segmental SNR, correlation, bit errors.
+
+/// `10 log10(sum ref^2 / sum (ref - rec)^2)` over the common length.
+/// `+inf` for an exact recovery, `NaN` for empty or silent references.
+pub fn snr_db(reference: &[f64], recovered: &[f64]) -> f64 {
+    let (mut s, mut e) = (0.0, 0.0);
+    for (r, y) in reference.iter().zip(recovered) {
+        s += r * r;
+        e += (r - y) * (r - y);
+    }
+    if s == 0.0 {
+        return f64::NAN;
+    }
+    10.0 * (s / e).log10()
+}
+
+/// Frames used by [`seg_snr_db`].
+pub const SEG_FRAME: usize = 256;
+/// Per-frame SNRs are clamped to this range (dB) before averaging.
+pub const SEG_CLAMP: (f64, f64) = (-10.0, 150.0);
+
+/// Mean of per-frame SNRs over frames of [`SEG_FRAME`] samples, each clamped
+/// to [`SEG_CLAMP`]; frames whose reference energy is below 1e-6 of the mean
+/// frame energy (silence) are skipped.
+pub fn seg_snr_db(reference: &[f64], recovered: &[f64]) -> f64 {
+    let n = reference.len().min(recovered.len());
+    let frames: Vec<(f64, f64)> = (0..n / SEG_FRAME)
+        .map(|k| {
+            let r = &reference[k * SEG_FRAME..(k + 1) * SEG_FRAME];
+            let y = &recovered[k * SEG_FRAME..(k + 1) * SEG_FRAME];
+            let s: f64 = r.iter().map(|v| v * v).sum();
+            let e: f64 = r.iter().zip(y).map(|(a, b)| (a - b) * (a - b)).sum();
+            (s, e)
+        })
+        .collect();
+    if frames.is_empty() {
+        return f64::NAN;
+    }
+    let mean_s = frames.iter().map(|f| f.0).sum::<f64>() / frames.len() as f64;
+    let vals: Vec<f64> = frames
+        .iter()
+        .filter(|f| f.0 > 1e-6 * mean_s && f.0 > 0.0)
+        .map(|&(s, e)| (10.0 * (s / e).log10()).clamp(SEG_CLAMP.0, SEG_CLAMP.1))
+        .collect();
+    if vals.is_empty() {
+        return f64::NAN;
+    }
+    vals.iter().sum::<f64>() / vals.len() as f64
+}
+
+/// Pearson correlation coefficient.
+pub fn correlation(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    if n == 0 {
+        return f64::NAN;
+    }
+    let ma = a[..n].iter().sum::<f64>() / n as f64;
+    let mb = b[..n].iter().sum::<f64>() / n as f64;
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (x, y) = (a[i] - ma, b[i] - mb);
+        sab += x * y;
+        saa += x * x;
+        sbb += y * y;
+    }
+    sab / (saa * sbb).sqrt()
+}
+
+/// RMS of a signal.
+pub fn rms(x: &[f64]) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
+    (x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64).sqrt()
+}
+
+/// Bits that differ between two byte strings (the shorter one padded with
+/// bits that count as errors).
+pub fn bit_errors(a: &[u8], b: &[u8]) -> u64 {
+    let n = a.len().max(b.len());
+    (0..n)
+        .map(|i| match (a.get(i), b.get(i)) {
+            (Some(x), Some(y)) => (x ^ y).count_ones() as u64,
+            _ => 8,
+        })
+        .sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn snr_of_known_noise() {
+        let r: Vec<f64> = (0..10_000).map(|i| (i as f64 * 0.1).sin()).collect();
+        // error 0.01 * cos: power ratio (0.5)/(0.5e-4) = 1e4 -> 40 dB
+        let y: Vec<f64> = r
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.01 * (i as f64 * 0.37).cos())
+            .collect();
+        assert!((snr_db(&r, &y) - 40.0).abs() < 0.1);
+        assert!((seg_snr_db(&r, &y) - 40.0).abs() < 0.5);
+        assert!(snr_db(&r, &r).is_infinite());
+        assert!(correlation(&r, &y) > 0.999);
+    }
+
+    #[test]
+    fn bit_errors_count() {
+        assert_eq!(bit_errors(b"ab", b"ab"), 0);
+        assert_eq!(bit_errors(&[0b1010], &[0b0101]), 4);
+        assert_eq!(bit_errors(b"a", b"ab"), 8);
+    }
+}

@@ -1,0 +1,248 @@
+//! The synchronisation experiment of the paper's figure: master and slave
+//! from different states, control switched on at T = 0; the error trace,
+//! time to synchronise, final error, and the decay time constant fitted
+//! to the envelope of e1.
+
+use serde::Serialize;
+
+use crate::error::CoreError;
+use crate::params::Params;
+use crate::stepper::rk4_step;
+use crate::system::{ControlLaw, Coupled};
+
+#[derive(Clone, Debug)]
+pub struct SyncConfig {
+    pub master: Params,
+    pub slave: Params,
+    pub law: ControlLaw,
+    pub x0: [f64; 3],
+    pub y0: [f64; 3],
+    pub h: f64,
+    pub duration: f64,
+    /// |E| below this, and staying below, counts as synchronised.
+    pub threshold: f64,
+    /// Keep every n-th step in the trace.
+    pub record_every: usize,
+}
+
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct TracePoint {
+    pub t: f64,
+    pub e1: f64,
+    pub e_norm: f64,
+    pub x1: f64,
+    pub y1: f64,
+}
+
+/// An exponential `A exp(-t / tau)` fitted to envelope peaks.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct DecayFit {
+    pub tau: f64,
+    pub amplitude: f64,
+    /// Coefficient of determination of the log-linear fit.
+    pub r2: f64,
+    pub peaks: usize,
+    pub t_from: f64,
+    pub t_to: f64,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct SyncResult {
+    pub sync_time: Option<f64>,
+    pub final_error: f64,
+    pub max_error: f64,
+    pub fit: Option<DecayFit>,
+    #[serde(skip)]
+    pub trace: Vec<TracePoint>,
+}
+
+fn norm3(a: &[f64]) -> f64 {
+    (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
+}
+
+pub fn run_sync(cfg: &SyncConfig) -> Result<SyncResult, CoreError> {
+    if !(cfg.h > 0.0 && cfg.h.is_finite()) {
+        return Err(CoreError::OutOfRange {
+            what: "step h".into(),
+            value: cfg.h,
+            why: "must be positive".into(),
+        });
+    }
+    let sys = Coupled {
+        master: cfg.master,
+        slave: cfg.slave,
+        law: cfg.law,
+        on: true,
+    };
+    let mut s = [
+        cfg.x0[0], cfg.x0[1], cfg.x0[2], cfg.y0[0], cfg.y0[1], cfg.y0[2],
+    ];
+    let n = (cfg.duration / cfg.h).round() as usize;
+    let every = cfg.record_every.max(1);
+    let mut trace = Vec::with_capacity(n / every + 2);
+    // All samples of |e1| and |E| are needed for the fit and sync time;
+    // keep them at the trace resolution plus a fine running max.
+    let mut last_above: Option<f64> = Some(0.0);
+    let mut max_error: f64 = 0.0;
+    let push = |trace: &mut Vec<TracePoint>, t: f64, s: &[f64; 6]| {
+        let e = [s[3] - s[0], s[4] - s[1], s[5] - s[2]];
+        trace.push(TracePoint {
+            t,
+            e1: e[0],
+            e_norm: norm3(&e),
+            x1: s[0],
+            y1: s[3],
+        });
+    };
+    push(&mut trace, 0.0, &s);
+    for i in 1..=n {
+        rk4_step(&sys, &mut s, cfg.h);
+        let e = [s[3] - s[0], s[4] - s[1], s[5] - s[2]];
+        let en = norm3(&e);
+        if !en.is_finite() || en > 1e6 {
+            return Err(CoreError::Diverged {
+                t: i as f64 * cfg.h,
+                norm: en,
+            });
+        }
+        max_error = max_error.max(en);
+        let t = i as f64 * cfg.h;
+        if en >= cfg.threshold {
+            last_above = Some(t);
+        }
+        if i % every == 0 {
+            push(&mut trace, t, &s);
+        }
+    }
+    let final_error = trace.last().map(|p| p.e_norm).unwrap_or(f64::NAN);
+    let sync_time = match last_above {
+        Some(t) if t >= cfg.duration - cfg.h * 0.5 => None,
+        other => other,
+    };
+    let fit = fit_envelope(&trace, 1e-12);
+    Ok(SyncResult {
+        sync_time,
+        final_error,
+        max_error,
+        fit,
+        trace,
+    })
+}
+
+/// Fit `ln|e1|` at the local maxima of |e1| by least squares, from the
+/// first peak until the envelope falls under `floor` (numerical noise).
+pub fn fit_envelope(trace: &[TracePoint], floor: f64) -> Option<DecayFit> {
+    let mut pts = Vec::new();
+    for w in trace.windows(3) {
+        let (a, b, c) = (w[0].e1.abs(), w[1].e1.abs(), w[2].e1.abs());
+        if b > a && b >= c && b > floor {
+            pts.push((w[1].t, b.ln()));
+        }
+    }
+    // Start at the largest peak: before it the slave is still being pulled in.
+    let start = pts
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.1.total_cmp(&b.1.1))
+        .map(|(i, _)| i)?;
+    let pts = &pts[start..];
+    if pts.len() < 3 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (sx, sy) = pts.iter().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (mx, my) = (sx / n, sy / n);
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pts {
+        sxx += (p.0 - mx) * (p.0 - mx);
+        sxy += (p.0 - mx) * (p.1 - my);
+        syy += (p.1 - my) * (p.1 - my);
+    }
+    if sxx == 0.0 {
+        return None;
+    }
+    let slope = sxy / sxx;
+    if slope >= 0.0 {
+        return None;
+    }
+    let r2 = if syy > 0.0 {
+        sxy * sxy / (sxx * syy)
+    } else {
+        1.0
+    };
+    Some(DecayFit {
+        tau: -1.0 / slope,
+        amplitude: (my - slope * mx).exp(),
+        r2,
+        peaks: pts.len(),
+        t_from: pts[0].0,
+        t_to: pts[pts.len() - 1].0,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::system::Gains;
+
+    fn cfg(law: ControlLaw) -> SyncConfig {
+        SyncConfig {
+            master: Params::PAPER,
+            slave: Params::PAPER,
+            law,
+            x0: [0.5, 0.2, -0.3],
+            y0: [-0.4, 0.1, 0.6],
+            h: 0.005,
+            duration: 300.0,
+            threshold: 1e-6,
+            record_every: 4,
+        }
+    }
+
+    #[test]
+    fn paper_design_synchronises() {
+        let r = run_sync(&cfg(ControlLaw::Linear(Gains::beta(-10.0)))).unwrap();
+        assert!(r.final_error < 1e-8, "final |E| = {}", r.final_error);
+        assert!(r.sync_time.is_some());
+        let fit = r.fit.unwrap();
+        assert!(fit.tau > 0.5 && fit.tau < 100.0, "tau = {}", fit.tau);
+    }
+
+    #[test]
+    fn without_control_it_does_not() {
+        let r = run_sync(&cfg(ControlLaw::Linear(Gains::default()))).unwrap();
+        assert!(r.sync_time.is_none());
+        assert!(r.final_error > 0.1, "final |E| = {}", r.final_error);
+    }
+
+    #[test]
+    fn feedback_linearisation_baseline_synchronises() {
+        // u = f(x1) - f(y1) + K E with K making [[0,1,0],[0,0,1],[alpha,b+beta,c]] Hurwitz.
+        let k = Gains {
+            alpha: -2.0,
+            beta: -3.0,
+            gamma: 0.0,
+        };
+        let r = run_sync(&cfg(ControlLaw::FeedbackLinearization(k))).unwrap();
+        assert!(r.final_error < 1e-8, "final |E| = {}", r.final_error);
+    }
+
+    #[test]
+    fn envelope_fit_recovers_a_known_decay() {
+        let trace: Vec<TracePoint> = (0..4000)
+            .map(|i| {
+                let t = i as f64 * 0.01;
+                TracePoint {
+                    t,
+                    e1: 2.0 * (-t / 5.0).exp() * (3.0 * t).cos(),
+                    e_norm: 0.0,
+                    x1: 0.0,
+                    y1: 0.0,
+                }
+            })
+            .collect();
+        let f = fit_envelope(&trace, 1e-12).unwrap();
+        assert!((f.tau - 5.0).abs() < 0.05, "tau = {}", f.tau);
+        assert!(f.r2 > 0.999);
+    }
+}
