@@ -1110,9 +1110,8 @@ mod tests {
             buf.put_u32_le(len);
             buf.put_slice(&rest);
             let before = buf.len();
-            match Frame::decode(&mut buf) {
-                Ok(None) => prop_assert_eq!(buf.len(), before),
-                Ok(Some(_)) | Err(_) => {}
+            if let Ok(None) = Frame::decode(&mut buf) {
+                prop_assert_eq!(buf.len(), before);
             }
             prop_assert!(buf.capacity() <= PREFIX_LEN + MAX_FRAME_BYTES + before);
         }

@@ -9,13 +9,13 @@
 //!
 //! # Layout
 //!
-//! - [`frame`]: the versioned [`Frame`] type, its byte layout, bounds,
+//! - [`frame`] — the versioned [`Frame`] type, its byte layout, bounds,
 //!   [`Crc`] and the PCM16 quantiser. No I/O.
-//! - [`codec`]: [`FrameCodec`], the `tokio_util::codec` shim over `frame`.
-//! - [`endpoint`]: [`Endpoint`], parsed from `tcp://`, `udp://`, `file:`.
-//! - [`transport`]: [`FrameSender`] / [`FrameReceiver`] over the `tcp`,
+//! - [`codec`] — [`FrameCodec`], the `tokio_util::codec` shim over `frame`.
+//! - [`endpoint`] — [`Endpoint`], parsed from `tcp://`, `udp://`, `file:`.
+//! - [`transport`] — [`FrameSender`] / [`FrameReceiver`] over the `tcp`,
 //!   `udp` and `file` transports, with their options and [`UdpStats`].
-//! - [`error`]: [`ChannelError`].
+//! - [`error`] — [`ChannelError`], the one error type.
 //!
 //! # Example
 //!

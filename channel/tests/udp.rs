@@ -11,8 +11,7 @@ use bytes::BytesMut;
 use chaomask_channel::transport::udp::udp_max_pairs;
 use chaomask_channel::transport::{UdpReceiver, UdpSender};
 use chaomask_channel::{
-    ChannelError, Crc, Data, End, Frame, FrameError, RecvOptions, SampleKind, UdpStats,
-    WireFormat,
+    ChannelError, Crc, Data, End, Frame, FrameError, RecvOptions, SampleKind, UdpStats, WireFormat,
 };
 use tokio::net::UdpSocket;
 use tokio::time::timeout;
@@ -178,7 +177,11 @@ async fn a_gap_that_never_fills_is_counted_lost_after_the_idle_timeout() {
     let (mut rx, addr) = UdpReceiver::bind("127.0.0.1:0", &opts(200, 256))
         .await
         .unwrap();
-    send_raw(addr, &[header(), data(0), data(1), data(3), data(4), end(5)]).await;
+    send_raw(
+        addr,
+        &[header(), data(0), data(1), data(3), data(4), end(5)],
+    )
+    .await;
     let got = drain(&mut rx).await.unwrap();
     assert_eq!(seqs(&got), vec![0, 1, 3, 4]);
     assert!(matches!(got.last(), Some(Frame::End(_))));
@@ -201,7 +204,13 @@ async fn a_full_reorder_buffer_gives_up_on_the_gap_and_late_frames_are_dropped()
     assert_eq!(seqs(&got), vec![0, 3, 4, 5, 6, 7, 8]);
     let s = rx.stats();
     assert_eq!(
-        (s.received, s.lost_frames, s.lost_samples, s.late, s.duplicates),
+        (
+            s.received,
+            s.lost_frames,
+            s.lost_samples,
+            s.late,
+            s.duplicates
+        ),
         (7, 2, 200, 2, 0)
     );
 }
@@ -251,7 +260,13 @@ async fn garbage_wrong_versions_and_partial_datagrams_are_errors() {
     s.send_to(&buf, addr).await.unwrap();
     let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();
     assert!(
-        matches!(err, ChannelError::Frame(FrameError::VersionMismatch { got: 2, expected: 1 })),
+        matches!(
+            err,
+            ChannelError::Frame(FrameError::VersionMismatch {
+                got: 2,
+                expected: 1
+            })
+        ),
         "{err}"
     );
 
@@ -262,8 +277,5 @@ async fn garbage_wrong_versions_and_partial_datagrams_are_errors() {
     header().encode(&mut short);
     s.send_to(&short[..20], addr).await.unwrap();
     let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();
-    assert!(
-        matches!(err, ChannelError::BadDatagram { .. }),
-        "{err}"
-    );
+    assert!(matches!(err, ChannelError::BadDatagram { .. }), "{err}");
 }

@@ -152,10 +152,7 @@ fn existing_files_are_kept_unless_forced_and_nothing_half_written_remains() {
         tx.send(f).unwrap();
     }
     std::fs::write(&other, b"appeared").unwrap();
-    assert!(matches!(
-        tx.finish(),
-        Err(ChannelError::FileExists { .. })
-    ));
+    assert!(matches!(tx.finish(), Err(ChannelError::FileExists { .. })));
     assert_eq!(std::fs::read(&other).unwrap(), b"appeared");
 
     write(&path, &frames, true).unwrap();
@@ -211,7 +208,14 @@ fn broken_and_foreign_files_are_rejected() {
     assert!(matches!(err, ChannelError::BadWav { .. }), "{err}");
     let err = open_bytes(d, "trunc.wav", &good[..good.len() - 10]);
     assert!(
-        matches!(err, ChannelError::TruncatedWav { declared: 4000, available: 3990, .. }),
+        matches!(
+            err,
+            ChannelError::TruncatedWav {
+                declared: 4000,
+                available: 3990,
+                ..
+            }
+        ),
         "{err}"
     );
 
@@ -223,7 +227,10 @@ fn broken_and_foreign_files_are_rejected() {
     let mut bits = good.clone();
     bits[34] = 24;
     let err = open_bytes(d, "s24.wav", &bits);
-    assert!(err.to_string().contains("unsupported sample format"), "{err}");
+    assert!(
+        err.to_string().contains("unsupported sample format"),
+        "{err}"
+    );
 
     // An absurd cmsk length is refused before anything is allocated.
     let cmsk_at = good.windows(4).position(|w| w == b"cmsk").unwrap();

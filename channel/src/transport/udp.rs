@@ -243,11 +243,12 @@ impl UdpReceiver {
                     self.deliver(d);
                     continue;
                 }
-                if let Some(end) = self.end
-                    && self.next_seq >= end.total_frames
-                {
-                    self.finish_with(end);
-                    continue;
+                match self.end {
+                    Some(end) if self.next_seq >= end.total_frames => {
+                        self.finish_with(end);
+                        continue;
+                    }
+                    _ => {}
                 }
             }
             if self.pending.len() >= self.window {
