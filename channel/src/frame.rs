@@ -29,7 +29,7 @@
 //! | 32 | 8 | `msg_gain` f64 (finite, ≠ 0) |
 //! | 40 | 4 | `orig_sample_rate` u32 |
 //! | 44 | 2 | `orig_bits` u16 (0, 8, 16, 24 or 32) |
-//! | 46 | 2 | reserved, 0 |
+//! | 46 | 2 | reserved: written 0, ignored on read |
 //! | 48 | 4 | `symbol_len` u32 |
 //! | 52 | 8 | `text_amplitude` f64 (finite) |
 //! | 60 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
@@ -41,7 +41,7 @@
 //! | 0  | 8 | `seq` u64 |
 //! | 8  | 8 | `first_sample` u64 |
 //! | 16 | 1 | sample kind: 0 F32 (width 4), 1 F64 (width 8) |
-//! | 17 | 3 | reserved, 0 |
+//! | 17 | 3 | reserved: written 0, ignored on read |
 //! | 20 | 4 | pair count u32 (≤ [`MAX_PAIRS_PER_FRAME`]) |
 //! | 24 | … | `count` pairs, each `sync` then `masked`, as f32 or f64 |
 //!
@@ -341,6 +341,14 @@ impl Frame {
                         count: d.pairs.len(),
                         max,
                         kind: d.format,
+                    })
+                } else if d.first_sample.checked_add(d.pairs.len() as u64).is_none() {
+                    Err(FrameError::Malformed {
+                        what: format!(
+                            "data frame first_sample {} + {} pairs overflows",
+                            d.first_sample,
+                            d.pairs.len()
+                        ),
                     })
                 } else {
                     Ok(())
