@@ -90,11 +90,92 @@ pub fn pcm16_value(q: i16, scale: f64, center: f64) -> f64 {
     center + q as f64 * scale / 32767.0
 }
 
+/// RK4 for the jerk oscillator at a fixed step, precomputed per mode.
+///
+/// Inside one affine mode `x' = A x + d + e3 u`, one classical RK4 step is
+/// exactly `x <- T(hA) x + h S(hA) (d + e3 u)` with
+/// `T(Z) = I + Z + Z^2/2 + Z^3/6 + Z^4/24` and `S(Z) = I + Z/2 + Z^2/6 + Z^3/24`.
+/// When all four RK4 stages of a step lie on the same side of x1 = 0 (the
+/// stage positions of x1 are cheap to compute), the step is that
+/// matrix-vector product; otherwise it falls back to the generic
+/// [`rk4_step`]. Both are the same RK4 map; transmitter and receiver use
+/// this one type, so their arithmetic is identical.
+#[derive(Clone, Debug)]
+pub struct Propagator {
+    p: Params,
+    h: f64,
+    /// [neg, pos] mode: T(hA), h S(hA) d, h S(hA) e3.
+    t: [[[f64; 3]; 3]; 2],
+    c: [[f64; 3]; 2],
+    r: [[f64; 3]; 2],
+}
+
+impl Propagator {
+    pub fn new(p: Params, h: f64) -> Propagator {
+        use nalgebra::{Matrix3, Vector3};
+        let mut t = [[[0.0; 3]; 3]; 2];
+        let mut c = [[0.0; 3]; 2];
+        let mut r = [[0.0; 3]; 2];
+        for (m, (slope, off)) in [(p.a_neg, p.u_neg), (p.a_pos, p.u_pos)].into_iter().enumerate() {
+            let z = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, slope, p.b, p.c) * h;
+            let i = Matrix3::identity();
+            let z2 = z * z;
+            let z3 = z2 * z;
+            let z4 = z3 * z;
+            let tm = i + z + z2 / 2.0 + z3 / 6.0 + z4 / 24.0;
+            let sm = (i + z / 2.0 + z2 / 6.0 + z3 / 24.0) * h;
+            let cm = sm * Vector3::new(0.0, 0.0, off);
+            let rm = sm * Vector3::new(0.0, 0.0, 1.0);
+            for a in 0..3 {
+                for b in 0..3 {
+                    t[m][a][b] = tm[(a, b)];
+                }
+                c[m][a] = cm[a];
+                r[m][a] = rm[a];
+            }
+        }
+        Propagator { p, h, t, c, r }
+    }
+
+    pub fn h(&self) -> f64 {
+        self.h
+    }
+
+    pub fn params(&self) -> &Params {
+        &self.p
+    }
+
+    /// One RK4 step with the input `u` held.
+    #[inline(always)]
+    pub fn step(&self, x: &mut [f64; 3], u: f64) {
+        let h = self.h;
+        let p = &self.p;
+        // x1 at the four RK4 stages.
+        let k1 = p.f(x[0]) + p.b * x[1] + p.c * x[2] + u;
+        let t2 = x[0] + 0.5 * h * x[1];
+        let t3 = x[0] + 0.5 * h * (x[1] + 0.5 * h * x[2]);
+        let t4 = x[0] + h * (x[1] + 0.5 * h * (x[2] + 0.5 * h * k1));
+        const EPS: f64 = 1e-9;
+        let m = if x[0] < -EPS && t2 < -EPS && t3 < -EPS && t4 < -EPS {
+            0
+        } else if x[0] > EPS && t2 > EPS && t3 > EPS && t4 > EPS {
+            1
+        } else {
+            rk4_step(&Jerk { p: *p, u }, x, h);
+            return;
+        };
+        let (t, c, r) = (&self.t[m], &self.c[m], &self.r[m]);
+        let v = *x;
+        for i in 0..3 {
+            x[i] = t[i][0] * v[0] + t[i][1] * v[1] + t[i][2] * v[2] + c[i] + r[i] * u;
+        }
+    }
+}
+
 /// The transmitter's oscillator.
 #[derive(Clone, Debug)]
 pub struct MasterMap {
-    sys: Jerk,
-    h: f64,
+    prop: Propagator,
     q: Quant,
     pub x: [f64; 3],
 }
@@ -104,8 +185,7 @@ impl MasterMap {
         let mut x = x0;
         x[1] = q.apply(x[1]);
         MasterMap {
-            sys: Jerk::free(p),
-            h,
+            prop: Propagator::new(p, h),
             q,
             x,
         }
@@ -113,7 +193,7 @@ impl MasterMap {
     /// Advance one sample.
     #[inline(always)]
     pub fn step(&mut self) {
-        rk4_step(&self.sys, &mut self.x, self.h);
+        self.prop.step(&mut self.x, 0.0);
         self.x[1] = self.q.apply(self.x[1]);
     }
 }
@@ -121,9 +201,8 @@ impl MasterMap {
 /// The receiver's oscillator, driven by the received x2 alone.
 #[derive(Clone, Debug)]
 pub struct SlaveMap {
-    p: Params,
+    prop: Propagator,
     beta: f64,
-    h: f64,
     q: Quant,
     pub y: [f64; 3],
 }
@@ -132,14 +211,18 @@ impl SlaveMap {
     pub fn new(p: Params, beta: f64, h: f64, q: Quant, y0: [f64; 3]) -> SlaveMap {
         let mut y = y0;
         y[1] = q.apply(y[1]);
-        SlaveMap { p, beta, h, q, y }
+        SlaveMap {
+            prop: Propagator::new(p, h),
+            beta,
+            q,
+            y,
+        }
     }
     /// Advance one sample given the master's x2 at this sample.
     #[inline(always)]
     pub fn step(&mut self, x2: f64) {
         let u = self.beta * (self.y[1] - x2);
-        let sys = Jerk { p: self.p, u };
-        rk4_step(&sys, &mut self.y, self.h);
+        self.prop.step(&mut self.y, u);
         self.y[1] = self.q.apply(self.y[1]);
     }
 }
@@ -450,6 +533,28 @@ mod tests {
         }
         let snr = 10.0 * (ss / se).log10();
         assert!(snr < 40.0, "wrong key still gives {snr:.1} dB");
+    }
+
+    #[test]
+    fn propagator_is_rk4() {
+        // The per-mode matrix form agrees with the generic stepper to rounding.
+        let p = Params::PAPER;
+        let prop = Propagator::new(p, H);
+        let mut a = [0.3, 0.1, -0.2];
+        let mut fast_steps = 0;
+        for _ in 0..20_000 {
+            let mut b = a;
+            rk4_step(&Jerk { p, u: 0.7 }, &mut b, H);
+            let before = a;
+            prop.step(&mut a, 0.7);
+            let d = (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
+            assert!(d < 1e-12, "step from {before:?}: {d:e}");
+            if before[0].abs() > 0.1 {
+                fast_steps += 1;
+            }
+            a = b;
+        }
+        assert!(fast_steps > 10_000);
     }
 
     #[test]
