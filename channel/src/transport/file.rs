@@ -12,7 +12,7 @@
 //! ```
 //!
 //! `WireFormat::Pcm16` writes 16-bit PCM codes from
-//! [`pcm16_quantize`](crate::frame::pcm16_quantize) with the header's
+//! [`pcm16_quantize`] (sync around 0, masked around `masked_center`) with the header's
 //! scales; `WireFormat::F32` writes 32-bit float. `F64` has no widely
 //! readable WAV form and is refused. The sample rate in `fmt ` is
 //! `Header::sample_rate`. Readers that don't know `cmsk` (hound, sox) skip
