@@ -1,1 +1,48 @@
-fn main() {}
+//! `chaomask`: the lab CLI. Controller design, the synchronisation lab,
+//! the two-process demo, sweeps and attacks. Thin: parse flags, call the
+//! libraries, map errors to one line on stderr and a non-zero exit.
+
+mod design_cmd;
+mod lab;
+mod model;
+mod out;
+mod plot;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser, Debug)]
+#[command(name = "chaomask", version, about = "Chaotic masking lab (Mistry, Dash & Tallur jerk oscillators)")]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// Mode matrices, eigenvalues, Routh–Hurwitz gain intervals and root loci.
+    Design(design_cmd::DesignArgs),
+    /// Simulate the master (phase portrait) or master + slave (sync).
+    #[command(subcommand)]
+    Simulate(lab::SimulateCmd),
+    /// Conditional Lyapunov exponent against a controller gain.
+    Scan(lab::ScanArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let r = match &cli.cmd {
+        Cmd::Design(a) => design_cmd::run(a),
+        Cmd::Simulate(lab::SimulateCmd::Phase(a)) => lab::phase(a),
+        Cmd::Simulate(lab::SimulateCmd::Sync(a)) => lab::sync(a),
+        Cmd::Scan(a) => lab::scan(a),
+    };
+    if let Err(e) = r {
+        eprintln!("error: {}", chain(&e));
+        std::process::exit(1);
+    }
+}
+
+/// `outer: inner: innermost` on one line.
+fn chain(e: &anyhow::Error) -> String {
+    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+}

@@ -64,10 +64,11 @@ pub fn mode_matrix(p: &Params, k: &Gains, mode: Mode) -> Matrix3<f64> {
 
 /// `det(sI - A) = s^3 + p2 s^2 + p1 s + p0`, returned as `[p2, p1, p0]`.
 pub fn char_poly(p: &Params, k: &Gains, mode: Mode) -> [f64; 3] {
+    // `+ 0.0` turns a negative zero into zero, for printing.
     [
-        -(p.c + k.gamma),
-        -(p.b + k.beta),
-        -(mode.slope(p) + k.alpha),
+        -(p.c + k.gamma) + 0.0,
+        -(p.b + k.beta) + 0.0,
+        -(mode.slope(p) + k.alpha) + 0.0,
     ]
 }
 
@@ -225,7 +226,7 @@ impl std::fmt::Display for Interval {
             } else if v == f64::INFINITY {
                 "+inf".to_string()
             } else {
-                format!("{v:.6}")
+                format!("{:.6}", v + 0.0)
             }
         };
         write!(f, "({}, {})", b(self.lo), b(self.hi))
@@ -280,7 +281,7 @@ pub fn gain_interval(p: &Params, gain: Gain, mode: Mode) -> GainInterval {
             }
             conditions.push(format!("{name} = {k0:.6} > 0"));
         } else {
-            let root = -k0 / k1;
+            let root = -k0 / k1 + 0.0;
             if k1 > 0.0 {
                 iv = iv.intersect(&Interval {
                     lo: root,

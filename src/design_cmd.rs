@@ -1,0 +1,269 @@
+//! `chaomask design`: mode verdicts, exact single-gain intervals, root loci,
+//! beside the paper's claims.
+
+use anyhow::Result;
+use chaomask_core::design::{
+    self, C64, Gain, GainDesign, LocusPoint, Mode, ModeReport, Verdict, beta_loop_crossing,
+};
+use chaomask_core::Gains;
+use clap::Args;
+use serde::Serialize;
+
+use crate::model::{Model, ModelArgs, finite, parse_gains};
+use crate::out::{OutDir, num};
+use crate::plot::{Plot, Series};
+
+#[derive(Args, Debug)]
+pub struct DesignArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Controller gain beta (u = beta e2), the paper's scheme.
+    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
+    pub beta: f64,
+    /// Full gain vector instead of --beta, e.g. alpha=0,beta=-10,gamma=0.
+    #[arg(long)]
+    pub gains: Option<String>,
+    /// Largest loop gain K on the root loci.
+    #[arg(long, default_value_t = 30.0)]
+    pub k_max: f64,
+    /// Output folder for the root-locus CSV and plots.
+    #[arg(long, default_value = "out/design")]
+    pub out: std::path::PathBuf,
+    #[arg(long)]
+    pub force: bool,
+    /// Print JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Serialize)]
+struct Claim {
+    claim: &'static str,
+    paper: String,
+    computed: String,
+}
+
+#[derive(Serialize)]
+struct DesignReport {
+    model: String,
+    params: chaomask_core::Params,
+    time_unit_s: f64,
+    gains: Gains,
+    states_used: Vec<&'static str>,
+    modes: Vec<ModeReport>,
+    single_gain: Vec<GainDesign>,
+    /// Loop gain K at which the beta loop of A1 crosses the imaginary axis.
+    beta_loop_k_crossing_a1: Option<f64>,
+    claims: Vec<Claim>,
+    files: Vec<String>,
+}
+
+fn fmt_c(z: &C64) -> String {
+    if z[1].abs() < 1e-12 {
+        format!("{:.4}", z[0])
+    } else {
+        format!("{:.4}{:+.4}i", z[0], z[1])
+    }
+}
+
+fn fmt_eigs(e: &[C64; 3]) -> String {
+    e.iter().map(fmt_c).collect::<Vec<_>>().join(", ")
+}
+
+pub fn run(a: &DesignArgs) -> Result<()> {
+    let model: Model = a.model.resolve()?;
+    finite("--beta", a.beta)?;
+    finite("--k-max", a.k_max)?;
+    if a.k_max <= 0.0 {
+        anyhow::bail!("--k-max = {} must be positive", a.k_max);
+    }
+    model.check_chaotic(true)?;
+    let p = model.params;
+    let gains = match &a.gains {
+        Some(s) => parse_gains(s)?,
+        None => Gains::beta(a.beta),
+    };
+    let modes: Vec<ModeReport> = Mode::BOTH.iter().map(|&m| design::mode_report(&p, &gains, m)).collect();
+    let single: Vec<GainDesign> = Gain::ALL.iter().map(|&g| design::gain_design(&p, g)).collect();
+    let kstar = beta_loop_crossing(&p, Mode::A1);
+
+    // Root loci of the beta loops (the paper's figures), CSV + plots.
+    let out = OutDir::open(&a.out, a.force)?;
+    let ks = design::locus_grid(a.k_max, 600);
+    let mut rows = Vec::new();
+    let mut files = Vec::new();
+    for mode in Mode::BOTH {
+        let locus: Vec<LocusPoint> = design::root_locus(&p, Gain::Beta, mode, &ks);
+        for pt in &locus {
+            for (i, r) in pt.roots.iter().enumerate() {
+                rows.push(vec![
+                    format!("{mode:?}"),
+                    num(pt.k),
+                    num(pt.gain_value),
+                    i.to_string(),
+                    num(r[0]),
+                    num(r[1]),
+                ]);
+            }
+        }
+        let mut series = vec![Series::points(
+            format!("roots, K = 0..{}", a.k_max),
+            locus.iter().flat_map(|pt| pt.roots.iter().map(|r| (r[0], r[1]))).collect(),
+        )];
+        let start = design::root_locus(&p, Gain::Beta, mode, &[0.0]);
+        series.push(Series::points(
+            "open loop (K = 0)",
+            start[0].roots.iter().map(|r| (r[0], r[1])).collect(),
+        ));
+        let kd = -(p.b + gains.beta);
+        let at = design::root_locus(&p, Gain::Beta, mode, &[kd]);
+        series.push(Series::points(
+            format!("design K = {kd:.3} (beta = {})", gains.beta),
+            at[0].roots.iter().map(|r| (r[0], r[1])).collect(),
+        ));
+        let (xmin, xmax) = locus
+            .iter()
+            .flat_map(|pt| pt.roots.iter().map(|r| r[0]))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |acc, v| (acc.0.min(v), acc.1.max(v)));
+        let plot = Plot {
+            title: format!("Root locus, beta loop of {} ({})", mode.label(), model.source),
+            x_label: "Re s".into(),
+            y_label: "Im s".into(),
+            series,
+            x_band: Some((xmin.min(-0.1) - 1.0, 0.0, "stable region Re s < 0".into())),
+            vlines: vec![(0.0, "imaginary axis".into())],
+            ..Plot::default()
+        };
+        let stem = format!("root-locus-{}", format!("{mode:?}").to_lowercase());
+        plot.save(&out, &stem)?;
+        let _ = xmax;
+        files.push(out.file(&format!("{stem}.svg")).display().to_string());
+        files.push(out.file(&format!("{stem}.png")).display().to_string());
+    }
+    let csv = out.write_csv(
+        "root-locus.csv",
+        &[
+            model.describe(),
+            "beta loop: closed-loop roots of det(sI - A) = s^3 - c s^2 + K s - slope, K = -(b + beta)".into(),
+        ],
+        &["mode", "K", "beta", "root", "re", "im"],
+        rows,
+    )?;
+    files.insert(0, csv.display().to_string());
+
+    let beta_d = &single[1];
+    let a0_beta = &beta_d.a0;
+    let claims = vec![
+        Claim {
+            claim: "A0 (modes I, II) stable with u = beta e2",
+            paper: "Hurwitz for all K >= 0, i.e. beta <= 1".into(),
+            computed: match &a0_beta.empty_because {
+                Some(w) => format!("never strictly Hurwitz: {w}"),
+                None => format!("Hurwitz for beta in {}", a0_beta.interval),
+            },
+        },
+        Claim {
+            claim: "A1 (modes III, IV) stable with u = beta e2",
+            paper: "K >= 9, i.e. beta <= -8".into(),
+            computed: match kstar {
+                Some(k) => format!(
+                    "K > {k:.6} (Routh p2 p1 > p0), i.e. beta in {}",
+                    beta_d.a1.interval
+                ),
+                None => format!("beta in {}", beta_d.a1.interval),
+            },
+        },
+        Claim {
+            claim: "all four modes stable",
+            paper: "beta <= -8".into(),
+            computed: match &beta_d.empty_because {
+                Some(w) => format!("no beta makes both A0 and A1 Hurwitz ({w}); the paper's sufficient condition is not met, so synchronisation rests on the conditional Lyapunov exponent (see `chaomask scan`)"),
+                None => format!("beta in {}", beta_d.both),
+            },
+        },
+        Claim {
+            claim: "design point",
+            paper: "beta = -10 (simulation), beta <= -9.4 (experiment, Ri <= 5 kOhm)".into(),
+            computed: format!(
+                "beta = {}: A0 {:?} (max Re {:.4}), A1 {:?} (max Re {:.4})",
+                gains.beta, modes[0].verdict, modes[0].max_real, modes[1].verdict, modes[1].max_real
+            ),
+        },
+    ];
+
+    let report = DesignReport {
+        model: model.describe(),
+        params: p,
+        time_unit_s: model.rc,
+        gains,
+        states_used: gains.states_used(),
+        modes,
+        single_gain: single,
+        beta_loop_k_crossing_a1: kstar,
+        claims,
+        files,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    print_table(&report);
+    Ok(())
+}
+
+fn verdict_str(v: Verdict) -> &'static str {
+    match v {
+        Verdict::Hurwitz => "Hurwitz",
+        Verdict::Marginal => "marginal (eigenvalue on the imaginary axis)",
+        Verdict::Unstable => "unstable",
+    }
+}
+
+fn print_table(r: &DesignReport) {
+    println!("chaomask design — {}", r.model);
+    println!(
+        "controller u = {} e1 + {} e2 + {} e3 (uses {} from the channel)",
+        r.gains.alpha,
+        r.gains.beta,
+        r.gains.gamma,
+        if r.states_used.is_empty() { "nothing".to_string() } else { r.states_used.join(", ") }
+    );
+    println!();
+    println!("{:<20} {:<40} {:>10}  verdict", "mode matrix", "eigenvalues", "max Re");
+    for m in &r.modes {
+        println!(
+            "{:<20} {:<40} {:>10.5}  {}",
+            m.mode.label(),
+            fmt_eigs(&m.eigenvalues),
+            m.max_real,
+            verdict_str(m.verdict)
+        );
+    }
+    println!();
+    println!("single-gain Hurwitz intervals (Routh–Hurwitz, exact; other gains zero):");
+    println!("{:<7} {:<28} {:<28} {:<20}", "gain", "A0", "A1", "both");
+    for g in &r.single_gain {
+        println!(
+            "{:<7} {:<28} {:<28} {:<20}",
+            g.gain.name(),
+            g.a0.interval.to_string(),
+            g.a1.interval.to_string(),
+            g.both.to_string()
+        );
+        if let Some(w) = &g.empty_because {
+            println!("        why empty: {w}");
+        }
+    }
+    println!();
+    println!("paper vs computed:");
+    for c in &r.claims {
+        println!("- {}", c.claim);
+        println!("    paper:    {}", c.paper);
+        println!("    computed: {}", c.computed);
+    }
+    println!();
+    println!("files:");
+    for f in &r.files {
+        println!("  {f}");
+    }
+}

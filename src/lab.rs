@@ -1,0 +1,534 @@
+//! The synchronisation lab: `simulate phase`, `simulate sync`, `scan`.
+
+use anyhow::{Result, bail};
+use chaomask_core::design::Gain;
+use chaomask_core::link::link_conditional_lyapunov;
+use chaomask_core::lyapunov::{LyapunovConfig, conditional_lyapunov, master_lyapunov, settle};
+use chaomask_core::stepper::rk4_step;
+use chaomask_core::sync::{SyncConfig, run_sync};
+use chaomask_core::system::Jerk;
+use chaomask_core::{ControlLaw, Gains};
+use clap::{Args, Subcommand};
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+
+use crate::model::{ModelArgs, finite, fmt_seconds, parse_gains};
+use crate::out::{OutDir, num};
+use crate::plot::{Plot, Series};
+
+/// Paper's simulated time constant of the e1 decay (RC units), section VI.
+pub const PAPER_TAU_SIM_RC: f64 = 5.0;
+/// Paper's measured time constant (seconds).
+pub const PAPER_TAU_EXPT_S: f64 = 300e-6;
+
+#[derive(Subcommand, Debug)]
+pub enum SimulateCmd {
+    /// The master's phase portrait (x1 against x2), as in the paper's figure.
+    Phase(PhaseArgs),
+    /// Master and slave from different states, control on at T = 0.
+    Sync(SyncArgs),
+}
+
+#[derive(Args, Debug)]
+pub struct PhaseArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Time units to draw after the transient.
+    #[arg(long, default_value_t = 500.0)]
+    pub duration: f64,
+    /// RK4 step (time units).
+    #[arg(long, default_value_t = 0.005)]
+    pub h: f64,
+    #[arg(long, default_value = "out/phase")]
+    pub out: std::path::PathBuf,
+    #[arg(long)]
+    pub force: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct SyncArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// u = beta e2 (the paper's scheme).
+    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
+    pub beta: f64,
+    /// Full gain vector instead, e.g. alpha=-2,beta=-3.
+    #[arg(long)]
+    pub gains: Option<String>,
+    /// Use the section-IV feedback-linearisation baseline u = f(x1) - f(y1) + K E.
+    #[arg(long)]
+    pub feedback_linearization: bool,
+    /// Seed for the initial states (printed with the result).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 300.0)]
+    pub duration: f64,
+    #[arg(long, default_value_t = 0.002)]
+    pub h: f64,
+    /// |E| below this and staying below counts as synchronised.
+    #[arg(long, default_value_t = 1e-6)]
+    pub threshold: f64,
+    /// Relative mismatch of one slave parameter, e.g. c=0.01.
+    #[arg(long)]
+    pub mismatch: Option<String>,
+    #[arg(long, default_value = "out/sync")]
+    pub out: std::path::PathBuf,
+    #[arg(long)]
+    pub force: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Args, Debug)]
+pub struct ScanArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Which gain to scan: alpha | beta | gamma.
+    #[arg(long, default_value = "beta")]
+    pub gain: String,
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    pub from: f64,
+    #[arg(long, default_value_t = -20.0, allow_hyphen_values = true)]
+    pub to: f64,
+    #[arg(long, default_value_t = 41)]
+    pub steps: usize,
+    /// Time units per exponent estimate.
+    #[arg(long, default_value_t = 1000.0)]
+    pub duration: f64,
+    #[arg(long, default_value_t = 0.01)]
+    pub h: f64,
+    /// Also scan the discrete receiver map at this sample step (time units
+    /// per sample), as the transmitter/receiver run it.
+    #[arg(long)]
+    pub dt: Option<f64>,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    #[arg(long, default_value = "out/scan")]
+    pub out: std::path::PathBuf,
+    #[arg(long)]
+    pub force: bool,
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn phase(a: &PhaseArgs) -> Result<()> {
+    let m = a.model.resolve()?;
+    finite("--duration", a.duration)?;
+    check_h(a.h)?;
+    let l = m.check_chaotic(true)?;
+    let mut x = m.initial.unwrap_or([0.1, 0.0, 0.0]);
+    settle(&m.params, &mut x, a.h, 200.0)?;
+    let sys = Jerk::free(m.params);
+    let n = (a.duration / a.h) as usize;
+    let every = (n / 20_000).max(1);
+    let mut pts = Vec::with_capacity(n / every + 1);
+    for i in 0..n {
+        rk4_step(&sys, &mut x, a.h);
+        if i % every == 0 {
+            pts.push((i as f64 * a.h, x));
+        }
+    }
+    let out = OutDir::open(&a.out, a.force)?;
+    let csv = out.write_csv(
+        "phase.csv",
+        &[m.describe(), format!("RK4 h = {}, after 200 time units of transient", a.h)],
+        &["T", "t_s", "x1", "x2", "x3"],
+        pts.iter()
+            .map(|(t, x)| vec![num(*t), num(t * m.rc), num(x[0]), num(x[1]), num(x[2])]),
+    )?;
+    Plot {
+        title: format!("Phase portrait x1 vs x2 ({})", m.source),
+        x_label: "x2".into(),
+        y_label: "x1".into(),
+        series: vec![Series::line("master", pts.iter().map(|(_, x)| (x[1], x[0])).collect())],
+        ..Plot::default()
+    }
+    .save(&out, "phase")?;
+    println!("phase portrait: {}", m.describe());
+    println!("largest Lyapunov exponent of the master: {l:.4} per time unit");
+    println!("files: {} and phase.svg/.png beside it", csv.display());
+    Ok(())
+}
+
+fn check_h(h: f64) -> Result<()> {
+    if !(h.is_finite() && h > 0.0 && h <= 0.1) {
+        bail!("--h = {h} must be in (0, 0.1] time units");
+    }
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct SyncReport {
+    model: String,
+    seed: u64,
+    law: String,
+    gains: Gains,
+    x0: [f64; 3],
+    y0: [f64; 3],
+    h: f64,
+    threshold: f64,
+    sync_time_rc: Option<f64>,
+    sync_time_s: Option<f64>,
+    final_error: f64,
+    max_error: f64,
+    tau_rc: Option<f64>,
+    tau_s: Option<f64>,
+    tau_fit_r2: Option<f64>,
+    paper_tau_sim_rc: f64,
+    paper_tau_sim_s: f64,
+    paper_tau_expt_s: f64,
+    files: Vec<String>,
+}
+
+pub fn sync(a: &SyncArgs) -> Result<()> {
+    let m = a.model.resolve()?;
+    check_h(a.h)?;
+    finite("--beta", a.beta)?;
+    finite("--duration", a.duration)?;
+    if !(a.threshold > 0.0 && a.threshold.is_finite()) {
+        bail!("--threshold = {} must be positive", a.threshold);
+    }
+    m.check_chaotic(false)?;
+    let gains = match &a.gains {
+        Some(s) => parse_gains(s)?,
+        None => Gains::beta(a.beta),
+    };
+    let law = if a.feedback_linearization {
+        ControlLaw::FeedbackLinearization(gains)
+    } else {
+        ControlLaw::Linear(gains)
+    };
+    let slave = match &a.mismatch {
+        Some(s) => {
+            let (k, v) = s
+                .split_once('=')
+                .ok_or_else(|| anyhow::anyhow!("--mismatch `{s}` is not NAME=RELATIVE, e.g. c=0.01"))?;
+            let v: f64 = v.parse().map_err(|_| anyhow::anyhow!("--mismatch `{s}`: `{v}` is not a number"))?;
+            m.params.perturbed(k, finite("--mismatch", v)?)?
+        }
+        None => m.params,
+    };
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(a.seed);
+    let mut x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
+    for v in x0.iter_mut() {
+        *v += rng.random_range(-0.1..0.1);
+    }
+    settle(&m.params, &mut x0, 0.01, 100.0 + rng.random_range(0.0..100.0))?;
+    let y0 = [
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+    ];
+    let cfg = SyncConfig {
+        master: m.params,
+        slave,
+        law,
+        x0,
+        y0,
+        h: a.h,
+        duration: a.duration,
+        threshold: a.threshold,
+        record_every: ((a.duration / a.h) as usize / 20_000).max(1),
+    };
+    let r = run_sync(&cfg)?;
+    let out = OutDir::open(&a.out, a.force)?;
+    let csv = out.write_csv(
+        "sync.csv",
+        &[
+            m.describe(),
+            format!("law {law:?}, seed {}, x0 {x0:?}, y0 {y0:?}, RK4 h = {}", a.seed, a.h),
+        ],
+        &["T", "t_s", "e1", "e_norm", "x1", "y1"],
+        r.trace.iter().map(|p| {
+            vec![num(p.t), num(p.t * m.rc), num(p.e1), num(p.e_norm), num(p.x1), num(p.y1)]
+        }),
+    )?;
+    let end_t = r.sync_time.map(|t| (t * 1.5).max(20.0)).unwrap_or(a.duration).min(a.duration);
+    Plot {
+        title: format!("e1(T), control on at T = 0 ({law_name})", law_name = law_name(&law)),
+        x_label: "T (RC units)".into(),
+        y_label: "e1 = y1 - x1".into(),
+        series: vec![Series::line(
+            "e1",
+            r.trace.iter().filter(|p| p.t <= end_t).map(|p| (p.t, p.e1)).collect(),
+        )],
+        ..Plot::default()
+    }
+    .save(&out, "sync-e1")?;
+    let mut series = vec![Series::line(
+        "log10 |E|",
+        r.trace.iter().map(|p| (p.t, p.e_norm.max(1e-300).log10())).collect(),
+    )];
+    if let Some(f) = &r.fit {
+        series.push(Series::line(
+            format!("envelope fit tau = {:.2} RC", f.tau),
+            (0..200)
+                .map(|i| {
+                    let t = f.t_from + (f.t_to - f.t_from) * i as f64 / 199.0;
+                    (t, (f.amplitude.ln() - t / f.tau) / std::f64::consts::LN_10)
+                })
+                .collect(),
+        ));
+    }
+    Plot {
+        title: "Synchronisation error |E|(T)".into(),
+        x_label: "T (RC units)".into(),
+        y_label: "log10 |E|".into(),
+        series,
+        hlines: vec![(a.threshold.log10(), format!("threshold {:e}", a.threshold))],
+        ..Plot::default()
+    }
+    .save(&out, "sync-error")?;
+    let report = SyncReport {
+        model: m.describe(),
+        seed: a.seed,
+        law: law_name(&law),
+        gains,
+        x0,
+        y0,
+        h: a.h,
+        threshold: a.threshold,
+        sync_time_rc: r.sync_time,
+        sync_time_s: r.sync_time.map(|t| t * m.rc),
+        final_error: r.final_error,
+        max_error: r.max_error,
+        tau_rc: r.fit.map(|f| f.tau),
+        tau_s: r.fit.map(|f| f.tau * m.rc),
+        tau_fit_r2: r.fit.map(|f| f.r2),
+        paper_tau_sim_rc: PAPER_TAU_SIM_RC,
+        paper_tau_sim_s: PAPER_TAU_SIM_RC * chaomask_core::Circuit::PAPER.time_unit_s(),
+        paper_tau_expt_s: PAPER_TAU_EXPT_S,
+        files: vec![
+            csv.display().to_string(),
+            out.file("sync-e1.svg").display().to_string(),
+            out.file("sync-error.svg").display().to_string(),
+        ],
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("chaomask simulate sync — {}", report.model);
+    println!("law: {}; seed {}; x0 {}; y0 {}", report.law, a.seed, fmt3(x0), fmt3(y0));
+    match r.sync_time {
+        Some(t) => println!(
+            "time to synchronise (|E| < {:e} from then on): {:.2} RC = {}",
+            a.threshold,
+            t,
+            fmt_seconds(t * m.rc)
+        ),
+        None => println!("did NOT synchronise within {} RC (|E| >= {:e} at the end)", a.duration, a.threshold),
+    }
+    println!("final |E| = {:.3e}, largest |E| = {:.3e}", r.final_error, r.max_error);
+    match r.fit {
+        Some(f) => println!(
+            "e1 envelope time constant: tau = {:.2} RC = {} (fit over {} peaks, T {:.1}..{:.1}, r^2 = {:.3});  paper: tau_sim = 5 RC = 23.5 us, tau_expt = 300 us",
+            f.tau,
+            fmt_seconds(f.tau * m.rc),
+            f.peaks,
+            f.t_from,
+            f.t_to,
+            f.r2
+        ),
+        None => println!("no decaying envelope to fit"),
+    }
+    println!("files: {}", report.files.join(", "));
+    Ok(())
+}
+
+fn fmt3(x: [f64; 3]) -> String {
+    format!("[{:.4}, {:.4}, {:.4}]", x[0], x[1], x[2])
+}
+
+fn law_name(l: &ControlLaw) -> String {
+    match l {
+        ControlLaw::Linear(g) => format!("linear u = {} e1 + {} e2 + {} e3", g.alpha, g.beta, g.gamma),
+        ControlLaw::FeedbackLinearization(g) => format!(
+            "feedback linearisation u = f(x1) - f(y1) + {} e1 + {} e2 + {} e3",
+            g.alpha, g.beta, g.gamma
+        ),
+    }
+}
+
+#[derive(Serialize)]
+struct ScanPoint {
+    gain: f64,
+    cle: f64,
+    link_cle: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct ScanReport {
+    model: String,
+    gain: String,
+    seed: u64,
+    master_lyapunov: f64,
+    points: Vec<ScanPoint>,
+    /// Gain where the conditional exponent crosses zero (interpolated).
+    threshold: Option<f64>,
+    link_threshold: Option<f64>,
+    fastest_gain: f64,
+    fastest_cle: f64,
+    /// Routh boundary of A1 for this gain (for comparison).
+    routh_a1: String,
+    paper: &'static str,
+    files: Vec<String>,
+}
+
+fn zero_crossing(pts: &[(f64, f64)]) -> Option<f64> {
+    pts.windows(2).find_map(|w| {
+        let ((g0, l0), (g1, l1)) = (w[0], w[1]);
+        if l0.is_finite() && l1.is_finite() && l0 >= 0.0 && l1 < 0.0 {
+            Some(g0 + (g1 - g0) * l0 / (l0 - l1))
+        } else {
+            None
+        }
+    })
+}
+
+pub fn scan(a: &ScanArgs) -> Result<()> {
+    let m = a.model.resolve()?;
+    let gain = Gain::parse(&a.gain)
+        .ok_or_else(|| anyhow::anyhow!("--gain `{}` is not alpha, beta or gamma", a.gain))?;
+    finite("--from", a.from)?;
+    finite("--to", a.to)?;
+    check_h(a.h)?;
+    if a.steps < 2 || a.steps > 10_000 {
+        bail!("--steps = {} must be between 2 and 10000", a.steps);
+    }
+    if let Some(dt) = a.dt
+        && !(dt.is_finite() && dt > 0.0 && dt < 1.0)
+    {
+        bail!("--dt = {dt} must be in (0, 1) time units per sample");
+    }
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(a.seed);
+    let mut x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
+    for v in x0.iter_mut() {
+        *v += rng.random_range(-0.1..0.1);
+    }
+    let cfg = LyapunovConfig {
+        h: a.h,
+        duration: a.duration,
+        ..LyapunovConfig::default()
+    };
+    let lmax = master_lyapunov(&m.params, x0, &cfg)?;
+    if lmax < 0.01 {
+        eprintln!("warning: the free master is not chaotic ({} gives largest Lyapunov exponent {lmax:.4})", m.source);
+    }
+    let gains: Vec<f64> = (0..a.steps)
+        .map(|i| a.from + (a.to - a.from) * i as f64 / (a.steps - 1) as f64)
+        .collect();
+    use rayon::prelude::*;
+    let points: Vec<ScanPoint> = gains
+        .par_iter()
+        .map(|&g| -> Result<ScanPoint> {
+            let cle = conditional_lyapunov(&m.params, ControlLaw::Linear(gain.gains(g)), x0, &cfg)?;
+            let link_cle = match (a.dt, gain) {
+                (Some(dt), Gain::Beta) => Some(link_conditional_lyapunov(&m.params, g, dt, x0, a.duration)?),
+                _ => None,
+            };
+            Ok(ScanPoint { gain: g, cle, link_cle })
+        })
+        .collect::<Result<_>>()?;
+    let cont: Vec<(f64, f64)> = points.iter().map(|p| (p.gain, p.cle)).collect();
+    let threshold = zero_crossing(&cont);
+    let link: Vec<(f64, f64)> = points.iter().filter_map(|p| p.link_cle.map(|l| (p.gain, l))).collect();
+    let link_threshold = zero_crossing(&link);
+    let fastest = points
+        .iter()
+        .filter(|p| p.cle.is_finite())
+        .min_by(|a, b| a.cle.total_cmp(&b.cle))
+        .map(|p| (p.gain, p.cle))
+        .ok_or_else(|| anyhow::anyhow!("no finite exponent in the scan"))?;
+    let routh = chaomask_core::design::gain_interval(&m.params, gain, chaomask_core::design::Mode::A1);
+    let out = OutDir::open(&a.out, a.force)?;
+    let csv = out.write_csv(
+        "scan.csv",
+        &[
+            m.describe(),
+            format!(
+                "largest conditional Lyapunov exponent vs {}; RK4 h = {}, {} time units each, seed {}, x0 {x0:?}; master exponent {lmax:.5}",
+                gain.name(),
+                a.h,
+                a.duration,
+                a.seed
+            ),
+        ],
+        &[gain.name(), "cle", "link_cle"],
+        points.iter().map(|p| {
+            vec![num(p.gain), num(p.cle), p.link_cle.map(num).unwrap_or_default()]
+        }),
+    )?;
+    let mut series = vec![Series::line_points("continuous coupling", cont.clone())];
+    if !link.is_empty() {
+        series.push(Series::line_points(
+            format!("receiver map at dt = {}", a.dt.unwrap_or(0.0)),
+            link.clone(),
+        ));
+    }
+    let mut vlines = Vec::new();
+    if gain == Gain::Beta {
+        vlines.push((-8.0, "paper: beta <= -8 (root locus)".to_string()));
+        vlines.push((-9.4, "paper experiment: beta <= -9.4".to_string()));
+    }
+    if routh.interval.hi.is_finite() {
+        vlines.push((routh.interval.hi, format!("Routh A1 boundary {:.3}", routh.interval.hi)));
+    }
+    Plot {
+        title: format!("Largest conditional Lyapunov exponent vs {}", gain.name()),
+        x_label: gain.name().into(),
+        y_label: "exponent (per RC)".into(),
+        series,
+        hlines: vec![(0.0, "zero".into())],
+        vlines,
+        ..Plot::default()
+    }
+    .save(&out, "scan")?;
+    let report = ScanReport {
+        model: m.describe(),
+        gain: gain.name().into(),
+        seed: a.seed,
+        master_lyapunov: lmax,
+        threshold,
+        link_threshold,
+        fastest_gain: fastest.0,
+        fastest_cle: fastest.1,
+        routh_a1: routh.interval.to_string(),
+        paper: "root locus: beta <= -8 for all modes; experiment: synchronisation for beta <= -9.4",
+        files: vec![csv.display().to_string(), out.file("scan.svg").display().to_string()],
+        points,
+    };
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!("chaomask scan — {}", report.model);
+    println!("seed {}; largest Lyapunov exponent of the free master: {lmax:.4} per time unit", a.seed);
+    println!("{:>10} {:>14} {:>14}", gain.name(), "CLE", "receiver map");
+    for p in &report.points {
+        println!(
+            "{:>10.3} {:>14.5} {:>14}",
+            p.gain,
+            p.cle,
+            p.link_cle.map(|v| format!("{v:.5}")).unwrap_or_default()
+        );
+    }
+    match threshold {
+        Some(t) => println!("synchronisation threshold (CLE crosses 0): {} = {t:.3}", gain.name()),
+        None => println!("the conditional exponent does not cross zero in this range"),
+    }
+    if let Some(t) = link_threshold {
+        println!("receiver-map threshold at dt = {}: {} = {t:.3}", a.dt.unwrap_or(0.0), gain.name());
+    }
+    println!(
+        "fastest convergence: {} = {:.3} (CLE {:.4} per RC, e-folding {:.1} RC)",
+        gain.name(),
+        fastest.0,
+        fastest.1,
+        -1.0 / fastest.1
+    );
+    println!("Routh interval of A1 for {}: {}", gain.name(), report.routh_a1);
+    println!("paper: {}", report.paper);
+    println!("files: {}", report.files.join(", "));
+    Ok(())
+}
