@@ -39,6 +39,7 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
             orig_float: false,
             symbol_len: 0,
             text_amplitude: 0.0,
+            orig_len: 0,
         }))
         .await?;
         // One frame, refilled in place: no per-sample or per-frame allocation.

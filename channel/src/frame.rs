@@ -14,7 +14,7 @@
 //! | 6      | 4    | payload length `u32` (≤ [`MAX_FRAME_BYTES`]) |
 //! | 10     | len  | payload                                 |
 //!
-//! **Header** payload (60 bytes, or 84 when the wire is `Pcm16`):
+//! **Header** payload (68 bytes, or 92 when the wire is `Pcm16`):
 //!
 //! | off | size | field |
 //! |----:|-----:|-------|
@@ -32,7 +32,8 @@
 //! | 46 | 2 | reserved: written 0, ignored on read |
 //! | 48 | 4 | `symbol_len` u32 |
 //! | 52 | 8 | `text_amplitude` f64 (finite) |
-//! | 60 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
+//! | 60 | 8 | `orig_len` u64: message length in samples at the original rate (audio) or bytes (text) |
+//! | 68 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
 //!
 //! **Data** payload (24 + count · 2 · width bytes):
 //!
@@ -73,7 +74,7 @@ pub const SAMPLE_RATE_RANGE: std::ops::RangeInclusive<u32> = 1..=1_000_000;
 const TYPE_HEADER: u8 = 1;
 const TYPE_DATA: u8 = 2;
 const TYPE_END: u8 = 3;
-const HEADER_LEN: usize = 60;
+const HEADER_LEN: usize = 68;
 const HEADER_PCM16_EXTRA: usize = 24;
 const DATA_FIXED_LEN: usize = 24;
 const END_LEN: usize = 20;
@@ -215,6 +216,9 @@ pub struct Header {
     pub symbol_len: u32,
     /// Text: symbol amplitude; 0 for audio.
     pub text_amplitude: f64,
+    /// Message length at the original rate (audio samples) or in bytes
+    /// (text), so the receiver's output has exactly the original length.
+    pub orig_len: u64,
 }
 
 /// A run of consecutive `[sync, masked]` sample pairs.
@@ -463,6 +467,7 @@ fn encode_header(h: &Header, dst: &mut BytesMut) {
     dst.put_u16_le(0);
     dst.put_u32_le(h.symbol_len);
     dst.put_f64_le(h.text_amplitude);
+    dst.put_u64_le(h.orig_len);
     if let WireFormat::Pcm16 {
         sync_scale,
         masked_center,
@@ -523,6 +528,7 @@ fn decode_header(mut p: &[u8]) -> Result<Header, FrameError> {
     let _reserved = p.get_u16_le();
     let symbol_len = p.get_u32_le();
     let text_amplitude = p.get_f64_le();
+    let orig_len = p.get_u64_le();
     let wire = match wire_tag {
         0 => WireFormat::F32,
         1 => WireFormat::F64,
@@ -546,6 +552,7 @@ fn decode_header(mut p: &[u8]) -> Result<Header, FrameError> {
         orig_float: flags & 2 != 0,
         symbol_len,
         text_amplitude,
+        orig_len,
     };
     h.validate()?;
     Ok(h)
@@ -749,6 +756,7 @@ mod tests {
             orig_float: false,
             symbol_len: 0,
             text_amplitude: 0.0,
+            orig_len: 0,
         }
     }
 
@@ -1036,6 +1044,7 @@ mod tests {
                         orig_float: of,
                         symbol_len: sl,
                         text_amplitude: ta,
+                        orig_len: sl as u64 * 3,
                     })
                 },
             );

@@ -20,6 +20,7 @@ pub fn header(wire: WireFormat) -> Header {
         orig_float: false,
         symbol_len: 0,
         text_amplitude: 0.0,
+        orig_len: 0,
     }
 }
 
