@@ -73,4 +73,12 @@ pub enum ChannelError {
     OutOfOrder { what: String },
     #[error("I/O error: {0}")]
     Io(#[from] io::Error),
+    #[error("{path}: not a usable message WAV file: {why}")]
+    BadMessage { path: PathBuf, why: String },
+    #[error("cannot resample {from_hz} Hz -> {to_hz} Hz: {why}")]
+    Resample {
+        from_hz: u32,
+        to_hz: u32,
+        why: String,
+    },
 }
