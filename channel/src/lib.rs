@@ -15,7 +15,11 @@
 //! - [`endpoint`] — [`Endpoint`], parsed from `tcp://`, `udp://`, `file:`.
 //! - [`transport`] — [`FrameSender`] / [`FrameReceiver`] over the `tcp`,
 //!   `udp` and `file` transports, with their options and [`UdpStats`].
-//! - [`error`] — [`ChannelError`], the one error type.
+//! - [`impair`] — seeded channel impairments parsed from a spec such as
+//!   `awgn:30dB;delay:0.5;loss:2%`: [`Impairments`] on sample pairs (sans-IO,
+//!   allocation-free), [`PacketImpairer`] / [`PacketScheduler`] for datagrams,
+//!   with their own [`ImpairError`].
+//! - [`error`] — [`ChannelError`], the one transport error type.
 //!
 //! # Example
 //!
@@ -35,6 +39,7 @@ pub mod codec;
 pub mod endpoint;
 pub mod error;
 pub mod frame;
+pub mod impair;
 pub mod transport;
 
 pub use codec::FrameCodec;
@@ -43,5 +48,9 @@ pub use error::ChannelError;
 pub use frame::{
     Crc, Data, End, Frame, FrameError, Header, MAX_FRAME_BYTES, MAX_PAIRS_PER_FRAME, MessageKind,
     SampleKind, VERSION, WireFormat, pcm16_quantize, pcm16_value,
+};
+pub use impair::{
+    ImpairContext, ImpairError, ImpairErrorKind, ImpairSpec, Impairments, PacketFate,
+    PacketImpairer, PacketImpairments, PacketScheduler, PerSignal, SampleImpairment,
 };
 pub use transport::{FrameReceiver, FrameSender, RecvOptions, SendOptions, UdpStats};
