@@ -19,6 +19,9 @@
 //!   `awgn:30dB;delay:0.5;loss:2%`: [`Impairments`] on sample pairs (sans-IO,
 //!   allocation-free), [`PacketImpairer`] / [`PacketScheduler`] for datagrams,
 //!   with their own [`ImpairError`].
+//! - [`message`] — the message audio: [`MessageReader`] / [`MessageWriter`]
+//!   for WAV files of any common PCM layout (mono `f64` in `[-1, 1]`), and the
+//!   delay-compensated fixed-ratio [`Resampler`] to and from the simulation rate.
 //! - [`error`] — [`ChannelError`], the one transport error type.
 //!
 //! # Example
@@ -40,6 +43,7 @@ pub mod endpoint;
 pub mod error;
 pub mod frame;
 pub mod impair;
+pub mod message;
 pub mod transport;
 
 pub use codec::FrameCodec;
@@ -52,5 +56,9 @@ pub use frame::{
 pub use impair::{
     ImpairContext, ImpairError, ImpairErrorKind, ImpairSpec, Impairments, PacketFate,
     PacketImpairer, PacketImpairments, PacketScheduler, PerSignal, SampleImpairment,
+};
+pub use message::{
+    MAX_MESSAGE_FRAMES, MessageReader, MessageWriter, Resampler, WavInfo, read_message,
+    resample_all,
 };
 pub use transport::{FrameReceiver, FrameSender, RecvOptions, SendOptions, UdpStats};

@@ -1,0 +1,902 @@
+//! The message: reading the audio a transmitter hides, writing the audio a
+//! receiver recovers, and changing its sample rate to the simulation's.
+//!
+//! - [`MessageReader`] streams a WAV file of any common PCM layout (8/16/24/32-bit
+//!   integer or 32-bit float, plain or `WAVE_FORMAT_EXTENSIBLE`, 1..=32 channels)
+//!   as mono `f64` in `[-1, 1]`. Every size in the header is checked against the
+//!   file length before anything is allocated or read. [`read_message`] reads a
+//!   whole file.
+//! - [`MessageWriter`] streams mono samples to a temporary file beside the
+//!   destination and renames it into place on [`MessageWriter::finish`], so an
+//!   interrupted run leaves nothing behind and an existing file is only
+//!   replaced when asked to.
+//! - [`Resampler`] is a streaming fixed-ratio converter (rubato's FFT
+//!   resampler) whose output is delay-compensated and exactly
+//!   `round(n_in * to / from)` samples long; [`resample_all`] wraps it.
+//!
+//! File I/O is blocking std I/O in bounded chunks.
+//!
+//! ```
+//! use chaomask_channel::message::{MessageReader, MessageWriter, resample_all};
+//!
+//! let dir = tempfile::tempdir().unwrap();
+//! let path = dir.path().join("tone-8k-mono-s16.wav");
+//! let tone: Vec<f64> = (0..800).map(|n| 0.5 * (n as f64 * 0.3).sin()).collect();
+//!
+//! let mut w = MessageWriter::create(&path, 8000, 16, false, false).unwrap();
+//! w.write(&tone).unwrap();
+//! assert_eq!(w.finish().unwrap(), 800);
+//!
+//! let mut r = MessageReader::open(&path).unwrap();
+//! assert_eq!((r.info().sample_rate, r.info().frames), (8000, 800));
+//! let mut back = Vec::new();
+//! while r.read_mono(&mut back, 256).unwrap() > 0 {}
+//! assert!(back.iter().zip(&tone).all(|(b, t)| (b - t).abs() <= 0.5 / 32768.0));
+//!
+//! // Up to a 48 kHz simulation rate: exactly six times as many samples.
+//! assert_eq!(resample_all(&back, 8000, 48000).unwrap().len(), 4800);
+//! ```
+
+use std::fs::File;
+use std::io::{self, BufReader, BufWriter, Read, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use rubato::audioadapter_buffers::direct::InterleavedSlice;
+use rubato::{Fft, FixedSync, Indexing, Resampler as _};
+use tempfile::NamedTempFile;
+
+use crate::error::ChannelError;
+
+/// Most frames a message may have (per channel).
+pub const MAX_MESSAGE_FRAMES: u64 = 1 << 32;
+/// Highest sample rate accepted for a message or by the [`Resampler`], in Hz.
+pub const MAX_SAMPLE_RATE: u32 = 1_000_000;
+/// Most channels a message WAV may have.
+pub const MAX_CHANNELS: u16 = 32;
+/// Largest term of the reduced ratio `from/to` the [`Resampler`] accepts: the
+/// FFT block is a multiple of it, so e.g. 44101 -> 48000 Hz (coprime) needs
+/// blocks of 44101 and 48000 frames. Above this the memory and delay grow
+/// without bound for no audible gain.
+pub const MAX_RESAMPLE_TERM: u32 = 1 << 17;
+
+/// Frames decoded per underlying read, bounding the raw buffer to
+/// `READ_CHUNK_FRAMES * 32 channels * 4 bytes` = 1 MiB.
+const READ_CHUNK_FRAMES: usize = 8192;
+/// Samples encoded per underlying write.
+const WRITE_CHUNK_FRAMES: usize = 16384;
+/// Chunks walked before `data`; real files have a handful.
+const MAX_CHUNKS: usize = 1024;
+/// Largest `fmt ` chunk accepted (WAVE_FORMAT_EXTENSIBLE is 40 bytes).
+const MAX_FMT_LEN: u32 = 64;
+
+const TAG_PCM: u16 = 1;
+const TAG_FLOAT: u16 = 3;
+const TAG_EXTENSIBLE: u16 = 0xFFFE;
+/// The KSDATAFORMAT_SUBTYPE GUID after its leading format tag.
+const SUBTYPE_TAIL: [u8; 14] = [
+    0x00, 0x00, 0x00, 0x00, 0x10, 0x00, 0x80, 0x00, 0x00, 0xAA, 0x00, 0x38, 0x9B, 0x71,
+];
+
+/// Facts about a message WAV.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WavInfo {
+    /// Frames per second, in 1..=[`MAX_SAMPLE_RATE`].
+    pub sample_rate: u32,
+    /// Channels in the file (the reader downmixes them to one).
+    pub channels: u16,
+    /// Bits per sample: 8, 16, 24 or 32.
+    pub bits: u16,
+    /// IEEE float samples (only with 32 bits) rather than integer PCM.
+    pub float: bool,
+    /// Frames (samples per channel) in the data chunk.
+    pub frames: u64,
+}
+
+/// The sample encodings this module reads and writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Encoding {
+    U8,
+    I16,
+    I24,
+    I32,
+    F32,
+}
+
+impl Encoding {
+    fn from_bits(bits: u16, float: bool) -> Option<Encoding> {
+        match (bits, float) {
+            (8, false) => Some(Encoding::U8),
+            (16, false) => Some(Encoding::I16),
+            (24, false) => Some(Encoding::I24),
+            (32, false) => Some(Encoding::I32),
+            (32, true) => Some(Encoding::F32),
+            _ => None,
+        }
+    }
+
+    fn width(self) -> usize {
+        match self {
+            Encoding::U8 => 1,
+            Encoding::I16 => 2,
+            Encoding::I24 => 3,
+            Encoding::I32 | Encoding::F32 => 4,
+        }
+    }
+
+    /// One little-endian sample (`b.len() == width`) to `[-1, 1]`.
+    #[inline]
+    fn decode(self, b: &[u8]) -> f64 {
+        match self {
+            Encoding::U8 => (f64::from(b[0]) - 128.0) / 128.0,
+            Encoding::I16 => f64::from(i16::from_le_bytes([b[0], b[1]])) / 32768.0,
+            Encoding::I24 => f64::from(i32::from_le_bytes([0, b[0], b[1], b[2]]) >> 8) / 8388608.0,
+            Encoding::I32 => f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])) / 2147483648.0,
+            Encoding::F32 => {
+                let v = f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+                if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) }
+            }
+        }
+    }
+
+    /// Appends one sample, clamped to `[-1, 1]` (NaN as 0) and rounded to
+    /// the nearest code for integer formats.
+    #[inline]
+    fn encode(self, x: f64, out: &mut Vec<u8>) {
+        let x = if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) };
+        // `x * 2^(bits-1)` rounds into [-2^(bits-1), 2^(bits-1)]; only +1.0
+        // lands one past the top code, hence the upper clamp.
+        let q = |scale: f64| (x * scale).round().min(scale - 1.0);
+        match self {
+            Encoding::U8 => out.push((q(128.0) as i16 + 128) as u8),
+            Encoding::I16 => out.extend_from_slice(&(q(32768.0) as i16).to_le_bytes()),
+            Encoding::I24 => out.extend_from_slice(&(q(8388608.0) as i32).to_le_bytes()[..3]),
+            Encoding::I32 => out.extend_from_slice(&(q(2147483648.0) as i32).to_le_bytes()),
+            Encoding::F32 => out.extend_from_slice(&(x as f32).to_le_bytes()),
+        }
+    }
+}
+
+// ---------------------------------------------------------------- reading
+
+/// Streaming reader of a message WAV: PCM 8/16/24/32-bit integer or 32-bit
+/// float, 1..=32 channels, any rate in 1..=1_000_000 Hz; downmixes to mono
+/// (mean of channels) and normalises to [-1, 1] (i16 / 32768, etc.; float
+/// samples are clamped to [-1, 1], NaN read as 0).
+#[derive(Debug)]
+pub struct MessageReader {
+    path: PathBuf,
+    input: BufReader<File>,
+    info: WavInfo,
+    encoding: Encoding,
+    frames_left: u64,
+    raw: Vec<u8>,
+}
+
+impl MessageReader {
+    /// Validates before allocating anything large: not a WAV / not RIFF,
+    /// truncated (data chunk declares more than the file holds), empty (0
+    /// frames), absurd header sizes, unsupported format (e.g. 64-bit float,
+    /// A-law, 12-bit) — each a `ChannelError` naming the file and the value.
+    /// Frames above [`MAX_MESSAGE_FRAMES`] (2^32) rejected.
+    pub fn open(path: &Path) -> Result<MessageReader, ChannelError> {
+        let file_err = |source| ChannelError::File {
+            path: path.to_path_buf(),
+            source,
+        };
+        let file = File::open(path).map_err(file_err)?;
+        let file_len = file.metadata().map_err(file_err)?.len();
+        let mut input = BufReader::with_capacity(64 * 1024, file);
+        let layout = match parse_until_data(&mut input, file_len) {
+            Ok(Ok(layout)) => layout,
+            Ok(Err(Problem::Bad(why))) => {
+                return Err(ChannelError::BadMessage {
+                    path: path.to_path_buf(),
+                    why,
+                });
+            }
+            Ok(Err(Problem::Truncated {
+                declared,
+                available,
+            })) => {
+                return Err(ChannelError::TruncatedWav {
+                    path: path.to_path_buf(),
+                    declared,
+                    available,
+                });
+            }
+            Err(e) => return Err(file_err(e)),
+        };
+        Ok(MessageReader {
+            path: path.to_path_buf(),
+            input,
+            info: layout.info,
+            encoding: layout.encoding,
+            frames_left: layout.info.frames,
+            raw: Vec::new(),
+        })
+    }
+
+    /// The file's format and length.
+    pub fn info(&self) -> WavInfo {
+        self.info
+    }
+
+    /// Appends up to `max_frames` mono samples to `out`; returns how many (0
+    /// at the end).
+    pub fn read_mono(
+        &mut self,
+        out: &mut Vec<f64>,
+        max_frames: usize,
+    ) -> Result<usize, ChannelError> {
+        let channels = usize::from(self.info.channels);
+        let width = self.encoding.width();
+        let frame_bytes = channels * width;
+        let mut done = 0usize;
+        while done < max_frames && self.frames_left > 0 {
+            let n = (max_frames - done)
+                .min(READ_CHUNK_FRAMES)
+                .min(usize::try_from(self.frames_left).unwrap_or(usize::MAX));
+            self.raw.resize(n * frame_bytes, 0);
+            if let Err(e) = self.input.read_exact(&mut self.raw) {
+                return Err(if e.kind() == io::ErrorKind::UnexpectedEof {
+                    // The file shrank after `open` checked its length.
+                    let declared = self.info.frames * frame_bytes as u64;
+                    let read = (self.info.frames - self.frames_left) * frame_bytes as u64;
+                    ChannelError::TruncatedWav {
+                        path: self.path.clone(),
+                        declared,
+                        available: read,
+                    }
+                } else {
+                    ChannelError::File {
+                        path: self.path.clone(),
+                        source: e,
+                    }
+                });
+            }
+            out.reserve(n);
+            let enc = self.encoding;
+            if channels == 1 {
+                out.extend(self.raw.chunks_exact(width).map(|b| enc.decode(b)));
+            } else {
+                let k = channels as f64;
+                out.extend(self.raw.chunks_exact(frame_bytes).map(|frame| {
+                    frame
+                        .chunks_exact(width)
+                        .map(|b| enc.decode(b))
+                        .sum::<f64>()
+                        / k
+                }));
+            }
+            self.frames_left -= n as u64;
+            done += n;
+        }
+        Ok(done)
+    }
+}
+
+/// Whole file at once (convenience; bounded by [`MAX_MESSAGE_FRAMES`]).
+pub fn read_message(path: &Path) -> Result<(WavInfo, Vec<f64>), ChannelError> {
+    let mut r = MessageReader::open(path)?;
+    let info = r.info();
+    // `open` proved the frames are in the file, so this is bounded by its size.
+    let frames = usize::try_from(info.frames).map_err(|_| ChannelError::BadMessage {
+        path: path.to_path_buf(),
+        why: format!(
+            "{} frames do not fit in memory on this platform",
+            info.frames
+        ),
+    })?;
+    let mut out = Vec::with_capacity(frames);
+    while r.read_mono(&mut out, READ_CHUNK_FRAMES * 16)? > 0 {}
+    Ok((info, out))
+}
+
+enum Problem {
+    Bad(String),
+    Truncated { declared: u64, available: u64 },
+}
+
+struct Layout {
+    info: WavInfo,
+    encoding: Encoding,
+}
+
+fn bad<T>(why: String) -> io::Result<Result<T, Problem>> {
+    Ok(Err(Problem::Bad(why)))
+}
+
+/// Walks the chunks up to `data`, leaving `r` at its first sample. The outer
+/// `io::Result` is for read failures; the inner error says why the file is
+/// unusable.
+fn parse_until_data<R: Read + Seek>(
+    r: &mut R,
+    file_len: u64,
+) -> io::Result<Result<Layout, Problem>> {
+    if file_len < 12 {
+        return bad(format!(
+            "{file_len} bytes is too short for a WAV file (empty or truncated)"
+        ));
+    }
+    let mut riff = [0u8; 12];
+    r.read_exact(&mut riff)?;
+    match (&riff[..4], &riff[8..]) {
+        (b"RIFF", b"WAVE") => {}
+        (b"RIFX", _) => return bad("big-endian RIFX WAV is not supported".into()),
+        (b"RF64", _) => {
+            return bad("RF64 (64-bit WAV) is not supported; messages must be under 4 GiB".into());
+        }
+        _ => {
+            return bad(format!(
+                "not a WAV file (starts with {:?}, expected \"RIFF....WAVE\")",
+                String::from_utf8_lossy(&riff).escape_debug().to_string()
+            ));
+        }
+    }
+    let mut pos = 12u64;
+    let mut fmt: Option<(WavInfo, Encoding, u16)> = None;
+    for _ in 0..MAX_CHUNKS {
+        if pos + 8 > file_len {
+            return bad(format!(
+                "no data chunk before the end of the file at byte {file_len}"
+            ));
+        }
+        let mut ch = [0u8; 8];
+        r.read_exact(&mut ch)?;
+        pos += 8;
+        let id = String::from_utf8_lossy(&ch[..4]).escape_debug().to_string();
+        let len = u32::from_le_bytes([ch[4], ch[5], ch[6], ch[7]]);
+        let padded = u64::from(len) + u64::from(len % 2);
+        let available = file_len - pos;
+        match &ch[..4] {
+            b"data" => {
+                let Some((mut info, encoding, block_align)) = fmt else {
+                    return bad("data chunk before the fmt chunk".into());
+                };
+                if u64::from(len) > available {
+                    return Ok(Err(Problem::Truncated {
+                        declared: len.into(),
+                        available,
+                    }));
+                }
+                // A trailing partial frame is ignored, as players do.
+                info.frames = u64::from(len) / u64::from(block_align);
+                if info.frames == 0 {
+                    return bad(format!(
+                        "no audio: the data chunk holds 0 frames ({len} bytes)"
+                    ));
+                }
+                if info.frames > MAX_MESSAGE_FRAMES {
+                    return bad(format!(
+                        "{} frames exceed the limit of {MAX_MESSAGE_FRAMES}",
+                        info.frames
+                    ));
+                }
+                return Ok(Ok(Layout { info, encoding }));
+            }
+            _ if u64::from(len) > available => {
+                return bad(format!(
+                    "chunk \"{id}\" declares {len} bytes but the file ends {available} bytes later"
+                ));
+            }
+            b"fmt " => {
+                if !(16..=MAX_FMT_LEN).contains(&len) {
+                    return bad(format!(
+                        "fmt chunk of {len} bytes (expected 16..={MAX_FMT_LEN})"
+                    ));
+                }
+                let mut b = [0u8; MAX_FMT_LEN as usize];
+                r.read_exact(&mut b[..len as usize])?;
+                if padded > u64::from(len) && available > u64::from(len) {
+                    r.seek(SeekFrom::Current(1))?;
+                }
+                match parse_fmt(&b[..len as usize]) {
+                    Ok(f) => fmt = Some(f),
+                    Err(why) => return bad(why),
+                }
+            }
+            _ => {
+                // The pad byte of a final odd chunk may be missing; don't
+                // seek past the end.
+                let skip = padded.min(available);
+                r.seek(SeekFrom::Current(skip as i64))?;
+            }
+        }
+        pos += padded;
+    }
+    bad(format!(
+        "more than {MAX_CHUNKS} chunks before the data chunk"
+    ))
+}
+
+/// The `fmt ` chunk to (info without frames, encoding, block align).
+fn parse_fmt(b: &[u8]) -> Result<(WavInfo, Encoding, u16), String> {
+    let u16_at = |i: usize| u16::from_le_bytes([b[i], b[i + 1]]);
+    let u32_at = |i: usize| u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    let mut tag = u16_at(0);
+    let channels = u16_at(2);
+    let sample_rate = u32_at(4);
+    let block_align = u16_at(12);
+    let bits = u16_at(14);
+    if tag == TAG_EXTENSIBLE {
+        if b.len() < 40 || u16_at(16) < 22 {
+            return Err(format!(
+                "WAVE_FORMAT_EXTENSIBLE fmt chunk of {} bytes is too short (needs 40)",
+                b.len()
+            ));
+        }
+        let valid_bits = u16_at(18);
+        if valid_bits > bits {
+            return Err(format!("{valid_bits} valid bits in a {bits}-bit container"));
+        }
+        if b[26..40] != SUBTYPE_TAIL {
+            return Err("WAVE_FORMAT_EXTENSIBLE with a non-standard sub-format GUID".into());
+        }
+        tag = u16_at(24);
+    }
+    let encoding = match (tag, bits) {
+        (TAG_PCM, 8 | 16 | 24 | 32) => Encoding::from_bits(bits, false),
+        (TAG_FLOAT, 32) => Encoding::from_bits(bits, true),
+        (TAG_PCM, _) => {
+            return Err(format!(
+                "{bits}-bit integer PCM is not supported (use 8, 16, 24 or 32 bits, e.g. `sox in.wav -b 16 out.wav`)"
+            ));
+        }
+        (TAG_FLOAT, _) => {
+            return Err(format!(
+                "{bits}-bit float is not supported (use 32-bit float or 16-bit PCM, e.g. `sox in.wav -b 16 out.wav`)"
+            ));
+        }
+        _ => {
+            return Err(format!(
+                "format tag {tag} ({}) is not supported; convert to PCM or 32-bit float, e.g. `sox in.wav -e signed -b 16 out.wav`",
+                tag_name(tag)
+            ));
+        }
+    }
+    .expect("the arms above only pass supported sizes");
+    if channels == 0 || channels > MAX_CHANNELS {
+        return Err(format!("{channels} channels (expected 1..={MAX_CHANNELS})"));
+    }
+    if sample_rate == 0 || sample_rate > MAX_SAMPLE_RATE {
+        return Err(format!(
+            "sample rate {sample_rate} Hz (expected 1..={MAX_SAMPLE_RATE})"
+        ));
+    }
+    let want_align = channels * bits / 8;
+    if block_align != want_align {
+        return Err(format!(
+            "block align {block_align} bytes disagrees with {channels} channels of {bits} bits ({want_align} bytes)"
+        ));
+    }
+    let info = WavInfo {
+        sample_rate,
+        channels,
+        bits,
+        float: encoding == Encoding::F32,
+        frames: 0,
+    };
+    Ok((info, encoding, block_align))
+}
+
+fn tag_name(tag: u16) -> &'static str {
+    match tag {
+        0x0002 => "Microsoft ADPCM",
+        0x0006 => "A-law",
+        0x0007 => "mu-law",
+        0x0011 => "IMA ADPCM",
+        0x0031 => "GSM 6.10",
+        0x0055 => "MP3",
+        0xFFFE => "WAVE_FORMAT_EXTENSIBLE",
+        _ => "unknown",
+    }
+}
+
+// ---------------------------------------------------------------- writing
+
+/// Streaming mono WAV writer: writes to a temporary file in the
+/// destination's directory and renames into place on `finish`; refuses an
+/// existing destination unless `force`; dropping it without `finish` leaves
+/// no file. `bits`/`float` as in [`WavInfo`] (8/16/24/32 int, 32 float);
+/// values are clamped to [-1, 1] (NaN written as 0) and rounded for integer
+/// formats.
+///
+/// Up to 16 bits the header is the plain PCM `fmt `; deeper formats use
+/// `WAVE_FORMAT_EXTENSIBLE` (as Microsoft asks, and as hound does), and float
+/// files carry a `fact` chunk.
+#[derive(Debug)]
+pub struct MessageWriter {
+    path: PathBuf,
+    force: bool,
+    out: BufWriter<NamedTempFile>,
+    encoding: Encoding,
+    frames: u64,
+    header_len: u64,
+    data_len_at: u64,
+    fact_at: Option<u64>,
+    scratch: Vec<u8>,
+}
+
+impl MessageWriter {
+    /// Prepares to write `path`. Fails now if the file exists and `force` is
+    /// false (checked again, race-free, on `finish`).
+    pub fn create(
+        path: &Path,
+        sample_rate: u32,
+        bits: u16,
+        float: bool,
+        force: bool,
+    ) -> Result<MessageWriter, ChannelError> {
+        let Some(encoding) = Encoding::from_bits(bits, float) else {
+            let kind = if float { "float" } else { "integer" };
+            return Err(ChannelError::BadMessage {
+                path: path.to_path_buf(),
+                why: format!(
+                    "cannot write {bits}-bit {kind} samples; choose 8, 16, 24 or 32-bit integer or 32-bit float"
+                ),
+            });
+        };
+        if sample_rate == 0 || sample_rate > MAX_SAMPLE_RATE {
+            return Err(ChannelError::BadMessage {
+                path: path.to_path_buf(),
+                why: format!("sample rate {sample_rate} Hz (expected 1..={MAX_SAMPLE_RATE})"),
+            });
+        }
+        if !force && path.exists() {
+            return Err(ChannelError::FileExists {
+                path: path.to_path_buf(),
+            });
+        }
+        let file_err = |source| ChannelError::File {
+            path: path.to_path_buf(),
+            source,
+        };
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let tmp = tempfile::Builder::new()
+            .prefix(&format!(".{name}."))
+            .suffix(".part")
+            .tempfile_in(dir)
+            .map_err(file_err)?;
+        let (header, data_len_at, fact_at) = header_bytes(encoding, sample_rate);
+        let mut out = BufWriter::with_capacity(256 * 1024, tmp);
+        out.write_all(&header).map_err(file_err)?;
+        Ok(MessageWriter {
+            path: path.to_path_buf(),
+            force,
+            out,
+            encoding,
+            frames: 0,
+            header_len: header.len() as u64,
+            data_len_at,
+            fact_at,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// Appends mono samples.
+    pub fn write(&mut self, samples: &[f64]) -> Result<(), ChannelError> {
+        let width = self.encoding.width() as u64;
+        let frames = self.frames + samples.len() as u64;
+        // RIFF sizes are u32: the whole file, less 8, plus a pad byte.
+        let bytes = self.header_len + frames * width + (frames * width) % 2;
+        if bytes - 8 > u64::from(u32::MAX) {
+            return Err(ChannelError::WavTooLarge {
+                path: self.path.clone(),
+                bytes,
+            });
+        }
+        for chunk in samples.chunks(WRITE_CHUNK_FRAMES) {
+            self.scratch.clear();
+            for &x in chunk {
+                self.encoding.encode(x, &mut self.scratch);
+            }
+            self.out
+                .write_all(&self.scratch)
+                .map_err(|source| ChannelError::File {
+                    path: self.path.clone(),
+                    source,
+                })?;
+        }
+        self.frames = frames;
+        Ok(())
+    }
+
+    /// Patches the RIFF sizes, renames the file into place and returns the
+    /// frames written.
+    pub fn finish(self) -> Result<u64, ChannelError> {
+        let MessageWriter {
+            path,
+            force,
+            out,
+            encoding,
+            frames,
+            header_len,
+            data_len_at,
+            fact_at,
+            ..
+        } = self;
+        let file_err = |source| ChannelError::File {
+            path: path.clone(),
+            source,
+        };
+        let data_bytes = frames * encoding.width() as u64;
+        let patch = || -> io::Result<NamedTempFile> {
+            let mut out = out;
+            if data_bytes % 2 == 1 {
+                out.write_all(&[0])?;
+            }
+            let mut tmp = out.into_inner().map_err(|e| e.into_error())?;
+            let f = tmp.as_file_mut();
+            let mut at = |pos: u64, v: u32| -> io::Result<()> {
+                f.seek(SeekFrom::Start(pos))?;
+                f.write_all(&v.to_le_bytes())
+            };
+            // `write` kept all of these within u32.
+            at(4, (header_len - 8 + data_bytes + data_bytes % 2) as u32)?;
+            at(data_len_at, data_bytes as u32)?;
+            if let Some(fact) = fact_at {
+                at(fact, frames as u32)?;
+            }
+            f.sync_all()?;
+            Ok(tmp)
+        };
+        let tmp = patch().map_err(file_err)?;
+        let persisted = if force {
+            tmp.persist(&path)
+        } else {
+            tmp.persist_noclobber(&path)
+        };
+        match persisted {
+            Ok(_) => Ok(frames),
+            Err(e) if e.error.kind() == io::ErrorKind::AlreadyExists => {
+                Err(ChannelError::FileExists { path })
+            }
+            Err(e) => Err(ChannelError::File {
+                path,
+                source: e.error,
+            }),
+        }
+    }
+}
+
+/// The header up to the data chunk's length field included, with zero
+/// sizes; returns it, the offset of the data length and of the fact count.
+fn header_bytes(encoding: Encoding, sample_rate: u32) -> (Vec<u8>, u64, Option<u64>) {
+    let width = encoding.width() as u16;
+    let bits = width * 8;
+    let float = encoding == Encoding::F32;
+    let extensible = bits > 16;
+    let mut h = Vec::with_capacity(80);
+    h.extend_from_slice(b"RIFF\0\0\0\0WAVE");
+    h.extend_from_slice(b"fmt ");
+    h.extend_from_slice(&(if extensible { 40u32 } else { 16 }).to_le_bytes());
+    let tag = match (extensible, float) {
+        (true, _) => TAG_EXTENSIBLE,
+        (false, true) => TAG_FLOAT,
+        (false, false) => TAG_PCM,
+    };
+    h.extend_from_slice(&tag.to_le_bytes());
+    h.extend_from_slice(&1u16.to_le_bytes()); // mono
+    h.extend_from_slice(&sample_rate.to_le_bytes());
+    h.extend_from_slice(&(sample_rate * u32::from(width)).to_le_bytes());
+    h.extend_from_slice(&width.to_le_bytes()); // block align
+    h.extend_from_slice(&bits.to_le_bytes());
+    if extensible {
+        h.extend_from_slice(&22u16.to_le_bytes()); // cbSize
+        h.extend_from_slice(&bits.to_le_bytes()); // valid bits
+        h.extend_from_slice(&4u32.to_le_bytes()); // SPEAKER_FRONT_CENTER
+        h.extend_from_slice(&(if float { TAG_FLOAT } else { TAG_PCM }).to_le_bytes());
+        h.extend_from_slice(&SUBTYPE_TAIL);
+    }
+    let fact_at = float.then(|| {
+        h.extend_from_slice(b"fact");
+        h.extend_from_slice(&4u32.to_le_bytes());
+        h.extend_from_slice(&[0; 4]);
+        h.len() as u64 - 4
+    });
+    h.extend_from_slice(b"data\0\0\0\0");
+    let data_len_at = h.len() as u64 - 4;
+    (h, data_len_at, fact_at)
+}
+
+// ---------------------------------------------------------------- resampling
+
+/// Streaming fixed-ratio resampler (rubato), mono f64, for simulation-rate
+/// changes. Output is aligned (the resampler's delay is trimmed) and, after
+/// `finish`, has exactly round(n_in * to / from) samples in total.
+///
+/// It is rubato's synchronous FFT resampler (exact rational ratio,
+/// BlackmanHarris2 anti-aliasing window) fed in fixed chunks of about 1024
+/// input frames, so the output does not depend on how the input is split
+/// across `process` calls. Equal rates pass samples through untouched.
+/// After `finish` it is ready for a new stream.
+#[derive(Debug)]
+pub struct Resampler {
+    from_hz: u32,
+    to_hz: u32,
+    /// `None` when the rates are equal.
+    fft: Option<Box<Fft<f64>>>,
+    chunk_in: usize,
+    /// Input not yet handed to rubato (less than `chunk_in` between calls).
+    pending: Vec<f64>,
+    /// One chunk of rubato output.
+    scratch: Vec<f64>,
+    /// Output frames still to drop at the start (the resampler's delay).
+    to_trim: usize,
+    n_in: u64,
+    n_out: u64,
+}
+
+impl Resampler {
+    /// A resampler from `from_hz` to `to_hz`, both in 1..=[`MAX_SAMPLE_RATE`],
+    /// whose reduced ratio has terms of at most [`MAX_RESAMPLE_TERM`].
+    pub fn new(from_hz: u32, to_hz: u32) -> Result<Resampler, ChannelError> {
+        let err = |why: String| resample_error(from_hz, to_hz, why);
+        for hz in [from_hz, to_hz] {
+            if hz == 0 || hz > MAX_SAMPLE_RATE {
+                return Err(err(format!("{hz} Hz is outside 1..={MAX_SAMPLE_RATE} Hz")));
+            }
+        }
+        let g = gcd(from_hz, to_hz);
+        let (a, b) = (from_hz / g, to_hz / g);
+        if a.max(b) > MAX_RESAMPLE_TERM {
+            return Err(err(format!(
+                "the reduced ratio {a}:{b} needs FFT blocks of {} frames (limit {MAX_RESAMPLE_TERM}); \
+                 choose rates with a larger common divisor",
+                a.max(b)
+            )));
+        }
+        let mut r = Resampler {
+            from_hz,
+            to_hz,
+            fft: None,
+            chunk_in: 0,
+            pending: Vec::new(),
+            scratch: Vec::new(),
+            to_trim: 0,
+            n_in: 0,
+            n_out: 0,
+        };
+        if from_hz != to_hz {
+            let fft = Fft::<f64>::new(from_hz as usize, to_hz as usize, 1024, 1, FixedSync::Both)
+                .map_err(|e| err(e.to_string()))?;
+            r.chunk_in = fft.input_frames_next();
+            r.scratch = vec![0.0; fft.output_frames_max()];
+            r.pending.reserve(r.chunk_in);
+            r.to_trim = fft.output_delay();
+            r.fft = Some(Box::new(fft));
+        }
+        Ok(r)
+    }
+
+    /// Resamples `input`, appending what is ready to `out`.
+    pub fn process(&mut self, input: &[f64], out: &mut Vec<f64>) -> Result<(), ChannelError> {
+        self.n_in += input.len() as u64;
+        let Some(fft) = self.fft.as_deref_mut() else {
+            out.extend_from_slice(input);
+            self.n_out += input.len() as u64;
+            return Ok(());
+        };
+        self.pending.extend_from_slice(input);
+        let mut off = 0;
+        while self.pending.len() - off >= self.chunk_in {
+            let n = step(fft, &self.pending, off, None, &mut self.scratch)
+                .map_err(|why| resample_error(self.from_hz, self.to_hz, why))?;
+            emit(
+                &self.scratch[..n],
+                &mut self.to_trim,
+                &mut self.n_out,
+                u64::MAX,
+                out,
+            );
+            off += self.chunk_in;
+        }
+        self.pending.drain(..off);
+        Ok(())
+    }
+
+    /// Flushes the tail, so that the stream's output totals exactly
+    /// `round(n_in * to / from)` samples, and resets for a new stream.
+    pub fn finish(&mut self, out: &mut Vec<f64>) -> Result<(), ChannelError> {
+        let target = expected_len(self.n_in, self.from_hz, self.to_hz);
+        if let Some(fft) = self.fft.as_deref_mut() {
+            // The last partial chunk (rubato pads it with silence), then
+            // silence until the delayed tail is out.
+            let mut partial = self.pending.len();
+            while self.n_out < target {
+                let n = step(fft, &self.pending, 0, Some(partial), &mut self.scratch)
+                    .map_err(|why| resample_error(self.from_hz, self.to_hz, why))?;
+                emit(
+                    &self.scratch[..n],
+                    &mut self.to_trim,
+                    &mut self.n_out,
+                    target,
+                    out,
+                );
+                self.pending.clear();
+                partial = 0;
+            }
+            fft.reset();
+            self.to_trim = fft.output_delay();
+        }
+        debug_assert_eq!(self.n_out, target);
+        self.pending.clear();
+        self.n_in = 0;
+        self.n_out = 0;
+        Ok(())
+    }
+}
+
+fn resample_error(from_hz: u32, to_hz: u32, why: String) -> ChannelError {
+    ChannelError::Resample {
+        from_hz,
+        to_hz,
+        why,
+    }
+}
+
+/// Resamples a whole signal (see [`Resampler`]).
+pub fn resample_all(x: &[f64], from_hz: u32, to_hz: u32) -> Result<Vec<f64>, ChannelError> {
+    let mut r = Resampler::new(from_hz, to_hz)?;
+    let mut out = Vec::with_capacity(
+        usize::try_from(expected_len(x.len() as u64, from_hz, to_hz)).unwrap_or(0),
+    );
+    r.process(x, &mut out)?;
+    r.finish(&mut out)?;
+    Ok(out)
+}
+
+/// `round(n * to / from)`, halves up, without overflow.
+fn expected_len(n: u64, from_hz: u32, to_hz: u32) -> u64 {
+    let (n, from, to) = (u128::from(n), u128::from(from_hz), u128::from(to_hz));
+    ((2 * n * to + from) / (2 * from)) as u64
+}
+
+/// One rubato chunk from `input[off..]` (or `partial` frames of it, padded
+/// with silence) into `scratch`; returns the output frames.
+fn step(
+    fft: &mut Fft<f64>,
+    input: &[f64],
+    off: usize,
+    partial: Option<usize>,
+    scratch: &mut [f64],
+) -> Result<usize, String> {
+    let frames_in = input.len();
+    let frames_out = scratch.len();
+    let buf_in = InterleavedSlice::new(input, 1, frames_in).map_err(|e| e.to_string())?;
+    let mut buf_out =
+        InterleavedSlice::new_mut(scratch, 1, frames_out).map_err(|e| e.to_string())?;
+    let mut idx = Indexing::new().input_offset(off);
+    if let Some(p) = partial {
+        idx = idx.partial_len(p);
+    }
+    let (_, n) = fft
+        .process_into_buffer(&buf_in, &mut buf_out, Some(&idx))
+        .map_err(|e| e.to_string())?;
+    Ok(n)
+}
+
+/// Appends `chunk` to `out` after dropping the first `to_trim` frames, up to
+/// a total of `limit` emitted frames.
+fn emit(chunk: &[f64], to_trim: &mut usize, n_out: &mut u64, limit: u64, out: &mut Vec<f64>) {
+    let skip = (*to_trim).min(chunk.len());
+    *to_trim -= skip;
+    let room = usize::try_from(limit - *n_out).unwrap_or(usize::MAX);
+    let take = (chunk.len() - skip).min(room);
+    out.extend_from_slice(&chunk[skip..skip + take]);
+    *n_out += take as u64;
+}
+
+fn gcd(mut a: u32, mut b: u32) -> u32 {
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    a
+}
