@@ -2,10 +2,10 @@
 //! beside the paper's claims.
 
 use anyhow::Result;
+use chaomask_core::Gains;
 use chaomask_core::design::{
     self, C64, Gain, GainDesign, LocusPoint, Mode, ModeReport, Verdict, beta_loop_crossing,
 };
-use chaomask_core::Gains;
 use clap::Args;
 use serde::Serialize;
 
@@ -83,8 +83,14 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         Some(s) => parse_gains(s)?,
         None => Gains::beta(a.beta),
     };
-    let modes: Vec<ModeReport> = Mode::BOTH.iter().map(|&m| design::mode_report(&p, &gains, m)).collect();
-    let single: Vec<GainDesign> = Gain::ALL.iter().map(|&g| design::gain_design(&p, g)).collect();
+    let modes: Vec<ModeReport> = Mode::BOTH
+        .iter()
+        .map(|&m| design::mode_report(&p, &gains, m))
+        .collect();
+    let single: Vec<GainDesign> = Gain::ALL
+        .iter()
+        .map(|&g| design::gain_design(&p, g))
+        .collect();
     let kstar = beta_loop_crossing(&p, Mode::A1);
 
     // Root loci of the beta loops (the paper's figures), CSV + plots.
@@ -108,7 +114,10 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         }
         let mut series = vec![Series::points(
             format!("roots, K = 0..{}", a.k_max),
-            locus.iter().flat_map(|pt| pt.roots.iter().map(|r| (r[0], r[1]))).collect(),
+            locus
+                .iter()
+                .flat_map(|pt| pt.roots.iter().map(|r| (r[0], r[1])))
+                .collect(),
         )];
         let start = design::root_locus(&p, Gain::Beta, mode, &[0.0]);
         series.push(Series::points(
@@ -124,9 +133,15 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         let (xmin, xmax) = locus
             .iter()
             .flat_map(|pt| pt.roots.iter().map(|r| r[0]))
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |acc, v| (acc.0.min(v), acc.1.max(v)));
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |acc, v| {
+                (acc.0.min(v), acc.1.max(v))
+            });
         let plot = Plot {
-            title: format!("Root locus, beta loop of {} ({})", mode.label(), model.source),
+            title: format!(
+                "Root locus, beta loop of {} ({})",
+                mode.label(),
+                model.source
+            ),
             x_label: "Re s".into(),
             y_label: "Im s".into(),
             series,
@@ -177,7 +192,9 @@ pub fn run(a: &DesignArgs) -> Result<()> {
             claim: "all four modes stable",
             paper: "beta <= -8".into(),
             computed: match &beta_d.empty_because {
-                Some(w) => format!("no beta makes both A0 and A1 Hurwitz ({w}); the paper's sufficient condition is not met, so synchronisation rests on the conditional Lyapunov exponent (see `chaomask scan`)"),
+                Some(w) => format!(
+                    "no beta makes both A0 and A1 Hurwitz ({w}); the paper's sufficient condition is not met, so synchronisation rests on the conditional Lyapunov exponent (see `chaomask scan`)"
+                ),
                 None => format!("beta in {}", beta_d.both),
             },
         },
@@ -186,7 +203,11 @@ pub fn run(a: &DesignArgs) -> Result<()> {
             paper: "beta = -10 (simulation), beta <= -9.4 (experiment, Ri <= 5 kOhm)".into(),
             computed: format!(
                 "beta = {}: A0 {:?} (max Re {:.4}), A1 {:?} (max Re {:.4})",
-                gains.beta, modes[0].verdict, modes[0].max_real, modes[1].verdict, modes[1].max_real
+                gains.beta,
+                modes[0].verdict,
+                modes[0].max_real,
+                modes[1].verdict,
+                modes[1].max_real
             ),
         },
     ];
@@ -226,10 +247,17 @@ fn print_table(r: &DesignReport) {
         r.gains.alpha,
         r.gains.beta,
         r.gains.gamma,
-        if r.states_used.is_empty() { "nothing".to_string() } else { r.states_used.join(", ") }
+        if r.states_used.is_empty() {
+            "nothing".to_string()
+        } else {
+            r.states_used.join(", ")
+        }
     );
     println!();
-    println!("{:<20} {:<40} {:>10}  verdict", "mode matrix", "eigenvalues", "max Re");
+    println!(
+        "{:<20} {:<40} {:>10}  verdict",
+        "mode matrix", "eigenvalues", "max Re"
+    );
     for m in &r.modes {
         println!(
             "{:<20} {:<40} {:>10.5}  {}",

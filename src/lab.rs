@@ -131,7 +131,10 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
     let out = OutDir::open(&a.out, a.force)?;
     let csv = out.write_csv(
         "phase.csv",
-        &[m.describe(), format!("RK4 h = {}, after 200 time units of transient", a.h)],
+        &[
+            m.describe(),
+            format!("RK4 h = {}, after 200 time units of transient", a.h),
+        ],
         &["T", "t_s", "x1", "x2", "x3"],
         pts.iter()
             .map(|(t, x)| vec![num(*t), num(t * m.rc), num(x[0]), num(x[1]), num(x[2])]),
@@ -140,7 +143,10 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
         title: format!("Phase portrait x1 vs x2 ({})", m.source),
         x_label: "x2".into(),
         y_label: "x1".into(),
-        series: vec![Series::line("master", pts.iter().map(|(_, x)| (x[1], x[0])).collect())],
+        series: vec![Series::line(
+            "master",
+            pts.iter().map(|(_, x)| (x[1], x[0])).collect(),
+        )],
         ..Plot::default()
     }
     .save(&out, "phase")?;
@@ -200,10 +206,12 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     };
     let slave = match &a.mismatch {
         Some(s) => {
-            let (k, v) = s
-                .split_once('=')
-                .ok_or_else(|| anyhow::anyhow!("--mismatch `{s}` is not NAME=RELATIVE, e.g. c=0.01"))?;
-            let v: f64 = v.parse().map_err(|_| anyhow::anyhow!("--mismatch `{s}`: `{v}` is not a number"))?;
+            let (k, v) = s.split_once('=').ok_or_else(|| {
+                anyhow::anyhow!("--mismatch `{s}` is not NAME=RELATIVE, e.g. c=0.01")
+            })?;
+            let v: f64 = v
+                .parse()
+                .map_err(|_| anyhow::anyhow!("--mismatch `{s}`: `{v}` is not a number"))?;
             m.params.perturbed(k, finite("--mismatch", v)?)?
         }
         None => m.params,
@@ -213,7 +221,12 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     for v in x0.iter_mut() {
         *v += rng.random_range(-0.1..0.1);
     }
-    settle(&m.params, &mut x0, 0.01, 100.0 + rng.random_range(0.0..100.0))?;
+    settle(
+        &m.params,
+        &mut x0,
+        0.01,
+        100.0 + rng.random_range(0.0..100.0),
+    )?;
     let y0 = [
         rng.random_range(-1.0..1.0),
         rng.random_range(-1.0..1.0),
@@ -236,28 +249,52 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         "sync.csv",
         &[
             m.describe(),
-            format!("law {law:?}, seed {}, x0 {x0:?}, y0 {y0:?}, RK4 h = {}", a.seed, a.h),
+            format!(
+                "law {law:?}, seed {}, x0 {x0:?}, y0 {y0:?}, RK4 h = {}",
+                a.seed, a.h
+            ),
         ],
         &["T", "t_s", "e1", "e_norm", "x1", "y1"],
         r.trace.iter().map(|p| {
-            vec![num(p.t), num(p.t * m.rc), num(p.e1), num(p.e_norm), num(p.x1), num(p.y1)]
+            vec![
+                num(p.t),
+                num(p.t * m.rc),
+                num(p.e1),
+                num(p.e_norm),
+                num(p.x1),
+                num(p.y1),
+            ]
         }),
     )?;
-    let end_t = r.sync_time.map(|t| (t * 1.5).max(20.0)).unwrap_or(a.duration).min(a.duration);
+    let end_t = r
+        .sync_time
+        .map(|t| (t * 1.5).max(20.0))
+        .unwrap_or(a.duration)
+        .min(a.duration);
     Plot {
-        title: format!("e1(T), control on at T = 0 ({law_name})", law_name = law_name(&law)),
+        title: format!(
+            "e1(T), control on at T = 0 ({law_name})",
+            law_name = law_name(&law)
+        ),
         x_label: "T (RC units)".into(),
         y_label: "e1 = y1 - x1".into(),
         series: vec![Series::line(
             "e1",
-            r.trace.iter().filter(|p| p.t <= end_t).map(|p| (p.t, p.e1)).collect(),
+            r.trace
+                .iter()
+                .filter(|p| p.t <= end_t)
+                .map(|p| (p.t, p.e1))
+                .collect(),
         )],
         ..Plot::default()
     }
     .save(&out, "sync-e1")?;
     let mut series = vec![Series::line(
         "log10 |E|",
-        r.trace.iter().map(|p| (p.t, p.e_norm.max(1e-300).log10())).collect(),
+        r.trace
+            .iter()
+            .map(|p| (p.t, p.e_norm.max(1e-300).log10()))
+            .collect(),
     )];
     if let Some(f) = &r.fit {
         series.push(Series::line(
@@ -309,7 +346,13 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         return Ok(());
     }
     println!("chaomask simulate sync — {}", report.model);
-    println!("law: {}; seed {}; x0 {}; y0 {}", report.law, a.seed, fmt3(x0), fmt3(y0));
+    println!(
+        "law: {}; seed {}; x0 {}; y0 {}",
+        report.law,
+        a.seed,
+        fmt3(x0),
+        fmt3(y0)
+    );
     match r.sync_time {
         Some(t) => println!(
             "time to synchronise (|E| < {:e} from then on): {:.2} RC = {}",
@@ -317,9 +360,15 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
             t,
             fmt_seconds(t * m.rc)
         ),
-        None => println!("did NOT synchronise within {} RC (|E| >= {:e} at the end)", a.duration, a.threshold),
+        None => println!(
+            "did NOT synchronise within {} RC (|E| >= {:e} at the end)",
+            a.duration, a.threshold
+        ),
     }
-    println!("final |E| = {:.3e}, largest |E| = {:.3e}", r.final_error, r.max_error);
+    println!(
+        "final |E| = {:.3e}, largest |E| = {:.3e}",
+        r.final_error, r.max_error
+    );
     match r.fit {
         Some(f) => println!(
             "e1 envelope time constant: tau = {:.2} RC = {} (fit over {} peaks, T {:.1}..{:.1}, r^2 = {:.3});  paper: tau_sim = 5 RC = 23.5 us, tau_expt = 300 us",
@@ -342,7 +391,9 @@ fn fmt3(x: [f64; 3]) -> String {
 
 fn law_name(l: &ControlLaw) -> String {
     match l {
-        ControlLaw::Linear(g) => format!("linear u = {} e1 + {} e2 + {} e3", g.alpha, g.beta, g.gamma),
+        ControlLaw::Linear(g) => {
+            format!("linear u = {} e1 + {} e2 + {} e3", g.alpha, g.beta, g.gamma)
+        }
         ControlLaw::FeedbackLinearization(g) => format!(
             "feedback linearisation u = f(x1) - f(y1) + {} e1 + {} e2 + {} e3",
             g.alpha, g.beta, g.gamma
@@ -413,7 +464,10 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
     };
     let lmax = master_lyapunov(&m.params, x0, &cfg)?;
     if lmax < 0.01 {
-        eprintln!("warning: the free master is not chaotic ({} gives largest Lyapunov exponent {lmax:.4})", m.source);
+        eprintln!(
+            "warning: the free master is not chaotic ({} gives largest Lyapunov exponent {lmax:.4})",
+            m.source
+        );
     }
     let gains: Vec<f64> = (0..a.steps)
         .map(|i| a.from + (a.to - a.from) * i as f64 / (a.steps - 1) as f64)
@@ -424,15 +478,24 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         .map(|&g| -> Result<ScanPoint> {
             let cle = conditional_lyapunov(&m.params, ControlLaw::Linear(gain.gains(g)), x0, &cfg)?;
             let link_cle = match (a.dt, gain) {
-                (Some(dt), Gain::Beta) => Some(link_conditional_lyapunov(&m.params, g, dt, x0, a.duration)?),
+                (Some(dt), Gain::Beta) => {
+                    Some(link_conditional_lyapunov(&m.params, g, dt, x0, a.duration)?)
+                }
                 _ => None,
             };
-            Ok(ScanPoint { gain: g, cle, link_cle })
+            Ok(ScanPoint {
+                gain: g,
+                cle,
+                link_cle,
+            })
         })
         .collect::<Result<_>>()?;
     let cont: Vec<(f64, f64)> = points.iter().map(|p| (p.gain, p.cle)).collect();
     let threshold = zero_crossing(&cont);
-    let link: Vec<(f64, f64)> = points.iter().filter_map(|p| p.link_cle.map(|l| (p.gain, l))).collect();
+    let link: Vec<(f64, f64)> = points
+        .iter()
+        .filter_map(|p| p.link_cle.map(|l| (p.gain, l)))
+        .collect();
     let link_threshold = zero_crossing(&link);
     let fastest = points
         .iter()
@@ -440,7 +503,8 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         .min_by(|a, b| a.cle.total_cmp(&b.cle))
         .map(|p| (p.gain, p.cle))
         .ok_or_else(|| anyhow::anyhow!("no finite exponent in the scan"))?;
-    let routh = chaomask_core::design::gain_interval(&m.params, gain, chaomask_core::design::Mode::A1);
+    let routh =
+        chaomask_core::design::gain_interval(&m.params, gain, chaomask_core::design::Mode::A1);
     let out = OutDir::open(&a.out, a.force)?;
     let csv = out.write_csv(
         "scan.csv",
@@ -472,7 +536,10 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         vlines.push((-9.4, "paper experiment: beta <= -9.4".to_string()));
     }
     if routh.interval.hi.is_finite() {
-        vlines.push((routh.interval.hi, format!("Routh A1 boundary {:.3}", routh.interval.hi)));
+        vlines.push((
+            routh.interval.hi,
+            format!("Routh A1 boundary {:.3}", routh.interval.hi),
+        ));
     }
     Plot {
         title: format!("Largest conditional Lyapunov exponent vs {}", gain.name()),
@@ -495,7 +562,10 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         fastest_cle: fastest.1,
         routh_a1: routh.interval.to_string(),
         paper: "root locus: beta <= -8 for all modes; experiment: synchronisation for beta <= -9.4",
-        files: vec![csv.display().to_string(), out.file("scan.svg").display().to_string()],
+        files: vec![
+            csv.display().to_string(),
+            out.file("scan.svg").display().to_string(),
+        ],
         points,
     };
     if a.json {
@@ -503,7 +573,10 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         return Ok(());
     }
     println!("chaomask scan — {}", report.model);
-    println!("seed {}; largest Lyapunov exponent of the free master: {lmax:.4} per time unit", a.seed);
+    println!(
+        "seed {}; largest Lyapunov exponent of the free master: {lmax:.4} per time unit",
+        a.seed
+    );
     println!("{:>10} {:>14} {:>14}", gain.name(), "CLE", "receiver map");
     for p in &report.points {
         println!(
@@ -514,11 +587,18 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         );
     }
     match threshold {
-        Some(t) => println!("synchronisation threshold (CLE crosses 0): {} = {t:.3}", gain.name()),
+        Some(t) => println!(
+            "synchronisation threshold (CLE crosses 0): {} = {t:.3}",
+            gain.name()
+        ),
         None => println!("the conditional exponent does not cross zero in this range"),
     }
     if let Some(t) = link_threshold {
-        println!("receiver-map threshold at dt = {}: {} = {t:.3}", a.dt.unwrap_or(0.0), gain.name());
+        println!(
+            "receiver-map threshold at dt = {}: {} = {t:.3}",
+            a.dt.unwrap_or(0.0),
+            gain.name()
+        );
     }
     println!(
         "fastest convergence: {} = {:.3} (CLE {:.4} per RC, e-folding {:.1} RC)",
@@ -527,7 +607,11 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         fastest.1,
         -1.0 / fastest.1
     );
-    println!("Routh interval of A1 for {}: {}", gain.name(), report.routh_a1);
+    println!(
+        "Routh interval of A1 for {}: {}",
+        gain.name(),
+        report.routh_a1
+    );
     println!("paper: {}", report.paper);
     println!("files: {}", report.files.join(", "));
     Ok(())

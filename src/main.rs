@@ -2,6 +2,7 @@
 //! the two-process demo, sweeps and attacks. Thin: parse flags, call the
 //! libraries, map errors to one line on stderr and a non-zero exit.
 
+mod demo;
 mod design_cmd;
 mod lab;
 mod model;
@@ -11,7 +12,11 @@ mod plot;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser, Debug)]
-#[command(name = "chaomask", version, about = "Chaotic masking lab (Mistry, Dash & Tallur jerk oscillators)")]
+#[command(
+    name = "chaomask",
+    version,
+    about = "Chaotic masking lab (Mistry, Dash & Tallur jerk oscillators)"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -26,6 +31,13 @@ enum Cmd {
     Simulate(lab::SimulateCmd),
     /// Conditional Lyapunov exponent against a controller gain.
     Scan(lab::ScanArgs),
+    /// Receiver and transmitter as two processes over loopback: speech, a
+    /// 16-bit transmission file, text, and a wrong key.
+    Demo(demo::DemoArgs),
+    /// The transmitter (same flags as `chaomask-tx`).
+    Tx(chaomask_tx::TxArgs),
+    /// The receiver (same flags as `chaomask-rx`).
+    Rx(chaomask_rx::RxArgs),
 }
 
 fn main() {
@@ -35,6 +47,9 @@ fn main() {
         Cmd::Simulate(lab::SimulateCmd::Phase(a)) => lab::phase(a),
         Cmd::Simulate(lab::SimulateCmd::Sync(a)) => lab::sync(a),
         Cmd::Scan(a) => lab::scan(a),
+        Cmd::Demo(a) => demo::run(a),
+        Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()),
+        Cmd::Rx(a) => chaomask_rx::run(a).map(|_| ()),
     };
     if let Err(e) = r {
         eprintln!("error: {}", chain(&e));
@@ -44,5 +59,8 @@ fn main() {
 
 /// `outer: inner: innermost` on one line.
 fn chain(e: &anyhow::Error) -> String {
-    e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
+    e.chain()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(": ")
 }

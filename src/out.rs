@@ -23,7 +23,10 @@ impl OutDir {
     pub fn open(path: &Path, force: bool) -> Result<OutDir> {
         if path.exists() {
             if !path.is_dir() {
-                bail!("output folder {} exists and is not a folder", path.display());
+                bail!(
+                    "output folder {} exists and is not a folder",
+                    path.display()
+                );
             }
             let marked = path.join(MARKER).exists();
             let empty = std::fs::read_dir(path)
@@ -40,8 +43,11 @@ impl OutDir {
             std::fs::create_dir_all(path)
                 .with_context(|| format!("creating output folder {}", path.display()))?;
         }
-        std::fs::write(path.join(MARKER), b"files in this folder are written by chaomask\n")
-            .with_context(|| format!("writing into {}", path.display()))?;
+        std::fs::write(
+            path.join(MARKER),
+            b"files in this folder are written by chaomask\n",
+        )
+        .with_context(|| format!("writing into {}", path.display()))?;
         Ok(OutDir {
             path: path.to_path_buf(),
         })
@@ -84,7 +90,10 @@ impl OutDir {
 }
 
 /// Write through a temporary file next to `dest`, then rename into place.
-pub fn write_atomic(dest: &Path, fill: impl FnOnce(&mut std::fs::File) -> Result<()>) -> Result<()> {
+pub fn write_atomic(
+    dest: &Path,
+    fill: impl FnOnce(&mut std::fs::File) -> Result<()>,
+) -> Result<()> {
     let dir = dest
         .parent()
         .filter(|p| !p.as_os_str().is_empty())

@@ -139,21 +139,34 @@ impl Plot {
                 )))
                 .map_err(e)?
                 .label(label.clone())
-                .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], RGBColor(44, 160, 44).mix(0.3).filled()));
+                .legend(|(x, y)| {
+                    Rectangle::new(
+                        [(x, y - 5), (x + 16, y + 5)],
+                        RGBColor(44, 160, 44).mix(0.3).filled(),
+                    )
+                });
         }
         for (v, label) in &self.vlines {
             chart
-                .draw_series(LineSeries::new(vec![(*v, y0), (*v, y1)], BLACK.mix(0.5).stroke_width(1)))
+                .draw_series(LineSeries::new(
+                    vec![(*v, y0), (*v, y1)],
+                    BLACK.mix(0.5).stroke_width(1),
+                ))
                 .map_err(e)?
                 .label(label.clone())
                 .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK.mix(0.5)));
         }
         for (v, label) in &self.hlines {
             chart
-                .draw_series(LineSeries::new(vec![(x0, *v), (x1, *v)], RGBColor(120, 120, 120).stroke_width(1)))
+                .draw_series(LineSeries::new(
+                    vec![(x0, *v), (x1, *v)],
+                    RGBColor(120, 120, 120).stroke_width(1),
+                ))
                 .map_err(e)?
                 .label(label.clone())
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], RGBColor(120, 120, 120)));
+                .legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], RGBColor(120, 120, 120))
+                });
         }
         for (i, s) in self.series.iter().enumerate() {
             let c = COLORS[i % COLORS.len()];
@@ -169,7 +182,9 @@ impl Plot {
                         .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
                         .map_err(e)?
                         .label(s.name.clone())
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+                        });
                     if s.style == Style::LinePoints {
                         chart
                             .draw_series(pts.iter().map(|&p| Circle::new(p, 3, c.filled())))
@@ -178,7 +193,10 @@ impl Plot {
                 }
                 Style::Points => {
                     chart
-                        .draw_series(pts.iter().map(|&p| Circle::new(p, if i == 0 { 2 } else { 5 }, c.filled())))
+                        .draw_series(
+                            pts.iter()
+                                .map(|&p| Circle::new(p, if i == 0 { 2 } else { 5 }, c.filled())),
+                        )
                         .map_err(e)?
                         .label(s.name.clone())
                         .legend(move |(x, y)| Circle::new((x + 8, y), 3, c.filled()));

@@ -15,7 +15,10 @@
 //! - [`link`]: the discrete-time transmitter/receiver maps at the sample clock.
 //! - [`text`]: text framing as symbols.
 //! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
+//! - `cli` (feature `cli`): clap arguments for the model, shared by the binaries.
 
+#[cfg(feature = "cli")]
+pub mod cli;
 pub mod design;
 pub mod error;
 pub mod link;

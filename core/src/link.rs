@@ -116,7 +116,10 @@ impl Propagator {
         let mut t = [[[0.0; 3]; 3]; 2];
         let mut c = [[0.0; 3]; 2];
         let mut r = [[0.0; 3]; 2];
-        for (m, (slope, off)) in [(p.a_neg, p.u_neg), (p.a_pos, p.u_pos)].into_iter().enumerate() {
+        for (m, (slope, off)) in [(p.a_neg, p.u_neg), (p.a_pos, p.u_pos)]
+            .into_iter()
+            .enumerate()
+        {
             let z = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, slope, p.b, p.c) * h;
             let i = Matrix3::identity();
             let z2 = z * z;
@@ -264,17 +267,26 @@ pub struct Receiver {
 }
 
 impl Receiver {
-    /// Allocation-free; also returns the largest |y2 - x2| seen in the block.
+    /// Allocation-free. `out[i] = masked - y_k` and `e2[i] = |y2 - x2|`
+    /// (the synchronisation error the receiver can see), both before the
+    /// step.
     #[inline]
-    pub fn process_into(&mut self, input: &[[f64; 2]], out: &mut [f64]) -> f64 {
+    pub fn process_into(&mut self, input: &[[f64; 2]], out: &mut [f64], e2: &mut [f64]) {
         let k = self.mask.index();
-        let mut e2max: f64 = 0.0;
-        for (i, o) in input.iter().zip(out.iter_mut()) {
+        for ((i, o), e) in input.iter().zip(out.iter_mut()).zip(e2.iter_mut()) {
             *o = i[1] - self.slave.y[k];
-            e2max = e2max.max((self.slave.y[1] - i[0]).abs());
+            *e = (self.slave.y[1] - i[0]).abs();
             self.slave.step(i[0]);
         }
-        e2max
+    }
+
+    /// Advance through `n` samples that never arrived: no sync signal, so
+    /// the slave runs free (u = 0) and must re-lock afterwards.
+    pub fn skip(&mut self, n: u64) {
+        for _ in 0..n {
+            let y2 = self.slave.y[1];
+            self.slave.step(y2);
+        }
     }
 }
 
@@ -501,7 +513,8 @@ mod tests {
         let mut wire = vec![[0.0; 2]; n];
         tx.process_into(&msg, &mut wire);
         let mut out = vec![0.0; n];
-        rx.process_into(&wire, &mut out);
+        let mut e2 = vec![0.0; n];
+        rx.process_into(&wire, &mut out, &mut e2);
         let err: f64 = (80_000..n)
             .map(|i| (out[i] - msg[i]).abs())
             .fold(0.0, f64::max);
@@ -525,7 +538,8 @@ mod tests {
         let mut wire = vec![[0.0; 2]; n];
         tx.process_into(&msg, &mut wire);
         let mut out = vec![0.0; n];
-        rx.process_into(&wire, &mut out);
+        let mut e2 = vec![0.0; n];
+        rx.process_into(&wire, &mut out, &mut e2);
         let (mut se, mut ss) = (0.0, 0.0);
         for i in 50_000..n {
             se += (out[i] - msg[i]).powi(2);

@@ -86,8 +86,98 @@ pub fn bit_errors(a: &[u8], b: &[u8]) -> u64 {
         .sum()
 }
 
+/// The same metrics accumulated sample by sample, so a receiver can score a
+/// long recovery against a streamed reference in constant memory.
+#[derive(Clone, Debug, Default)]
+pub struct StreamMetrics {
+    n: u64,
+    s: f64,
+    e: f64,
+    sr: f64,
+    sy: f64,
+    sry: f64,
+    syy: f64,
+    frame: (f64, f64, usize),
+    frames: Vec<(f64, f64)>,
+}
+
+impl StreamMetrics {
+    pub fn push(&mut self, reference: &[f64], recovered: &[f64]) {
+        for (&r, &y) in reference.iter().zip(recovered) {
+            self.n += 1;
+            self.s += r * r;
+            self.e += (r - y) * (r - y);
+            self.sr += r;
+            self.sy += y;
+            self.sry += r * y;
+            self.syy += y * y;
+            self.frame.0 += r * r;
+            self.frame.1 += (r - y) * (r - y);
+            self.frame.2 += 1;
+            if self.frame.2 == SEG_FRAME {
+                // Two numbers per 256 samples: 1 h of 48 kHz audio is 10 MB.
+                self.frames.push((self.frame.0, self.frame.1));
+                self.frame = (0.0, 0.0, 0);
+            }
+        }
+    }
+    pub fn samples(&self) -> u64 {
+        self.n
+    }
+    pub fn snr_db(&self) -> f64 {
+        if self.s == 0.0 {
+            return f64::NAN;
+        }
+        10.0 * (self.s / self.e).log10()
+    }
+    pub fn seg_snr_db(&self) -> f64 {
+        if self.frames.is_empty() {
+            return f64::NAN;
+        }
+        let mean_s = self.frames.iter().map(|f| f.0).sum::<f64>() / self.frames.len() as f64;
+        let vals: Vec<f64> = self
+            .frames
+            .iter()
+            .filter(|f| f.0 > 1e-6 * mean_s && f.0 > 0.0)
+            .map(|&(s, e)| (10.0 * (s / e).log10()).clamp(SEG_CLAMP.0, SEG_CLAMP.1))
+            .collect();
+        if vals.is_empty() {
+            return f64::NAN;
+        }
+        vals.iter().sum::<f64>() / vals.len() as f64
+    }
+    pub fn correlation(&self) -> f64 {
+        let n = self.n as f64;
+        if self.n == 0 {
+            return f64::NAN;
+        }
+        let cov = self.sry - self.sr * self.sy / n;
+        let vr = self.s - self.sr * self.sr / n;
+        let vy = self.syy - self.sy * self.sy / n;
+        cov / (vr * vy).sqrt()
+    }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn streaming_equals_batch() {
+        let r: Vec<f64> = (0..5000).map(|i| (i as f64 * 0.03).sin()).collect();
+        let y: Vec<f64> = r
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.003 * (i as f64 * 1.3).cos())
+            .collect();
+        let mut m = StreamMetrics::default();
+        for (a, b) in r.chunks(333).zip(y.chunks(333)) {
+            m.push(a, b);
+        }
+        assert!((m.snr_db() - snr_db(&r, &y)).abs() < 1e-9);
+        assert!((m.seg_snr_db() - seg_snr_db(&r, &y)).abs() < 1e-9);
+        assert!((m.correlation() - correlation(&r, &y)).abs() < 1e-9);
+        assert_eq!(m.samples(), 5000);
+    }
+
     use super::*;
 
     #[test]

@@ -318,7 +318,7 @@ impl FileReceiver {
         }
         let wire = layout.header.wire;
         let block = bytes_per_pair(wire);
-        if layout.data_len as usize % block != 0 {
+        if !(layout.data_len as usize).is_multiple_of(block) {
             return Err(ChannelError::BadWav {
                 path: path.to_path_buf(),
                 why: format!(

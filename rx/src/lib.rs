@@ -1,0 +1,560 @@
+//! chaomask-rx: the receiver. Synchronises its slave oscillator from the
+//! sync signal x2 alone (`u = beta (y2 - x2)`, sampled and held at the
+//! sample clock), recovers `m = s - y_k`, writes the message, and reports
+//! how well it came back.
+//!
+//! # Layout
+//! - [`RxArgs`]: the flags (clap).
+//! - [`sink`]: where recovered samples go: a WAV at the original rate and
+//!   depth (streamed), or decoded text; scoring against a reference.
+//! - [`run`]: the receive loop (tokio, one thread) and the report.
+
+pub mod sink;
+
+use std::io::Write;
+use std::net::IpAddr;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use chaomask_channel::{Endpoint, Frame, FrameReceiver, Header, RecvOptions, WireFormat};
+use chaomask_core::Params;
+use chaomask_core::cli::ModelArgs;
+use chaomask_core::link::{MaskState, Quant, Receiver, SlaveMap};
+use clap::Parser;
+use rand::{RngExt, SeedableRng};
+
+use sink::Sink;
+
+/// Receive and unmask a message.
+#[derive(Parser, Debug, Clone)]
+#[command(name = "chaomask-rx", version, about = "chaomask receiver")]
+pub struct RxArgs {
+    /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind) or file:PATH.wav.
+    #[arg(long)]
+    pub from: String,
+    /// Recovered message: a WAV (audio) or a text file.
+    #[arg(long)]
+    pub output: Option<PathBuf>,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Controller gain: u = beta (y2 - x2).
+    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
+    pub beta: f64,
+    /// The original message (WAV or text file), for metrics.
+    #[arg(long)]
+    pub reference: Option<PathBuf>,
+    /// Write the metrics as JSON to this file.
+    #[arg(long)]
+    pub metrics_json: Option<PathBuf>,
+    /// Replace existing output files.
+    #[arg(long)]
+    pub force: bool,
+    /// Seed for the slave's initial state (printed).
+    #[arg(long, default_value_t = 2)]
+    pub seed: u64,
+    /// |y2 - x2| below this counts as locked (default: by wire format:
+    /// 1e-9 f64, 1e-5 f32, 8 PCM steps for pcm16).
+    #[arg(long)]
+    pub sync_threshold: Option<f64>,
+    /// Allow binding a non-loopback address.
+    #[arg(long)]
+    pub allow_remote: bool,
+    /// Seconds to wait for the sender (network endpoints).
+    #[arg(long, default_value_t = 60.0)]
+    pub accept_timeout_s: f64,
+    /// Seconds of silence mid-stream before giving up.
+    #[arg(long, default_value_t = 10.0)]
+    pub read_timeout_s: f64,
+    /// Print the summary as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Print nothing but the listening line and errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The receiver's measurements. JSON keys are stable.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RxReport {
+    pub from: String,
+    pub model: String,
+    pub beta: f64,
+    pub seed: u64,
+    pub kind: String,
+    pub masked_state: u8,
+    pub sample_rate: u32,
+    pub dt: f64,
+    pub wire: String,
+    pub lead_in: u64,
+    pub samples: u64,
+    pub message_samples: u64,
+    pub frames: u64,
+    pub frames_lost: u64,
+    pub samples_lost: u64,
+    pub duplicates: u64,
+    pub reordered: u64,
+    pub gaps: u64,
+    pub resync_max_s: Option<f64>,
+    pub resync_mean_s: Option<f64>,
+    pub sync_threshold: f64,
+    pub sync_time_s: Option<f64>,
+    pub locked_at_message: bool,
+    pub residual_e2_rms: f64,
+    pub residual_e2_max: f64,
+    pub crc_ok: Option<bool>,
+    pub snr_db: Option<f64>,
+    pub seg_snr_db: Option<f64>,
+    pub correlation: Option<f64>,
+    pub bit_errors: Option<u64>,
+    pub bits: Option<u64>,
+    pub text_crc_ok: Option<bool>,
+    pub output: Option<String>,
+    pub elapsed_s: f64,
+    pub realtime_factor: f64,
+    pub notes: Vec<String>,
+}
+
+pub fn error_line(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(": ")
+}
+
+fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
+    let addr = match ep {
+        Endpoint::Tcp { addr } | Endpoint::Udp { addr } => addr,
+        _ => return Ok(()),
+    };
+    let host = addr.rsplit_once(':').map(|(h, _)| h).unwrap_or(addr);
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let loopback = host == "localhost"
+        || host
+            .parse::<IpAddr>()
+            .map(|ip| ip.is_loopback())
+            .unwrap_or(false);
+    if !loopback && !allow_remote {
+        bail!(
+            "refusing to listen on {addr}: not a loopback address (pass --allow-remote to accept remote senders)"
+        );
+    }
+    Ok(())
+}
+
+/// Receive one stream. Prints `chaomask-rx: listening on SCHEME://ADDR`
+/// (flushed) once a network endpoint is bound, so a parent process can
+/// connect to an OS-chosen port.
+pub fn run(args: &RxArgs) -> Result<RxReport> {
+    let endpoint = Endpoint::parse(&args.from)?;
+    check_loopback(&endpoint, args.allow_remote)?;
+    if !args.beta.is_finite() {
+        bail!("--beta = {} is not a finite number", args.beta);
+    }
+    for (name, v) in [
+        ("--accept-timeout-s", args.accept_timeout_s),
+        ("--read-timeout-s", args.read_timeout_s),
+    ] {
+        if !(v.is_finite() && v > 0.0) {
+            bail!("{name} = {v} must be positive");
+        }
+    }
+    if let Some(t) = args.sync_threshold
+        && !(t.is_finite() && t > 0.0)
+    {
+        bail!("--sync-threshold = {t} must be positive");
+    }
+    for p in [&args.output, &args.metrics_json].into_iter().flatten() {
+        if p.exists() && !args.force {
+            bail!("{} exists; pass --force to replace it", p.display());
+        }
+    }
+    let model = args.model.resolve()?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    let report = rt.block_on(receive(args, &endpoint, model.params, model.describe()))?;
+    if let Some(path) = &args.metrics_json {
+        let json = serde_json::to_vec_pretty(&report)?;
+        write_atomic(path, &json)?;
+    }
+    if !args.quiet {
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&report)?);
+        } else {
+            print_report(&report);
+        }
+    }
+    Ok(report)
+}
+
+/// Write a small file through a temporary next to it.
+pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".chaomask-")
+        .suffix(".tmp")
+        .tempfile_in(dir)
+        .with_context(|| format!("creating a temporary file in {}", dir.display()))?;
+    tmp.write_all(bytes)?;
+    tmp.persist(path)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(())
+}
+
+fn default_threshold(wire: &WireFormat) -> f64 {
+    match *wire {
+        WireFormat::F64 => 1e-9,
+        WireFormat::F32 => 1e-5,
+        WireFormat::Pcm16 { sync_scale, .. } => 8.0 * sync_scale / 32767.0,
+    }
+}
+
+/// Whether the stream CRC can be checked, and its result.
+#[derive(Default)]
+struct Crc32Note {
+    /// Samples were skipped or overlapped, so the CRC cannot match.
+    broken: bool,
+    ok: Option<bool>,
+}
+
+/// Tracks locking: sync time in the lead-in, resync after gaps, residual.
+#[derive(Default)]
+struct LockTracker {
+    thr: f64,
+    lead_in: u64,
+    last_unlocked_lead: Option<u64>,
+    locked_at_message: Option<bool>,
+    e2_sum2: f64,
+    e2_n: u64,
+    e2_max: f64,
+    gap_start: Option<u64>,
+    resyncs: Vec<u64>,
+}
+
+impl LockTracker {
+    fn push(&mut self, first: u64, e2: &[f64]) {
+        for (i, &e) in e2.iter().enumerate() {
+            let n = first + i as u64;
+            if n < self.lead_in {
+                if e >= self.thr {
+                    self.last_unlocked_lead = Some(n);
+                }
+                if n + 1 == self.lead_in {
+                    self.locked_at_message = Some(e < self.thr);
+                }
+            } else {
+                self.e2_sum2 += e * e;
+                self.e2_n += 1;
+                self.e2_max = self.e2_max.max(e);
+            }
+            if let Some(g) = self.gap_start
+                && e < self.thr
+            {
+                self.resyncs.push(n - g);
+                self.gap_start = None;
+            }
+        }
+    }
+    fn gap(&mut self, resume_at: u64) {
+        if self.gap_start.is_none() {
+            self.gap_start = Some(resume_at);
+        }
+    }
+}
+
+async fn receive(
+    args: &RxArgs,
+    endpoint: &Endpoint,
+    params: Params,
+    model: String,
+) -> Result<RxReport> {
+    let opts = RecvOptions {
+        accept_timeout: Some(Duration::from_secs_f64(args.accept_timeout_s)),
+        read_timeout: Some(Duration::from_secs_f64(args.read_timeout_s)),
+        ..RecvOptions::default()
+    };
+    let (mut rxch, bound) = FrameReceiver::bind(endpoint, &opts)
+        .await
+        .with_context(|| format!("opening {}", args.from))?;
+    if let Some(a) = bound {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "chaomask-rx: listening on {}://{a}", endpoint.scheme())?;
+        out.flush()?;
+    }
+    let t0 = Instant::now();
+    let header: Header = match rxch.recv().await? {
+        Some(Frame::Header(h)) => h,
+        Some(other) => bail!(
+            "the stream did not start with a header (got {})",
+            frame_name(&other)
+        ),
+        None => bail!("the stream ended before its header"),
+    };
+    let mask = MaskState::from_number(header.masked_state).ok_or_else(|| {
+        anyhow::anyhow!(
+            "header names masked state {} (expected 1 or 3)",
+            header.masked_state
+        )
+    })?;
+    let thr = args
+        .sync_threshold
+        .unwrap_or_else(|| default_threshold(&header.wire));
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(args.seed);
+    let y0 = [
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+        rng.random_range(-1.0..1.0),
+    ];
+    let mut receiver = Receiver {
+        slave: SlaveMap::new(params, args.beta, header.dt, Quant::None, y0),
+        mask,
+    };
+    let mut sink = Sink::new(
+        &header,
+        args.output.as_deref(),
+        args.reference.as_deref(),
+        args.force,
+    )?;
+    let mut lock = LockTracker {
+        thr,
+        lead_in: header.lead_in,
+        ..LockTracker::default()
+    };
+    let mut crc = Crc32Note::default();
+    let mut running_crc = chaomask_channel::Crc::new();
+    let (mut expected, mut frames, mut lost) = (0u64, 0u64, 0u64);
+    let mut gaps = 0u64;
+    let mut out = Vec::new();
+    let mut e2 = Vec::new();
+    let mut end = None;
+    while let Some(frame) = rxch.recv().await? {
+        match frame {
+            Frame::Header(_) => bail!("a second header arrived mid-stream"),
+            Frame::End(e) => {
+                end = Some(e);
+                break;
+            }
+            Frame::Data(d) => {
+                frames += 1;
+                let mut pairs: &[[f64; 2]] = &d.pairs;
+                let mut first = d.first_sample;
+                if first > expected {
+                    let gap = first - expected;
+                    if gap > 1 << 32 {
+                        bail!(
+                            "frame claims to start at sample {first}, {gap} samples after the last one"
+                        );
+                    }
+                    receiver.skip(gap);
+                    sink.gap(expected, gap)?;
+                    lock.gap(first);
+                    lost += gap;
+                    gaps += 1;
+                    crc.broken = true;
+                } else if first < expected {
+                    // Overlap (a duplicate the transport let through): keep the new part.
+                    let skip = (expected - first).min(pairs.len() as u64) as usize;
+                    pairs = &pairs[skip..];
+                    first += skip as u64;
+                    crc.broken = true;
+                }
+                if pairs.is_empty() {
+                    continue;
+                }
+                running_crc.update(d.format, pairs);
+                out.resize(pairs.len(), 0.0);
+                e2.resize(pairs.len(), 0.0);
+                receiver.process_into(pairs, &mut out, &mut e2);
+                lock.push(first, &e2);
+                sink.push(first, &out)?;
+                expected = first + pairs.len() as u64;
+            }
+        }
+    }
+    let total = header.lead_in + header.message_len.unwrap_or(0);
+    let mut notes = Vec::new();
+    match end {
+        Some(e) => {
+            if e.total_samples != total {
+                notes.push(format!(
+                    "end frame says {} samples, header planned {total}",
+                    e.total_samples
+                ));
+            }
+            if expected < e.total_samples {
+                let tail = e.total_samples - expected;
+                sink.gap(expected, tail)?;
+                lost += tail;
+            }
+            if !crc.broken && !matches!(endpoint, Endpoint::File { .. }) {
+                crc.ok = Some(running_crc.value() == e.crc32);
+            }
+        }
+        None => {
+            if matches!(endpoint, Endpoint::Udp { .. }) {
+                notes.push(
+                    "the end frame never arrived (lost); stopped after the idle timeout".into(),
+                );
+                if expected < total {
+                    sink.gap(expected, total - expected)?;
+                    lost += total - expected;
+                }
+            } else {
+                bail!("the stream closed after {expected} of {total} samples without an end frame");
+            }
+        }
+    }
+    if crc.ok == Some(false) {
+        notes.push("CRC mismatch: the samples were altered in transit".into());
+    }
+    let udp = rxch.udp_stats();
+    let finished = sink.finish()?;
+    let elapsed = t0.elapsed().as_secs_f64();
+    let fs = header.sample_rate as f64;
+    let sync_time_s = match lock.last_unlocked_lead {
+        None => Some(0.0),
+        Some(n) if lock.locked_at_message == Some(true) => Some((n + 1) as f64 / fs),
+        Some(_) => None,
+    };
+    if lock.locked_at_message == Some(false) {
+        notes.push(format!(
+            "the receiver had not locked (|e2| >= {thr:e}) when the message started: wrong key, beta, or too short a lead-in"
+        ));
+    }
+    let resync: Vec<f64> = lock.resyncs.iter().map(|&n| n as f64 / fs).collect();
+    Ok(RxReport {
+        from: args.from.clone(),
+        model,
+        beta: args.beta,
+        seed: args.seed,
+        kind: format!("{:?}", header.kind).to_lowercase(),
+        masked_state: header.masked_state,
+        sample_rate: header.sample_rate,
+        dt: header.dt,
+        wire: format!("{:?}", header.wire),
+        lead_in: header.lead_in,
+        samples: expected,
+        message_samples: header.message_len.unwrap_or(0),
+        frames,
+        frames_lost: udp.map(|u| u.lost_frames).unwrap_or(0),
+        samples_lost: lost,
+        duplicates: udp.map(|u| u.duplicates).unwrap_or(0),
+        reordered: udp.map(|u| u.reordered).unwrap_or(0),
+        gaps,
+        resync_max_s: resync.iter().copied().reduce(f64::max),
+        resync_mean_s: (!resync.is_empty())
+            .then(|| resync.iter().sum::<f64>() / resync.len() as f64),
+        sync_threshold: thr,
+        sync_time_s,
+        locked_at_message: lock.locked_at_message.unwrap_or(false),
+        residual_e2_rms: if lock.e2_n > 0 {
+            (lock.e2_sum2 / lock.e2_n as f64).sqrt()
+        } else {
+            0.0
+        },
+        residual_e2_max: lock.e2_max,
+        crc_ok: crc.ok,
+        snr_db: finished.snr_db,
+        seg_snr_db: finished.seg_snr_db,
+        correlation: finished.correlation,
+        bit_errors: finished.bit_errors,
+        bits: finished.bits,
+        text_crc_ok: finished.text_crc_ok,
+        output: finished.output,
+        elapsed_s: elapsed,
+        realtime_factor: expected as f64 / fs / elapsed.max(1e-9),
+        notes: notes.into_iter().chain(finished.notes).collect(),
+    })
+}
+
+fn frame_name(f: &Frame) -> &'static str {
+    match f {
+        Frame::Header(_) => "a header",
+        Frame::Data(_) => "a data frame",
+        Frame::End(_) => "an end frame",
+    }
+}
+
+fn opt(v: Option<f64>, unit: &str) -> String {
+    v.map(|x| format!("{x:.2}{unit}"))
+        .unwrap_or_else(|| "-".into())
+}
+
+fn print_report(r: &RxReport) {
+    println!("chaomask-rx <- {}", r.from);
+    println!(
+        "  key: {}; beta = {}; slave seed {}",
+        r.model, r.beta, r.seed
+    );
+    println!(
+        "  {} message under x{}, {} Hz, dt {:.6}, wire {}",
+        r.kind, r.masked_state, r.sample_rate, r.dt, r.wire
+    );
+    println!(
+        "  received {} samples in {} frames; lost {} samples ({} frames, {} gaps); duplicates {}, reordered {}",
+        r.samples, r.frames, r.samples_lost, r.frames_lost, r.gaps, r.duplicates, r.reordered
+    );
+    match r.sync_time_s {
+        Some(t) => println!(
+            "  locked after {t:.4} s (|e2| < {:e}); lead-in {:.4} s",
+            r.sync_threshold,
+            r.lead_in as f64 / r.sample_rate as f64
+        ),
+        None => println!(
+            "  NOT locked when the message started (|e2| threshold {:e})",
+            r.sync_threshold
+        ),
+    }
+    if r.gaps > 0 {
+        println!(
+            "  re-locked after gaps: mean {}, max {}",
+            opt(r.resync_mean_s, " s"),
+            opt(r.resync_max_s, " s")
+        );
+    }
+    println!(
+        "  residual |e2| after lock: rms {:.3e}, max {:.3e}",
+        r.residual_e2_rms, r.residual_e2_max
+    );
+    if let Some(ok) = r.crc_ok {
+        println!("  stream CRC: {}", if ok { "ok" } else { "MISMATCH" });
+    }
+    if r.snr_db.is_some() {
+        println!(
+            "  recovered SNR {} , segmental SNR {}, correlation {}",
+            opt(r.snr_db, " dB"),
+            opt(r.seg_snr_db, " dB"),
+            r.correlation
+                .map(|c| format!("{c:.6}"))
+                .unwrap_or_else(|| "-".into())
+        );
+    }
+    if let Some(b) = r.bits {
+        println!(
+            "  text: {} bit errors out of {b}; CRC {}",
+            r.bit_errors.unwrap_or(0),
+            match r.text_crc_ok {
+                Some(true) => "passed",
+                Some(false) => "FAILED",
+                None => "-",
+            }
+        );
+    } else if let Some(ok) = r.text_crc_ok {
+        println!("  text CRC {}", if ok { "passed" } else { "FAILED" });
+    }
+    if let Some(o) = &r.output {
+        println!("  wrote {o}");
+    }
+    for n in &r.notes {
+        println!("  note: {n}");
+    }
+    println!(
+        "  {:.3} s wall, {:.1}x real time",
+        r.elapsed_s, r.realtime_factor
+    );
+}

@@ -1,0 +1,14 @@
+//! `chaomask-rx`: thin binary over [`chaomask_rx::run`].
+
+use clap::Parser;
+
+fn main() {
+    let args = chaomask_rx::RxArgs::parse();
+    match chaomask_rx::run(&args) {
+        Ok(_) => {}
+        Err(e) => {
+            eprintln!("chaomask-rx: error: {}", chaomask_rx::error_line(&e));
+            std::process::exit(1);
+        }
+    }
+}

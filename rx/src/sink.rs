@@ -1,0 +1,310 @@
+//! Where recovered samples go. The receiver hands every recovered sample
+//! (lead-in included) to a [`Sink`] with its stream index; the sink keeps
+//! the message part, undoes the transmitter's gain, and either streams it
+//! into a WAV at the original rate and depth or collects text symbols.
+//! With a reference it scores the recovery as it goes.
+
+use std::path::Path;
+
+use anyhow::{Context, Result, bail};
+use chaomask_channel::message::{MessageReader, MessageWriter, Resampler};
+use chaomask_channel::{Header, MessageKind};
+use chaomask_core::metrics::{StreamMetrics, bit_errors};
+use chaomask_core::text;
+
+/// What the sink measured once finished.
+#[derive(Default)]
+pub struct Finished {
+    pub snr_db: Option<f64>,
+    pub seg_snr_db: Option<f64>,
+    pub correlation: Option<f64>,
+    pub bit_errors: Option<u64>,
+    pub bits: Option<u64>,
+    pub text_crc_ok: Option<bool>,
+    pub output: Option<String>,
+    pub notes: Vec<String>,
+}
+
+pub enum Sink {
+    Audio(AudioSink),
+    Text(TextSink),
+}
+
+pub struct AudioSink {
+    lead_in: u64,
+    msg_len: u64,
+    orig_len: u64,
+    gain: f64,
+    resampler: Option<Resampler>,
+    writer: Option<MessageWriter>,
+    output: Option<String>,
+    reference: Option<MessageReader>,
+    ref_buf: Vec<f64>,
+    metrics: StreamMetrics,
+    /// Samples at the original rate handed on so far.
+    done: u64,
+    scratch: Vec<f64>,
+    resampled: Vec<f64>,
+}
+
+pub struct TextSink {
+    lead_in: u64,
+    symbols: Vec<f64>,
+    msg_len: u64,
+    symbol_len: usize,
+    gain: f64,
+    output: Option<std::path::PathBuf>,
+    reference: Option<Vec<u8>>,
+    force: bool,
+}
+
+/// Most text symbols a receiver accepts (bounded before allocating).
+fn max_text_symbols(symbol_len: usize) -> u64 {
+    text::symbols_len(text::MAX_TEXT_BYTES, symbol_len) as u64
+}
+
+impl Sink {
+    pub fn new(
+        h: &Header,
+        output: Option<&Path>,
+        reference: Option<&Path>,
+        force: bool,
+    ) -> Result<Sink> {
+        let msg_len = h.message_len.unwrap_or(0);
+        match h.kind {
+            MessageKind::Audio => {
+                if h.orig_sample_rate == 0 {
+                    bail!("audio header without an original sample rate");
+                }
+                let resampler = if h.orig_sample_rate != h.sample_rate {
+                    Some(Resampler::new(h.sample_rate, h.orig_sample_rate)?)
+                } else {
+                    None
+                };
+                let writer = match output {
+                    Some(p) => Some(
+                        MessageWriter::create(
+                            p,
+                            h.orig_sample_rate,
+                            h.orig_bits,
+                            h.orig_float,
+                            force,
+                        )
+                        .with_context(|| format!("creating {}", p.display()))?,
+                    ),
+                    None => None,
+                };
+                let reference = match reference {
+                    Some(p) => {
+                        let r = MessageReader::open(p)?;
+                        if r.info().sample_rate != h.orig_sample_rate {
+                            bail!(
+                                "reference {} is at {} Hz but the message was sent from {} Hz",
+                                p.display(),
+                                r.info().sample_rate,
+                                h.orig_sample_rate
+                            );
+                        }
+                        Some(r)
+                    }
+                    None => None,
+                };
+                Ok(Sink::Audio(AudioSink {
+                    lead_in: h.lead_in,
+                    msg_len,
+                    orig_len: h.orig_len,
+                    gain: h.msg_gain,
+                    resampler,
+                    writer,
+                    output: output.map(|p| p.display().to_string()),
+                    reference,
+                    ref_buf: Vec::new(),
+                    metrics: StreamMetrics::default(),
+                    done: 0,
+                    scratch: Vec::new(),
+                    resampled: Vec::new(),
+                }))
+            }
+            MessageKind::Text => {
+                let sl = h.symbol_len as usize;
+                if sl == 0 {
+                    bail!("text header with symbol length 0");
+                }
+                if msg_len > max_text_symbols(sl) {
+                    bail!(
+                        "text message of {msg_len} symbols is longer than the {} accepted",
+                        max_text_symbols(sl)
+                    );
+                }
+                let reference = match reference {
+                    Some(p) => Some(
+                        chaomask_core::cli::read_bounded(p, text::MAX_TEXT_BYTES as u64)?
+                            .into_bytes(),
+                    ),
+                    None => None,
+                };
+                Ok(Sink::Text(TextSink {
+                    lead_in: h.lead_in,
+                    symbols: Vec::with_capacity(msg_len as usize),
+                    msg_len,
+                    symbol_len: sl,
+                    gain: h.msg_gain,
+                    output: output.map(Path::to_path_buf),
+                    reference,
+                    force,
+                }))
+            }
+        }
+    }
+
+    /// Recovered samples `rec` starting at stream index `first`.
+    pub fn push(&mut self, first: u64, rec: &[f64]) -> Result<()> {
+        let (lead, len) = match self {
+            Sink::Audio(a) => (a.lead_in, a.msg_len),
+            Sink::Text(t) => (t.lead_in, t.msg_len),
+        };
+        let end = first + rec.len() as u64;
+        if end <= lead || first >= lead + len {
+            return Ok(());
+        }
+        let from = lead.saturating_sub(first) as usize;
+        let to = ((lead + len).min(end) - first) as usize;
+        let part = &rec[from..to];
+        match self {
+            Sink::Audio(a) => a.push(part),
+            Sink::Text(t) => {
+                t.symbols.extend(part.iter().map(|v| v / t.gain));
+                Ok(())
+            }
+        }
+    }
+
+    /// `n` samples from stream index `first` never arrived: silence.
+    pub fn gap(&mut self, first: u64, n: u64) -> Result<()> {
+        const CHUNK: u64 = 1 << 16;
+        let zeros = vec![0.0; CHUNK.min(n) as usize];
+        let mut at = first;
+        while at < first + n {
+            let k = CHUNK.min(first + n - at);
+            self.push(at, &zeros[..k as usize])?;
+            at += k;
+        }
+        Ok(())
+    }
+
+    pub fn finish(self) -> Result<Finished> {
+        match self {
+            Sink::Audio(a) => a.finish(),
+            Sink::Text(t) => t.finish(),
+        }
+    }
+}
+
+impl AudioSink {
+    fn push(&mut self, part: &[f64]) -> Result<()> {
+        self.scratch.clear();
+        self.scratch.extend(part.iter().map(|v| v / self.gain));
+        match &mut self.resampler {
+            None => {
+                let s = std::mem::take(&mut self.scratch);
+                self.emit(&s)?;
+                self.scratch = s;
+            }
+            Some(r) => {
+                self.resampled.clear();
+                r.process(&self.scratch, &mut self.resampled)?;
+                let s = std::mem::take(&mut self.resampled);
+                self.emit(&s)?;
+                self.resampled = s;
+            }
+        }
+        Ok(())
+    }
+
+    /// Samples at the original rate: write, score, never past `orig_len`.
+    fn emit(&mut self, x: &[f64]) -> Result<()> {
+        let room = self.orig_len.saturating_sub(self.done) as usize;
+        let x = &x[..x.len().min(room)];
+        if x.is_empty() {
+            return Ok(());
+        }
+        if let Some(w) = &mut self.writer {
+            w.write(x)?;
+        }
+        if let Some(r) = &mut self.reference {
+            self.ref_buf.clear();
+            let got = r.read_mono(&mut self.ref_buf, x.len())?;
+            self.metrics.push(&self.ref_buf[..got], &x[..got]);
+        }
+        self.done += x.len() as u64;
+        Ok(())
+    }
+
+    fn finish(mut self) -> Result<Finished> {
+        if let Some(mut r) = self.resampler.take() {
+            let mut tail = Vec::new();
+            r.finish(&mut tail)?;
+            self.emit(&tail)?;
+        }
+        let mut notes = Vec::new();
+        if self.done < self.orig_len {
+            let pad = vec![0.0; (self.orig_len - self.done) as usize];
+            notes.push(format!(
+                "padded {} missing samples at the end with silence",
+                pad.len()
+            ));
+            self.emit(&pad)?;
+        }
+        if let Some(w) = self.writer.take() {
+            w.finish()?;
+        }
+        let has_ref = self.reference.is_some();
+        let m = &self.metrics;
+        Ok(Finished {
+            snr_db: has_ref.then(|| m.snr_db()),
+            seg_snr_db: has_ref.then(|| m.seg_snr_db()),
+            correlation: has_ref.then(|| m.correlation()),
+            output: self.output,
+            notes,
+            ..Finished::default()
+        })
+    }
+}
+
+impl TextSink {
+    fn finish(self) -> Result<Finished> {
+        let mut f = Finished::default();
+        match text::demodulate(&self.symbols, self.symbol_len) {
+            Ok(d) => {
+                f.text_crc_ok = Some(d.crc_ok);
+                if let Some(r) = &self.reference {
+                    let want = text::frame_bytes(r)?;
+                    f.bits = Some(want.len() as u64 * 8);
+                    f.bit_errors = Some(bit_errors(&d.raw, &want));
+                }
+                if let Some(p) = &self.output {
+                    if p.exists() && !self.force {
+                        bail!("{} exists; pass --force to replace it", p.display());
+                    }
+                    crate::write_atomic(p, &d.payload)?;
+                    f.output = Some(p.display().to_string());
+                }
+                if !d.crc_ok {
+                    f.notes
+                        .push("text CRC failed: the recovered text has errors".into());
+                }
+            }
+            Err(e) => {
+                f.text_crc_ok = Some(false);
+                f.notes.push(format!("text could not be decoded: {e}"));
+                if let Some(r) = &self.reference {
+                    let want = text::frame_bytes(r)?;
+                    let got = text::demodulate_bits(&self.symbols, self.symbol_len);
+                    f.bits = Some(want.len() as u64 * 8);
+                    f.bit_errors = Some(bit_errors(&got[..got.len().min(want.len())], &want));
+                }
+            }
+        }
+        Ok(f)
+    }
+}

@@ -1,0 +1,346 @@
+//! `chaomask demo`: the product's main job end to end. Starts the receiver
+//! and the transmitter as two real processes (this same binary, `rx` and
+//! `tx` subcommands) over loopback TCP on an OS-chosen port, with the
+//! bundled speech sample; then the same over a 16-bit transmission file,
+//! a text message, and a receiver holding a slightly wrong key.
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use chaomask_core::{Key, Params};
+use clap::Args;
+
+use crate::out::OutDir;
+
+#[derive(Args, Debug)]
+pub struct DemoArgs {
+    /// Speech sample to send (default: the bundled espeak-ng recording).
+    #[arg(long)]
+    pub input: Option<PathBuf>,
+    /// Text sample to send.
+    #[arg(long)]
+    pub text_file: Option<PathBuf>,
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub force: bool,
+    /// Longest a single transmission may take (seconds).
+    #[arg(long, default_value_t = 120.0)]
+    pub timeout_s: f64,
+}
+
+fn sample(name: &str) -> PathBuf {
+    let here = Path::new("samples").join(name);
+    if here.exists() {
+        return here;
+    }
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("samples")
+        .join(name)
+}
+
+struct Run {
+    rx_json: serde_json::Value,
+    rx_text: String,
+    tx_text: String,
+}
+
+fn wait_bounded(
+    mut child: Child,
+    what: &str,
+    deadline: Instant,
+) -> Result<(std::process::ExitStatus, String, String)> {
+    let mut stdout = child.stdout.take().map(BufReader::new);
+    let mut stderr = child.stderr.take();
+    let out_t = std::thread::spawn(move || {
+        let mut s = String::new();
+        if let Some(o) = stdout.as_mut() {
+            let _ = o.read_to_string(&mut s);
+        }
+        s
+    });
+    let err_t = std::thread::spawn(move || {
+        let mut s = String::new();
+        if let Some(e) = stderr.as_mut() {
+            let _ = e.read_to_string(&mut s);
+        }
+        s
+    });
+    let status = loop {
+        if let Some(st) = child.try_wait()? {
+            break st;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let _ = child.wait();
+            bail!("{what} did not finish in time and was stopped");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Ok((
+        status,
+        out_t.join().unwrap_or_default(),
+        err_t.join().unwrap_or_default(),
+    ))
+}
+
+/// Start rx on `from` (tcp://127.0.0.1:0 or a file), then tx to where rx
+/// listens, and collect both reports.
+fn transmit(
+    exe: &Path,
+    rx_args: &[String],
+    tx_args: &[String],
+    from: &str,
+    timeout: Duration,
+) -> Result<Run> {
+    let deadline = Instant::now() + timeout;
+    let is_net = from.starts_with("tcp://") || from.starts_with("udp://");
+    if !is_net {
+        // File channel: tx writes the transmission, then rx reads it.
+        let tx = Command::new(exe)
+            .arg("tx")
+            .args(tx_args)
+            .args(["--to", from])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .context("starting the transmitter")?;
+        let (st, tx_text, tx_err) = wait_bounded(tx, "the transmitter", deadline)?;
+        if !st.success() {
+            bail!("the transmitter failed: {}", tx_err.trim());
+        }
+        let rx = Command::new(exe)
+            .arg("rx")
+            .args(["--from", from, "--json"])
+            .args(rx_args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .context("starting the receiver")?;
+        let (st, rx_out, rx_err) = wait_bounded(rx, "the receiver", deadline)?;
+        if !st.success() {
+            bail!("the receiver failed: {}", rx_err.trim());
+        }
+        return Ok(Run {
+            rx_json: serde_json::from_str(&rx_out).context("reading the receiver's JSON report")?,
+            rx_text: rx_err,
+            tx_text,
+        });
+    }
+    let mut rx = Command::new(exe)
+        .arg("rx")
+        .args(["--from", from, "--json", "--accept-timeout-s", "30"])
+        .args(rx_args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .context("starting the receiver")?;
+    // The first stdout line says where it listens.
+    let mut out = BufReader::new(rx.stdout.take().expect("piped"));
+    let mut line = String::new();
+    out.read_line(&mut line)?;
+    let addr = line
+        .trim()
+        .strip_prefix("chaomask-rx: listening on ")
+        .map(str::to_string);
+    let Some(addr) = addr else {
+        let _ = rx.kill();
+        let mut err = String::new();
+        if let Some(mut e) = rx.stderr.take() {
+            let _ = e.read_to_string(&mut err);
+        }
+        bail!("the receiver did not start: {}", err.trim());
+    };
+    let tx = Command::new(exe)
+        .arg("tx")
+        .args(tx_args)
+        .args(["--to", &addr])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .context("starting the transmitter")?;
+    let (st, tx_text, tx_err) = wait_bounded(tx, "the transmitter", deadline)?;
+    if !st.success() {
+        let _ = rx.kill();
+        bail!("the transmitter failed: {}", tx_err.trim());
+    }
+    rx.stdout = Some(out.into_inner());
+    let (st, rx_out, rx_err) = wait_bounded(rx, "the receiver", deadline)?;
+    if !st.success() {
+        bail!("the receiver failed: {}", rx_err.trim());
+    }
+    Ok(Run {
+        rx_json: serde_json::from_str(&rx_out).context("reading the receiver's JSON report")?,
+        rx_text: rx_err,
+        tx_text,
+    })
+}
+
+fn f(v: &serde_json::Value, k: &str) -> String {
+    match v.get(k) {
+        Some(serde_json::Value::Number(n)) => {
+            let x = n.as_f64().unwrap_or(f64::NAN);
+            if x.fract() == 0.0 && x.abs() < 1e15 {
+                format!("{x}")
+            } else {
+                format!("{x:.2}")
+            }
+        }
+        Some(serde_json::Value::Bool(b)) => b.to_string(),
+        Some(serde_json::Value::Null) | None => "-".into(),
+        Some(other) => other.to_string(),
+    }
+}
+
+pub fn run(a: &DemoArgs) -> Result<()> {
+    let exe = std::env::current_exe().context("finding this program")?;
+    let speech = a
+        .input
+        .clone()
+        .unwrap_or_else(|| sample("speech-16k-mono-s16.wav"));
+    let text = a.text_file.clone().unwrap_or_else(|| sample("message.txt"));
+    for p in [&speech, &text] {
+        if !p.exists() {
+            bail!(
+                "sample {} not found (run from the repository, or pass --input/--text-file)",
+                p.display()
+            );
+        }
+    }
+    if !(a.timeout_s.is_finite() && a.timeout_s > 0.0) {
+        bail!("--timeout-s = {} must be positive", a.timeout_s);
+    }
+    let timeout = Duration::from_secs_f64(a.timeout_s);
+    let out = OutDir::open(&a.out, a.force)?;
+    let s = |p: &Path| p.display().to_string();
+    let rec = out.file("recovered-tcp.wav");
+    let rec_file = out.file("recovered-file.wav");
+    let rec_text = out.file("recovered.txt");
+    let tx_file = out.file("transmission.wav");
+    let wrong_key = out.file("wrong-key.toml");
+    let wrong = Params::PAPER.perturbed("c", 0.01)?;
+    out.write(
+        "wrong-key.toml",
+        Key {
+            params: wrong,
+            initial: None,
+        }
+        .to_toml_string()
+        .as_bytes(),
+    )?;
+    if tx_file.exists() {
+        std::fs::remove_file(&tx_file).ok();
+    }
+
+    println!(
+        "chaomask demo: transmitter and receiver as two processes (this binary), output in {}",
+        out.path.display()
+    );
+    println!(
+        "message: {} (masked under x1 at -30 dB, chaos peak at 1 kHz)",
+        speech.display()
+    );
+    let mut rows = Vec::new();
+
+    let r = transmit(
+        &exe,
+        &[
+            "--output".into(),
+            s(&rec),
+            "--reference".into(),
+            s(&speech),
+            "--force".into(),
+            "--metrics-json".into(),
+            s(&out.file("metrics-tcp.json")),
+        ],
+        &["--input".into(), s(&speech)],
+        "tcp://127.0.0.1:0",
+        timeout,
+    )?;
+    print!("{}", r.tx_text);
+    rows.push(("speech, TCP loopback, f32 wire", r.rx_json));
+
+    let r = transmit(
+        &exe,
+        &[
+            "--output".into(),
+            s(&rec_file),
+            "--reference".into(),
+            s(&speech),
+            "--force".into(),
+        ],
+        &["--input".into(), s(&speech)],
+        &format!("file:{}", s(&tx_file)),
+        timeout,
+    )?;
+    rows.push(("speech, 16-bit transmission WAV", r.rx_json));
+
+    let r = transmit(
+        &exe,
+        &[
+            "--output".into(),
+            s(&rec_text),
+            "--reference".into(),
+            s(&text),
+            "--force".into(),
+        ],
+        &["--text-file".into(), s(&text)],
+        "tcp://127.0.0.1:0",
+        timeout,
+    )?;
+    rows.push(("text, TCP loopback", r.rx_json));
+
+    let r = transmit(
+        &exe,
+        &[
+            "--key".into(),
+            s(&wrong_key),
+            "--reference".into(),
+            s(&speech),
+        ],
+        &["--input".into(), s(&speech)],
+        "tcp://127.0.0.1:0",
+        timeout,
+    )?;
+    let _ = r.rx_text;
+    rows.push(("speech, receiver key with c off by +1%", r.rx_json));
+
+    println!();
+    println!(
+        "{:<42} {:>9} {:>9} {:>9} {:>9} {:>12} {:>8}",
+        "run", "SNR dB", "segSNR", "corr", "sync s", "bit errors", "x rt"
+    );
+    for (name, j) in &rows {
+        let be = match (j.get("bit_errors"), j.get("bits")) {
+            (Some(serde_json::Value::Number(e)), Some(serde_json::Value::Number(b))) => {
+                format!("{e}/{b}")
+            }
+            _ => "-".into(),
+        };
+        println!(
+            "{:<42} {:>9} {:>9} {:>9} {:>9} {:>12} {:>8}",
+            name,
+            f(j, "snr_db"),
+            f(j, "seg_snr_db"),
+            f(j, "correlation"),
+            f(j, "sync_time_s"),
+            be,
+            f(j, "realtime_factor")
+        );
+    }
+    println!();
+    println!(
+        "files: {}, {}, {}, {}",
+        s(&rec),
+        s(&rec_file),
+        s(&rec_text),
+        s(&tx_file)
+    );
+    println!(
+        "chaotic masking is not encryption: see `chaomask attack` and the README's Security section."
+    );
+    Ok(())
+}

@@ -1,0 +1,260 @@
+//! chaomask-tx: the transmitter. Reads a message (WAV or text), runs the
+//! master oscillator on the message's sample clock, hides the message
+//! under x1 or x3, and streams `[x2, x_k + m]` per sample to an endpoint.
+//!
+//! # Layout
+//! - [`TxArgs`]: the flags (clap), validated into a [`plan::TxPlan`] once.
+//! - [`plan`]: time scale, masking level, lead-in, wire format: everything
+//!   decided before the first sample.
+//! - [`run`]: the streaming loop (tokio, one thread).
+
+pub mod plan;
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use chaomask_channel::{Crc, Data, End, Endpoint, Frame, FrameSender, SendOptions};
+use chaomask_core::cli::{ModelArgs, fmt_seconds};
+use clap::Parser;
+
+pub use plan::{MessageSource, TxPlan};
+
+/// Transmit a masked message.
+#[derive(Parser, Debug, Clone)]
+#[command(name = "chaomask-tx", version, about = "chaomask transmitter")]
+pub struct TxArgs {
+    /// Message WAV (PCM 8/16/24/32-bit or 32-bit float, any channels, any rate).
+    #[arg(long, group = "message")]
+    pub input: Option<PathBuf>,
+    /// Message text (UTF-8).
+    #[arg(long, group = "message")]
+    pub text: Option<String>,
+    /// Message text from a UTF-8 file.
+    #[arg(long, group = "message")]
+    pub text_file: Option<PathBuf>,
+    /// Where to send: tcp://HOST:PORT, udp://HOST:PORT or file:PATH.wav.
+    #[arg(long)]
+    pub to: String,
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// State that carries the message: x1 or x3.
+    #[arg(long, default_value = "x1")]
+    pub mask: String,
+    /// Message RMS relative to the masked state's RMS (dB).
+    #[arg(long, default_value_t = -30.0, allow_hyphen_values = true)]
+    pub level_db: f64,
+    /// Where the chaos's spectral peak sits in the audio band (Hz): sets the
+    /// oscillator's time units per sample.
+    #[arg(long, default_value_t = 1000.0)]
+    pub carrier_hz: f64,
+    /// Simulation sample rate (Hz); default: the WAV's own rate (16000 for text).
+    #[arg(long)]
+    pub rate: Option<u32>,
+    /// Wire format: f32 | f64 (network) or pcm16 | f32 (file). Default:
+    /// f32 on the network, pcm16 in a file.
+    #[arg(long)]
+    pub format: Option<String>,
+    /// Pace the stream at the sample clock (default: as fast as the receiver takes it).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Seed for the master's initial state (printed; ignored when the key has one).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The receiver gain the lead-in is designed for.
+    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
+    pub design_beta: f64,
+    /// Override the lead-in (seconds of pure chaos before the message).
+    #[arg(long)]
+    pub lead_in_s: Option<f64>,
+    /// Text: samples per bit.
+    #[arg(long, default_value_t = 64)]
+    pub symbol_len: u32,
+    /// Sample pairs per data frame.
+    #[arg(long, default_value_t = 4096)]
+    pub frame_pairs: usize,
+    /// Replace an existing transmission file.
+    #[arg(long)]
+    pub force: bool,
+    /// Give up connecting after this many seconds.
+    #[arg(long, default_value_t = 5.0)]
+    pub connect_timeout_s: f64,
+    /// Print the summary as JSON.
+    #[arg(long)]
+    pub json: bool,
+    /// Print nothing but errors.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// What was sent.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct TxReport {
+    pub to: String,
+    pub model: String,
+    pub seed: u64,
+    pub x0: [f64; 3],
+    pub mask: String,
+    pub sample_rate: u32,
+    pub dt: f64,
+    pub carrier_hz: f64,
+    pub nu_peak: f64,
+    pub level_db: f64,
+    pub msg_gain: f64,
+    pub lead_in: u64,
+    pub lead_in_s: f64,
+    pub link_cle: f64,
+    pub message_samples: u64,
+    pub total_samples: u64,
+    pub frames: u64,
+    pub crc32: u32,
+    pub wire: String,
+    pub notes: Vec<String>,
+    pub elapsed_s: f64,
+    pub realtime_factor: f64,
+}
+
+/// `outer: inner` on one line.
+pub fn error_line(e: &anyhow::Error) -> String {
+    e.chain()
+        .map(|c| c.to_string())
+        .collect::<Vec<_>>()
+        .join(": ")
+}
+
+pub fn run(args: &TxArgs) -> Result<TxReport> {
+    let t0 = Instant::now();
+    let endpoint = Endpoint::parse(&args.to)?;
+    let mut plan = TxPlan::new(args, &endpoint)?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")?;
+    let report = rt.block_on(stream(args, &endpoint, &mut plan, t0))?;
+    if !args.quiet {
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&report)?);
+        } else {
+            print_report(&report);
+        }
+    }
+    Ok(report)
+}
+
+async fn stream(
+    args: &TxArgs,
+    endpoint: &Endpoint,
+    plan: &mut TxPlan,
+    t0: Instant,
+) -> Result<TxReport> {
+    let opts = SendOptions {
+        force: args.force,
+        connect_timeout: Duration::from_secs_f64(args.connect_timeout_s),
+    };
+    let mut sender = FrameSender::open(endpoint, &opts)
+        .await
+        .with_context(|| format!("opening {}", args.to))?;
+    sender.send(&Frame::Header(plan.header.clone())).await?;
+    let kind = plan.header.wire.sample_kind();
+    let fs = plan.header.sample_rate as f64;
+    let n_frame = args.frame_pairs;
+    let mut msg = Vec::with_capacity(n_frame);
+    let mut pairs = vec![[0.0; 2]; n_frame];
+    let mut crc = Crc::new();
+    let (mut sent, mut seq) = (0u64, 0u64);
+    let start = tokio::time::Instant::now();
+    loop {
+        msg.clear();
+        plan.next_block(&mut msg, n_frame)?;
+        if msg.is_empty() {
+            break;
+        }
+        pairs.resize(msg.len(), [0.0; 2]);
+        plan.tx.process_into(&msg, &mut pairs);
+        let data = Data {
+            seq,
+            first_sample: sent,
+            format: kind,
+            pairs: std::mem::take(&mut pairs),
+        };
+        crc.update_frame(&data);
+        let frame = Frame::Data(data);
+        sender.send(&frame).await?;
+        if let Frame::Data(d) = frame {
+            pairs = d.pairs;
+        }
+        sent += msg.len() as u64;
+        seq += 1;
+        if args.realtime {
+            tokio::time::sleep_until(start + Duration::from_secs_f64(sent as f64 / fs)).await;
+        }
+    }
+    let end = End {
+        total_samples: sent,
+        total_frames: seq,
+        crc32: crc.value(),
+    };
+    sender.send(&Frame::End(end)).await?;
+    sender
+        .finish()
+        .await
+        .with_context(|| format!("finishing {}", args.to))?;
+    if sent != plan.total_samples() {
+        bail!("sent {sent} samples but planned {}", plan.total_samples());
+    }
+    let elapsed = t0.elapsed().as_secs_f64();
+    Ok(TxReport {
+        to: args.to.clone(),
+        model: plan.model.describe(),
+        seed: args.seed,
+        x0: plan.x0,
+        mask: args.mask.clone(),
+        sample_rate: plan.header.sample_rate,
+        dt: plan.header.dt,
+        carrier_hz: args.carrier_hz,
+        nu_peak: plan.nu_peak,
+        level_db: args.level_db,
+        msg_gain: plan.header.msg_gain,
+        lead_in: plan.header.lead_in,
+        lead_in_s: plan.header.lead_in as f64 / fs,
+        link_cle: plan.link_cle,
+        message_samples: plan.header.message_len.unwrap_or(0),
+        total_samples: sent,
+        frames: seq,
+        crc32: end.crc32,
+        wire: format!("{:?}", plan.header.wire),
+        notes: plan.notes.clone(),
+        elapsed_s: elapsed,
+        realtime_factor: sent as f64 / fs / elapsed,
+    })
+}
+
+fn print_report(r: &TxReport) {
+    println!("chaomask-tx -> {}", r.to);
+    println!("  key: {}", r.model);
+    println!(
+        "  master x0 = [{:.5}, {:.5}, {:.5}] (seed {}); message under {} at {} dB",
+        r.x0[0], r.x0[1], r.x0[2], r.seed, r.mask, r.level_db
+    );
+    println!(
+        "  sample clock {} Hz, dt = {:.6} time units/sample (chaos peak {:.4} cycles/unit -> {} Hz)",
+        r.sample_rate, r.dt, r.nu_peak, r.carrier_hz
+    );
+    println!(
+        "  lead-in {} samples = {} (receiver map CLE {:.4}/unit at beta design)",
+        r.lead_in,
+        fmt_seconds(r.lead_in_s),
+        r.link_cle
+    );
+    println!(
+        "  sent {} samples ({} message) in {} frames, wire {}, crc32 {:08x}",
+        r.total_samples, r.message_samples, r.frames, r.wire, r.crc32
+    );
+    for n in &r.notes {
+        println!("  note: {n}");
+    }
+    println!(
+        "  {:.3} s wall, {:.1}x real time",
+        r.elapsed_s, r.realtime_factor
+    );
+}

@@ -1,0 +1,388 @@
+//! Everything the transmitter decides before the first sample: the key,
+//! the time scale, the masking gain, the lead-in and the wire format.
+
+use anyhow::{Context, Result, bail};
+use chaomask_channel::message::{MessageReader, Resampler, WavInfo};
+use chaomask_channel::{Endpoint, Header, MessageKind, WireFormat};
+use chaomask_core::cli::{Model, finite, read_bounded};
+use chaomask_core::link::{
+    AttractorStats, MaskState, MasterMap, Quant, Transmitter, dt_for_carrier, lead_in_samples,
+    link_conditional_lyapunov, peak_frequency,
+};
+use chaomask_core::lyapunov::settle;
+use chaomask_core::text;
+use rand::{RngExt, SeedableRng};
+
+use crate::TxArgs;
+
+/// Largest text file read (bytes).
+pub const MAX_TEXT_FILE: u64 = chaomask_core::text::MAX_TEXT_BYTES as u64;
+/// Decades the receiver's error must fall during the lead-in.
+pub const LOCK_DECADES: f64 = 10.0;
+
+/// Where message samples come from.
+pub enum MessageSource {
+    /// A WAV, streamed (and resampled when the simulation rate differs).
+    Audio {
+        reader: MessageReader,
+        resampler: Option<Resampler>,
+        done: bool,
+    },
+    /// Text symbols, already modulated (texts are small).
+    Text { symbols: Vec<f64>, pos: usize },
+}
+
+pub struct TxPlan {
+    pub model: Model,
+    pub header: Header,
+    pub tx: Transmitter,
+    pub x0: [f64; 3],
+    pub nu_peak: f64,
+    pub link_cle: f64,
+    pub notes: Vec<String>,
+    source: MessageSource,
+    gain: f64,
+    emitted: u64,
+    /// Message samples produced but not yet handed out.
+    pending: Vec<f64>,
+    pending_pos: usize,
+    msg_emitted: u64,
+}
+
+struct AudioScan {
+    info: WavInfo,
+    rms: f64,
+    peak: f64,
+}
+
+fn scan_audio(path: &std::path::Path) -> Result<AudioScan> {
+    let mut r = MessageReader::open(path)?;
+    let info = r.info();
+    let mut buf = Vec::with_capacity(1 << 16);
+    let (mut s2, mut peak, mut n) = (0.0f64, 0.0f64, 0u64);
+    loop {
+        buf.clear();
+        let got = r.read_mono(&mut buf, 1 << 16)?;
+        if got == 0 {
+            break;
+        }
+        for v in &buf {
+            s2 += v * v;
+            peak = peak.max(v.abs());
+        }
+        n += got as u64;
+    }
+    if n == 0 || s2 == 0.0 {
+        bail!("{} is silent: there is no message to hide", path.display());
+    }
+    Ok(AudioScan {
+        info,
+        rms: (s2 / n as f64).sqrt(),
+        peak,
+    })
+}
+
+impl TxPlan {
+    pub fn new(args: &TxArgs, endpoint: &Endpoint) -> Result<TxPlan> {
+        let model = args.model.resolve()?;
+        let mut notes = Vec::new();
+        finite("--level-db", args.level_db)?;
+        finite("--carrier-hz", args.carrier_hz)?;
+        finite("--design-beta", args.design_beta)?;
+        if args.level_db > 20.0 || args.level_db < -200.0 {
+            bail!("--level-db = {} is outside [-200, 20] dB", args.level_db);
+        }
+        if args.frame_pairs == 0 || args.frame_pairs > 65_534 {
+            bail!(
+                "--frame-pairs = {} must be between 1 and 65534",
+                args.frame_pairs
+            );
+        }
+        if !(args.connect_timeout_s.is_finite() && args.connect_timeout_s > 0.0) {
+            bail!(
+                "--connect-timeout-s = {} must be positive",
+                args.connect_timeout_s
+            );
+        }
+        let mask = MaskState::parse(&args.mask)
+            .ok_or_else(|| anyhow::anyhow!("--mask `{}` is not x1 or x3", args.mask))?;
+        let is_file = matches!(endpoint, Endpoint::File { .. });
+        let wire = match (args.format.as_deref(), is_file) {
+            (None, false) | (Some("f32"), _) => WireFormat::F32,
+            (Some("f64"), false) => WireFormat::F64,
+            (None, true) | (Some("pcm16"), true) => WireFormat::Pcm16 {
+                sync_scale: 1.0,
+                masked_center: 0.0,
+                masked_scale: 1.0,
+            },
+            (Some("f64"), true) => {
+                bail!("--format f64 is not available in a WAV file (use pcm16 or f32)")
+            }
+            (Some("pcm16"), false) => {
+                bail!("--format pcm16 is only for file: endpoints (the network carries f32 or f64)")
+            }
+            (Some(other), _) => bail!("--format `{other}` is not f32, f64 or pcm16"),
+        };
+        model.check_chaotic(false)?;
+        let p = model.params;
+
+        // The message.
+        let (kind, audio) = match (&args.input, &args.text, &args.text_file) {
+            (Some(path), None, None) => (MessageKind::Audio, Some(scan_audio(path)?)),
+            (None, Some(_), None) | (None, None, Some(_)) => (MessageKind::Text, None),
+            _ => bail!("give exactly one message: --input WAV, --text STRING or --text-file FILE"),
+        };
+        let fs = match (args.rate, &audio) {
+            (Some(r), _) => r,
+            (None, Some(a)) => a.info.sample_rate,
+            (None, None) => 16_000,
+        };
+        if !(1000..=1_000_000).contains(&fs) {
+            bail!("simulation rate {fs} Hz is outside 1000..=1000000 Hz");
+        }
+        if let Some(a) = &audio {
+            if a.info.channels > 1 {
+                notes.push(format!("downmixed {} channels to mono", a.info.channels));
+            }
+            if a.info.sample_rate != fs {
+                notes.push(format!(
+                    "resampled {} Hz -> {fs} Hz for the simulation (and back at the receiver)",
+                    a.info.sample_rate
+                ));
+            }
+        }
+
+        // Time scale, attractor statistics, initial state.
+        let x_start = model.initial.unwrap_or([0.1, 0.0, 0.0]);
+        let nu_peak = peak_frequency(&p, x_start)?;
+        let dt = dt_for_carrier(nu_peak, args.carrier_hz, fs as f64)?;
+        if dt > 0.2 {
+            bail!(
+                "--carrier-hz {} at {fs} Hz gives {dt:.3} time units per sample; above 0.2 the RK4 map no longer follows the oscillator: lower the carrier or raise --rate",
+                args.carrier_hz
+            );
+        }
+        let x0 = match model.initial {
+            Some(x) => x,
+            None => {
+                let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(args.seed);
+                let mut x = [0.1, 0.0, 0.0];
+                for v in x.iter_mut() {
+                    *v += rng.random_range(-0.1..0.1);
+                }
+                settle(&p, &mut x, 0.01, 100.0 + rng.random_range(0.0..100.0))?;
+                x
+            }
+        };
+        let stats = AttractorStats::measure(&p, dt, x0, 100.0, 2000.0)?;
+        let k = mask.index();
+        let state_rms = stats.rms[k];
+        let level = 10f64.powf(args.level_db / 20.0);
+
+        // Lead-in from the receiver map's conditional exponent.
+        let link_cle = link_conditional_lyapunov(&p, args.design_beta, dt, x0, 500.0)?;
+        let lead_in = match args.lead_in_s {
+            Some(s) => {
+                if !(s.is_finite() && s >= 0.0 && s <= 3600.0) {
+                    bail!("--lead-in-s = {s} must be between 0 and 3600");
+                }
+                (s * fs as f64).round() as u64
+            }
+            None => lead_in_samples(link_cle, dt, LOCK_DECADES).with_context(|| {
+                format!(
+                    "the receiver gain beta = {} does not lock at this time scale",
+                    args.design_beta
+                )
+            })?,
+        };
+
+        // Message samples, gain and lengths.
+        let (source, gain, msg_len, orig_len, text_amp, symbol_len, orig) = match kind {
+            MessageKind::Audio => {
+                let a = audio.expect("audio scanned");
+                let path = args.input.as_ref().expect("audio path");
+                let reader = MessageReader::open(path)?;
+                let resampler = if a.info.sample_rate != fs {
+                    Some(Resampler::new(a.info.sample_rate, fs)?)
+                } else {
+                    None
+                };
+                let msg_len = if a.info.sample_rate != fs {
+                    (a.info.frames as f64 * fs as f64 / a.info.sample_rate as f64).round() as u64
+                } else {
+                    a.info.frames
+                };
+                let gain = level * state_rms / a.rms;
+                if gain * a.peak > 3.0 * state_rms {
+                    notes.push(format!(
+                        "message peaks reach {:.1} dB above the masked state's RMS",
+                        20.0 * (gain * a.peak / state_rms).log10()
+                    ));
+                }
+                (
+                    MessageSource::Audio {
+                        reader,
+                        resampler,
+                        done: false,
+                    },
+                    gain,
+                    msg_len,
+                    a.info.frames,
+                    0.0,
+                    0u32,
+                    (a.info.sample_rate, a.info.bits, a.info.float, gain * a.peak),
+                )
+            }
+            MessageKind::Text => {
+                let bytes = match (&args.text, &args.text_file) {
+                    (Some(t), _) => t.as_bytes().to_vec(),
+                    (_, Some(path)) => read_bounded(path, MAX_TEXT_FILE)?.into_bytes(),
+                    _ => unreachable!("checked above"),
+                };
+                if bytes.is_empty() {
+                    bail!("the text message is empty");
+                }
+                if args.symbol_len == 0 || args.symbol_len > 1 << 16 {
+                    bail!(
+                        "--symbol-len = {} must be between 1 and 65536",
+                        args.symbol_len
+                    );
+                }
+                let amp = level * state_rms;
+                // Symbols of ±1, scaled by the gain like audio.
+                let symbols = text::modulate(&bytes, args.symbol_len as usize, 1.0)?;
+                let n = symbols.len() as u64;
+                (
+                    MessageSource::Text { symbols, pos: 0 },
+                    amp,
+                    n,
+                    bytes.len() as u64,
+                    amp,
+                    args.symbol_len,
+                    (0, 0, false, amp),
+                )
+            }
+        };
+
+        let wire = match wire {
+            WireFormat::Pcm16 { .. } => {
+                let sync_scale = 1.25 * stats.max[1].abs().max(stats.min[1].abs());
+                let center = 0.5 * (stats.max[k] + stats.min[k]);
+                let half = 0.5 * (stats.max[k] - stats.min[k]);
+                WireFormat::Pcm16 {
+                    sync_scale,
+                    masked_center: center,
+                    masked_scale: 1.25 * half + orig.3,
+                }
+            }
+            w => w,
+        };
+        let header = Header {
+            sample_rate: fs,
+            kind,
+            masked_state: mask.number(),
+            lead_in,
+            message_len: Some(msg_len),
+            dt,
+            msg_gain: gain,
+            wire,
+            orig_sample_rate: orig.0,
+            orig_bits: orig.1,
+            orig_float: orig.2,
+            symbol_len,
+            text_amplitude: text_amp,
+            orig_len,
+        };
+        header.validate().context("building the stream header")?;
+        let tx = Transmitter {
+            master: MasterMap::new(p, dt, Quant::None, x0),
+            mask,
+        };
+        Ok(TxPlan {
+            model,
+            header,
+            tx,
+            x0,
+            nu_peak,
+            link_cle,
+            notes,
+            source,
+            gain,
+            emitted: 0,
+            pending: Vec::new(),
+            pending_pos: 0,
+            msg_emitted: 0,
+        })
+    }
+
+    pub fn total_samples(&self) -> u64 {
+        self.header.lead_in + self.header.message_len.unwrap_or(0)
+    }
+
+    /// Append up to `n` scaled message samples (zeros during the lead-in)
+    /// to `out`; nothing once the stream is complete.
+    pub fn next_block(&mut self, out: &mut Vec<f64>, n: usize) -> Result<()> {
+        let lead = self.header.lead_in;
+        let total = self.total_samples();
+        while out.len() < n && self.emitted < total {
+            if self.emitted < lead {
+                let k = ((lead - self.emitted) as usize).min(n - out.len());
+                out.extend(std::iter::repeat_n(0.0, k));
+                self.emitted += k as u64;
+                continue;
+            }
+            if self.pending_pos >= self.pending.len() {
+                self.pending.clear();
+                self.pending_pos = 0;
+                self.refill()?;
+                if self.pending.is_empty() {
+                    // Source ran dry early (resampler rounding): pad with silence.
+                    let k = ((total - self.emitted) as usize).min(n - out.len());
+                    out.extend(std::iter::repeat_n(0.0, k));
+                    self.emitted += k as u64;
+                    self.msg_emitted += k as u64;
+                    continue;
+                }
+            }
+            let want = ((total - self.emitted) as usize).min(n - out.len());
+            let avail = &self.pending[self.pending_pos..];
+            let k = want.min(avail.len());
+            out.extend(avail[..k].iter().map(|v| v * self.gain));
+            self.pending_pos += k;
+            self.emitted += k as u64;
+            self.msg_emitted += k as u64;
+        }
+        Ok(())
+    }
+
+    fn refill(&mut self) -> Result<()> {
+        match &mut self.source {
+            MessageSource::Text { symbols, pos } => {
+                let k = (symbols.len() - *pos).min(1 << 15);
+                self.pending.extend_from_slice(&symbols[*pos..*pos + k]);
+                *pos += k;
+            }
+            MessageSource::Audio {
+                reader,
+                resampler,
+                done,
+            } => {
+                let mut raw = Vec::with_capacity(1 << 15);
+                // A resampler may hold a chunk back: read until it yields.
+                while !*done && self.pending.is_empty() {
+                    raw.clear();
+                    let got = reader.read_mono(&mut raw, 1 << 15)?;
+                    match resampler {
+                        None => self.pending.extend_from_slice(&raw),
+                        Some(r) if got == 0 => r.finish(&mut self.pending)?,
+                        Some(r) => r.process(&raw, &mut self.pending)?,
+                    }
+                    if got == 0 {
+                        *done = true;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
