@@ -1029,6 +1029,11 @@ impl Butterworth4 {
 // ---------------------------------------------------------------- packets
 
 impl PacketImpairments {
+    /// No packet is ever lost, delayed or duplicated.
+    pub fn is_none(&self) -> bool {
+        self.loss == 0.0 && self.reorder == 0.0 && self.duplicate == 0.0
+    }
+
     /// Check each rate is in 0..=100 and that they add up to at most 100.
     pub fn validate(&self) -> Result<(), ImpairError> {
         for (name, percent) in [

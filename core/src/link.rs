@@ -431,8 +431,8 @@ pub fn link_conditional_lyapunov(
         }
         let dn = dn.max(1e-300);
         sum += (dn / d0).ln();
-        for i in 0..3 {
-            s.y[i] = m.x[i] + d[i] * d0 / dn;
+        for ((y, x), di) in s.y.iter_mut().zip(m.x).zip(d) {
+            *y = x + di * d0 / dn;
         }
     }
     Ok(sum / (blocks as f64 * per as f64 * h))
@@ -442,7 +442,7 @@ pub fn link_conditional_lyapunov(
 /// initial error to fall by `decades` decades at the conditional exponent
 /// `cle` (< 0), times a safety factor of 1.5.
 pub fn lead_in_samples(cle: f64, h: f64, decades: f64) -> Result<u64, CoreError> {
-    if !(cle < 0.0) {
+    if cle.is_nan() || cle >= 0.0 {
         return Err(CoreError::OutOfRange {
             what: "conditional Lyapunov exponent of the receiver".into(),
             value: cle,

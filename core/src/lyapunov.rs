@@ -49,7 +49,7 @@ pub fn settle(p: &Params, x: &mut [f64; 3], h: f64, t: f64) -> Result<(), CoreEr
         rk4_step(&sys, x, h);
         if i % 64 == 0 {
             let r = norm(x);
-            if !(r < DIVERGENCE_NORM) {
+            if r.is_nan() || r >= DIVERGENCE_NORM {
                 return Err(CoreError::Diverged {
                     t: i as f64 * h,
                     norm: r,
@@ -75,7 +75,7 @@ pub fn master_lyapunov(p: &Params, x0: [f64; 3], cfg: &LyapunovConfig) -> Result
             rk4_step(&sys, &mut y, cfg.h);
         }
         let r = norm(&x);
-        if !(r < DIVERGENCE_NORM) {
+        if r.is_nan() || r >= DIVERGENCE_NORM {
             return Err(CoreError::Diverged {
                 t: cfg.transient + b as f64 * cfg.renorm_every,
                 norm: r,

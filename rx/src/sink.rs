@@ -26,7 +26,7 @@ pub struct Finished {
 }
 
 pub enum Sink {
-    Audio(AudioSink),
+    Audio(Box<AudioSink>),
     Text(TextSink),
 }
 
@@ -109,7 +109,7 @@ impl Sink {
                     }
                     None => None,
                 };
-                Ok(Sink::Audio(AudioSink {
+                Ok(Sink::Audio(Box::new(AudioSink {
                     lead_in: h.lead_in,
                     msg_len,
                     orig_len: h.orig_len,
@@ -123,7 +123,7 @@ impl Sink {
                     done: 0,
                     scratch: Vec::new(),
                     resampled: Vec::new(),
-                }))
+                })))
             }
             MessageKind::Text => {
                 let sl = h.symbol_len as usize;

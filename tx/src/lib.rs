@@ -58,6 +58,11 @@ pub struct TxArgs {
     /// Pace the stream at the sample clock (default: as fast as the receiver takes it).
     #[arg(long)]
     pub realtime: bool,
+    /// Pace the stream at this multiple of real time. UDP has no flow
+    /// control, so udp:// defaults to 20x (a receiver's socket buffer
+    /// overflows otherwise); TCP and files are unpaced by default.
+    #[arg(long, conflicts_with = "realtime")]
+    pub pace: Option<f64>,
     /// Seed for the master's initial state (printed; ignored when the key has one).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -73,6 +78,14 @@ pub struct TxArgs {
     /// Sample pairs per data frame.
     #[arg(long, default_value_t = 4096)]
     pub frame_pairs: usize,
+    /// Channel impairments applied to the transmitted signals, e.g.
+    /// "awgn:masked=40dB;quantize:12;loss:2%" (loss/reorder/duplicate on
+    /// udp:// only). See `chaomask_channel::impair` for the grammar.
+    #[arg(long)]
+    pub impair: Option<String>,
+    /// Seed of the impairments' noise and packet fates (printed).
+    #[arg(long, default_value_t = 7)]
+    pub impair_seed: u64,
     /// Replace an existing transmission file.
     #[arg(long)]
     pub force: bool,
@@ -109,6 +122,8 @@ pub struct TxReport {
     pub frames: u64,
     pub crc32: u32,
     pub wire: String,
+    pub impair: Option<String>,
+    pub impair_seed: u64,
     pub notes: Vec<String>,
     pub elapsed_s: f64,
     pub realtime_factor: f64,
@@ -154,6 +169,12 @@ async fn stream(
     let mut sender = FrameSender::open(endpoint, &opts)
         .await
         .with_context(|| format!("opening {}", args.to))?;
+    let mut impair = plan.impairments(args)?;
+    if let (Some(spec), FrameSender::Udp(u)) = (&plan.impair_spec, &mut sender)
+        && !spec.packet.is_none()
+    {
+        u.set_packet_impairments(spec.packet, args.impair_seed)?;
+    }
     sender.send(&Frame::Header(plan.header.clone())).await?;
     let kind = plan.header.wire.sample_kind();
     let fs = plan.header.sample_rate as f64;
@@ -162,6 +183,17 @@ async fn stream(
     let mut pairs = vec![[0.0; 2]; n_frame];
     let mut crc = Crc::new();
     let (mut sent, mut seq) = (0u64, 0u64);
+    let pace = match (args.realtime, args.pace, endpoint) {
+        (true, _, _) => Some(1.0),
+        (false, Some(x), _) => Some(x),
+        (false, None, Endpoint::Udp { .. }) => Some(20.0),
+        _ => None,
+    };
+    if let Some(x) = pace
+        && !(x.is_finite() && x > 0.0)
+    {
+        bail!("--pace = {x} must be a positive multiple of real time");
+    }
     let start = tokio::time::Instant::now();
     loop {
         msg.clear();
@@ -171,6 +203,9 @@ async fn stream(
         }
         pairs.resize(msg.len(), [0.0; 2]);
         plan.tx.process_into(&msg, &mut pairs);
+        if let Some(imp) = impair.as_mut() {
+            imp.process(&mut pairs);
+        }
         let data = Data {
             seq,
             first_sample: sent,
@@ -185,8 +220,8 @@ async fn stream(
         }
         sent += msg.len() as u64;
         seq += 1;
-        if args.realtime {
-            tokio::time::sleep_until(start + Duration::from_secs_f64(sent as f64 / fs)).await;
+        if let Some(x) = pace {
+            tokio::time::sleep_until(start + Duration::from_secs_f64(sent as f64 / fs / x)).await;
         }
     }
     let end = End {
@@ -223,6 +258,8 @@ async fn stream(
         frames: seq,
         crc32: end.crc32,
         wire: format!("{:?}", plan.header.wire),
+        impair: plan.impair_spec.as_ref().map(|s| s.to_string()),
+        impair_seed: args.impair_seed,
         notes: plan.notes.clone(),
         elapsed_s: elapsed,
         realtime_factor: sent as f64 / fs / elapsed,

@@ -24,7 +24,7 @@ pub const LOCK_DECADES: f64 = 10.0;
 pub enum MessageSource {
     /// A WAV, streamed (and resampled when the simulation rate differs).
     Audio {
-        reader: MessageReader,
+        reader: Box<MessageReader>,
         resampler: Option<Resampler>,
         done: bool,
     },
@@ -40,6 +40,8 @@ pub struct TxPlan {
     pub nu_peak: f64,
     pub link_cle: f64,
     pub notes: Vec<String>,
+    pub stats: AttractorStats,
+    pub impair_spec: Option<chaomask_channel::ImpairSpec>,
     source: MessageSource,
     gain: f64,
     emitted: u64,
@@ -183,7 +185,7 @@ impl TxPlan {
         let link_cle = link_conditional_lyapunov(&p, args.design_beta, dt, x0, 500.0)?;
         let lead_in = match args.lead_in_s {
             Some(s) => {
-                if !(s.is_finite() && s >= 0.0 && s <= 3600.0) {
+                if !(0.0..=3600.0).contains(&s) {
                     bail!("--lead-in-s = {s} must be between 0 and 3600");
                 }
                 (s * fs as f64).round() as u64
@@ -201,7 +203,7 @@ impl TxPlan {
             MessageKind::Audio => {
                 let a = audio.expect("audio scanned");
                 let path = args.input.as_ref().expect("audio path");
-                let reader = MessageReader::open(path)?;
+                let reader = Box::new(MessageReader::open(path)?);
                 let resampler = if a.info.sample_rate != fs {
                     Some(Resampler::new(a.info.sample_rate, fs)?)
                 } else {
@@ -298,7 +300,21 @@ impl TxPlan {
             master: MasterMap::new(p, dt, Quant::None, x0),
             mask,
         };
+        let impair_spec = match &args.impair {
+            Some(s) => {
+                let spec: chaomask_channel::ImpairSpec = s.parse()?;
+                if !spec.packet.is_none() && !matches!(endpoint, Endpoint::Udp { .. }) {
+                    bail!(
+                        "--impair `{s}`: loss, reorder and duplicate apply to udp:// endpoints only"
+                    );
+                }
+                Some(spec)
+            }
+            None => None,
+        };
         Ok(TxPlan {
+            impair_spec,
+            stats,
             model,
             header,
             tx,
@@ -313,6 +329,31 @@ impl TxPlan {
             pending_pos: 0,
             msg_emitted: 0,
         })
+    }
+
+    /// The sample-level impairments, built for this stream's signal levels.
+    pub fn impairments(&self, args: &TxArgs) -> Result<Option<chaomask_channel::Impairments>> {
+        let Some(spec) = &self.impair_spec else {
+            return Ok(None);
+        };
+        if spec.samples.is_empty() {
+            return Ok(None);
+        }
+        let k = self.tx.mask.index();
+        let s = &self.stats;
+        let ctx = chaomask_channel::ImpairContext {
+            sample_rate: self.header.sample_rate as f64,
+            sync_rms: s.rms[1],
+            masked_rms: s.rms[k],
+            sync_full_scale: 1.25 * s.max[1].abs().max(s.min[1].abs()),
+            masked_center: 0.5 * (s.max[k] + s.min[k]),
+            masked_full_scale: 1.25 * 0.5 * (s.max[k] - s.min[k]),
+        };
+        Ok(Some(chaomask_channel::Impairments::new(
+            spec,
+            &ctx,
+            args.impair_seed,
+        )?))
     }
 
     pub fn total_samples(&self) -> u64 {

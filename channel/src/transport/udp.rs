@@ -28,6 +28,13 @@ pub const UDP_MAX_DATAGRAM: usize = 60_000;
 pub const UDP_REPEAT: usize = 3;
 /// How many recently skipped gaps are remembered to tell late frames from duplicates.
 const LOST_MEMORY: usize = 64;
+/// A missing frame this many sequence numbers behind the newest one is
+/// given up at once: reordering on real paths (and in the impairments,
+/// at most 8) is far shallower, so waiting longer only stalls the stream.
+pub const UDP_GAP_DEPTH: u64 = 32;
+/// Once the End frame is in, a remaining gap is given up after this much
+/// silence rather than the full idle timeout.
+const AFTER_END_GRACE: Duration = Duration::from_millis(100);
 
 /// Most pairs one datagram carries for `kind`: 7496 (F32) or 3748 (F64).
 pub const fn udp_max_pairs(kind: SampleKind) -> usize {
@@ -41,6 +48,9 @@ pub struct UdpSender {
     addr: String,
     buf: BytesMut,
     seq: u64,
+    /// Seeded datagram loss, reordering and duplication (experiments only).
+    impair: Option<crate::impair::PacketScheduler<bytes::Bytes>>,
+    outgoing: Vec<bytes::Bytes>,
 }
 
 impl UdpSender {
@@ -81,7 +91,21 @@ impl UdpSender {
             addr: addr.to_string(),
             buf: BytesMut::with_capacity(UDP_MAX_DATAGRAM),
             seq: 0,
+            impair: None,
+            outgoing: Vec::new(),
         })
+    }
+
+    /// Apply seeded loss, reordering and duplication to Data datagrams from
+    /// now on (Header and End datagrams, already sent three times, are
+    /// left alone). For channel experiments.
+    pub fn set_packet_impairments(
+        &mut self,
+        imp: crate::impair::PacketImpairments,
+        seed: u64,
+    ) -> Result<(), crate::impair::ImpairError> {
+        self.impair = Some(crate::impair::PacketScheduler::new(imp, seed)?);
+        Ok(())
     }
 
     /// Sends `frame`, splitting Data frames into datagram-sized pieces.
@@ -90,6 +114,14 @@ impl UdpSender {
         match frame {
             Frame::Header(_) => self.send_repeated(frame).await,
             Frame::End(e) => {
+                // Datagrams still held back by the impairments go first.
+                if let Some(s) = self.impair.as_mut() {
+                    let mut out = Vec::new();
+                    s.flush(&mut out);
+                    for d in out {
+                        self.send_bytes(&d).await?;
+                    }
+                }
                 let end = Frame::End(End {
                     total_frames: self.seq,
                     ..*e
@@ -106,7 +138,21 @@ impl UdpSender {
                         pairs: chunk.to_vec(),
                     });
                     self.seq += 1;
-                    self.send_one(&piece).await?;
+                    if self.impair.is_some() {
+                        self.buf.clear();
+                        piece.encode(&mut self.buf);
+                        let dgram = self.buf.split().freeze();
+                        let mut out = std::mem::take(&mut self.outgoing);
+                        if let Some(s) = self.impair.as_mut() {
+                            s.push(dgram, &mut out);
+                        }
+                        for d in out.drain(..) {
+                            self.send_bytes(&d).await?;
+                        }
+                        self.outgoing = out;
+                    } else {
+                        self.send_one(&piece).await?;
+                    }
                 }
                 Ok(())
             }
@@ -128,7 +174,14 @@ impl UdpSender {
     async fn send_one(&mut self, frame: &Frame) -> Result<(), ChannelError> {
         self.buf.clear();
         frame.encode(&mut self.buf);
-        match self.socket.send(&self.buf).await {
+        let b = std::mem::take(&mut self.buf);
+        let r = self.send_bytes(&b).await;
+        self.buf = b;
+        r
+    }
+
+    async fn send_bytes(&mut self, bytes: &[u8]) -> Result<(), ChannelError> {
+        match self.socket.send(bytes).await {
             Ok(_) => Ok(()),
             Err(e) if e.kind() == io::ErrorKind::ConnectionRefused => {
                 Err(ChannelError::ConnectionRefused {
@@ -251,12 +304,17 @@ impl UdpReceiver {
                     _ => {}
                 }
             }
-            if self.pending.len() >= self.window {
+            let deep = self
+                .max_seq
+                .is_some_and(|m| m >= self.next_seq + UDP_GAP_DEPTH);
+            if self.pending.len() >= self.window || (deep && !self.pending.is_empty()) {
                 self.give_up_gap()?;
                 continue;
             }
             let wait = if self.peer.is_none() {
                 self.accept_timeout
+            } else if self.end.is_some() {
+                Some(self.idle_timeout.min(AFTER_END_GRACE))
             } else {
                 Some(self.idle_timeout)
             };

@@ -1,0 +1,149 @@
+//! Helpers for whole-program tests: run the real `chaomask` binary's `tx`
+//! and `rx` as two processes on loopback ports chosen by the OS, with
+//! bounded waits.
+
+#![allow(dead_code)]
+
+use std::io::{BufRead, BufReader, Read};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+pub fn exe() -> &'static str {
+    env!("CARGO_BIN_EXE_chaomask")
+}
+
+pub fn sample(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("samples")
+        .join(name)
+}
+
+pub fn s(p: &Path) -> String {
+    p.display().to_string()
+}
+
+/// Run `chaomask ARGS` to completion (bounded).
+pub fn run(args: &[&str]) -> Output {
+    let child = Command::new(exe())
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn chaomask");
+    wait(child, Duration::from_secs(120))
+}
+
+pub fn wait(mut child: Child, limit: Duration) -> Output {
+    let deadline = Instant::now() + limit;
+    let mut so = child.stdout.take();
+    let mut se = child.stderr.take();
+    let t1 = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        if let Some(s) = so.as_mut() {
+            let _ = s.read_to_end(&mut v);
+        }
+        v
+    });
+    let t2 = std::thread::spawn(move || {
+        let mut v = Vec::new();
+        if let Some(s) = se.as_mut() {
+            let _ = s.read_to_end(&mut v);
+        }
+        v
+    });
+    let status = loop {
+        if let Some(st) = child.try_wait().expect("try_wait") {
+            break st;
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("process did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    Output {
+        status,
+        stdout: t1.join().unwrap(),
+        stderr: t2.join().unwrap(),
+    }
+}
+
+/// A receiver listening on an OS-chosen loopback port.
+pub struct Listening {
+    pub child: Child,
+    pub addr: String,
+    stdout: BufReader<std::process::ChildStdout>,
+}
+
+pub fn start_rx(scheme: &str, args: &[&str]) -> Listening {
+    let mut child = Command::new(exe())
+        .arg("rx")
+        .args([
+            "--from",
+            &format!("{scheme}://127.0.0.1:0"),
+            "--json",
+            "--accept-timeout-s",
+            "30",
+        ])
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn rx");
+    let mut stdout = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    stdout.read_line(&mut line).expect("rx first line");
+    let addr = line
+        .trim()
+        .strip_prefix("chaomask-rx: listening on ")
+        .unwrap_or_else(|| panic!("unexpected first line from rx: {line:?}"))
+        .to_string();
+    Listening {
+        child,
+        addr,
+        stdout,
+    }
+}
+
+impl Listening {
+    /// Wait for the receiver; returns (exit ok, JSON report or Null, stderr).
+    pub fn finish(mut self) -> (bool, serde_json::Value, String) {
+        self.child.stdout = Some(self.stdout.into_inner());
+        let out = wait(self.child, Duration::from_secs(120));
+        let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
+        (
+            out.status.success(),
+            json,
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    }
+}
+
+/// tx to a listening rx; returns the rx report (asserting both succeeded).
+pub fn send(scheme: &str, rx_args: &[&str], tx_args: &[&str]) -> serde_json::Value {
+    let rx = start_rx(scheme, rx_args);
+    let mut a = vec!["tx", "--to", rx.addr.as_str(), "--quiet"];
+    a.extend_from_slice(tx_args);
+    let tx = run(&a);
+    assert!(
+        tx.status.success(),
+        "tx failed: {}",
+        String::from_utf8_lossy(&tx.stderr)
+    );
+    let (ok, json, err) = rx.finish();
+    assert!(ok, "rx failed: {err}");
+    json
+}
+
+pub fn num(v: &serde_json::Value, k: &str) -> f64 {
+    v.get(k)
+        .and_then(|x| x.as_f64())
+        .unwrap_or_else(|| panic!("no number `{k}` in {v}"))
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}

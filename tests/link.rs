@@ -1,0 +1,287 @@
+//! Whole-program tests of the product's main job: tx and rx as two real
+//! processes over TCP, UDP and the transmission file, with speech and
+//! text, asserting the recovery metrics.
+
+mod common;
+
+use common::*;
+
+#[test]
+fn speech_over_tcp_f32_recovers_above_100_db_with_exact_length() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec.wav");
+    let speech = sample("speech-16k-mono-s16.wav");
+    let j = send(
+        "tcp",
+        &["--output", &s(&out), "--reference", &s(&speech)],
+        &["--input", &s(&speech)],
+    );
+    let snr = num(&j, "snr_db");
+    assert!(snr >= 100.0, "SNR {snr} dB");
+    assert!(num(&j, "correlation") > 0.999_999);
+    assert_eq!(j["crc_ok"], serde_json::Value::Bool(true));
+    assert_eq!(num(&j, "frames_lost"), 0.0);
+    let st = num(&j, "sync_time_s");
+    assert!(
+        st > 0.0 && st < num(&j, "lead_in") / 16000.0,
+        "sync time {st}"
+    );
+    // Same length, rate and depth as the original.
+    let a = hound::WavReader::open(&speech).unwrap();
+    let b = hound::WavReader::open(&out).unwrap();
+    assert_eq!(a.spec(), b.spec());
+    assert_eq!(a.duration(), b.duration());
+}
+
+#[test]
+fn sixteen_bit_transmission_file_recovers_above_50_db() {
+    let dir = tempfile::tempdir().unwrap();
+    let tx_file = dir.path().join("transmission.wav");
+    let speech = sample("speech-16k-mono-s16.wav");
+    let tx = run(&[
+        "tx",
+        "--input",
+        &s(&speech),
+        "--to",
+        &format!("file:{}", s(&tx_file)),
+        "--quiet",
+    ]);
+    assert!(tx.status.success(), "{}", stderr(&tx));
+    // The transmission is an ordinary stereo 16-bit WAV.
+    let w = hound::WavReader::open(&tx_file).unwrap();
+    assert_eq!(w.spec().channels, 2);
+    assert_eq!(w.spec().bits_per_sample, 16);
+    let rx = run(&[
+        "rx",
+        "--from",
+        &format!("file:{}", s(&tx_file)),
+        "--reference",
+        &s(&speech),
+        "--json",
+    ]);
+    assert!(rx.status.success(), "{}", stderr(&rx));
+    let j: serde_json::Value = serde_json::from_slice(&rx.stdout).unwrap();
+    let snr = num(&j, "snr_db");
+    assert!(snr >= 50.0, "SNR {snr} dB");
+    // Refuses to overwrite the transmission without --force.
+    let again = run(&[
+        "tx",
+        "--input",
+        &s(&speech),
+        "--to",
+        &format!("file:{}", s(&tx_file)),
+        "--quiet",
+    ]);
+    assert!(!again.status.success());
+}
+
+#[test]
+fn f32_transmission_file_recovers_like_the_network() {
+    let dir = tempfile::tempdir().unwrap();
+    let tx_file = dir.path().join("t32.wav");
+    let speech = sample("tone-chord-16k-mono-s16.wav");
+    let tx = run(&[
+        "tx",
+        "--input",
+        &s(&speech),
+        "--to",
+        &format!("file:{}", s(&tx_file)),
+        "--format",
+        "f32",
+        "--quiet",
+    ]);
+    assert!(tx.status.success(), "{}", stderr(&tx));
+    let rx = run(&[
+        "rx",
+        "--from",
+        &format!("file:{}", s(&tx_file)),
+        "--reference",
+        &s(&speech),
+        "--json",
+    ]);
+    let j: serde_json::Value = serde_json::from_slice(&rx.stdout).unwrap();
+    assert!(num(&j, "snr_db") >= 100.0, "{j}");
+}
+
+#[test]
+fn text_over_tcp_has_no_bit_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec.txt");
+    let text = sample("message.txt");
+    let j = send(
+        "tcp",
+        &["--output", &s(&out), "--reference", &s(&text)],
+        &["--text-file", &s(&text)],
+    );
+    assert_eq!(num(&j, "bit_errors"), 0.0);
+    assert!(num(&j, "bits") > 8.0 * 3000.0, "{j}");
+    assert_eq!(j["text_crc_ok"], serde_json::Value::Bool(true));
+    assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&text).unwrap());
+}
+
+#[test]
+fn a_wrong_key_does_much_worse_than_the_right_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("wrong.toml");
+    let mut p = chaomask_core::Params::PAPER;
+    p.c *= 1.01;
+    std::fs::write(
+        &key,
+        chaomask_core::Key {
+            params: p,
+            initial: None,
+        }
+        .to_toml_string(),
+    )
+    .unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    let j = send(
+        "tcp",
+        &["--key", &s(&key), "--reference", &s(&speech)],
+        &["--input", &s(&speech)],
+    );
+    let wrong = num(&j, "snr_db");
+    // Measured here: about 38 dB, against 121 dB with the right key.
+    assert!(wrong < 50.0, "wrong key still gives {wrong} dB");
+}
+
+#[test]
+fn udp_with_packet_loss_finishes_reports_loss_and_relocks() {
+    let speech = sample("speech-16k-mono-s16.wav");
+    let j = send(
+        "udp",
+        &["--reference", &s(&speech)],
+        &[
+            "--input",
+            &s(&speech),
+            "--impair",
+            "loss:5%;reorder:2%;duplicate:2%",
+            "--frame-pairs",
+            "1024",
+        ],
+    );
+    assert!(num(&j, "frames_lost") > 0.0, "{j}");
+    assert!(num(&j, "samples_lost") >= 1024.0);
+    assert!(
+        num(&j, "duplicates") > 0.0 || num(&j, "reordered") > 0.0,
+        "{j}"
+    );
+    // Everything that arrived is recovered: the segmental SNR over the
+    // received speech stays high although lost stretches are silence.
+    assert!(num(&j, "seg_snr_db") > 80.0, "{j}");
+}
+
+#[test]
+fn nobody_listening_is_a_clear_error() {
+    // Bind then drop to get a port nobody listens on.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let o = run(&[
+        "tx",
+        "--text",
+        "hi",
+        "--to",
+        &format!("tcp://127.0.0.1:{port}"),
+    ]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains(&port.to_string()), "{e}");
+    assert_eq!(e.trim().lines().count(), 1, "{e}");
+}
+
+#[test]
+fn bad_message_files_fail_cleanly_and_leave_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let notwav = dir.path().join("not.wav");
+    std::fs::write(&notwav, b"this is not a wav file at all").unwrap();
+    let empty = dir.path().join("empty.wav");
+    std::fs::write(&empty, b"").unwrap();
+    let trunc = dir.path().join("trunc.wav");
+    let full = std::fs::read(sample("tone-chord-16k-mono-s16.wav")).unwrap();
+    std::fs::write(&trunc, &full[..5000]).unwrap();
+    for bad in [&notwav, &empty, &trunc] {
+        let out = dir.path().join("t.wav");
+        let o = run(&[
+            "tx",
+            "--input",
+            &s(bad),
+            "--to",
+            &format!("file:{}", s(&out)),
+        ]);
+        assert!(!o.status.success(), "{}", s(bad));
+        assert!(stderr(&o).contains(&s(bad)), "{}", stderr(&o));
+        assert!(!out.exists(), "half-written output left for {}", s(bad));
+    }
+    // Only temp-free: no stray files in the folder.
+    let names: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 3, "{names:?}");
+}
+
+#[test]
+fn existing_output_is_not_overwritten_without_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("keep.wav");
+    std::fs::write(&out, b"precious").unwrap();
+    let o = run(&["rx", "--from", "tcp://127.0.0.1:0", "--output", &s(&out)]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&out).unwrap(), b"precious");
+}
+
+#[test]
+fn rx_binds_loopback_unless_told_otherwise() {
+    let o = run(&["rx", "--from", "tcp://0.0.0.0:0"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("loopback"), "{}", stderr(&o));
+}
+
+fn raw_client(bytes: &[u8]) -> (bool, String) {
+    use std::io::Write;
+    let rx = start_rx("tcp", &["--read-timeout-s", "5"]);
+    let addr = rx.addr.trim_start_matches("tcp://").to_string();
+    {
+        let mut c = std::net::TcpStream::connect(&addr).unwrap();
+        c.write_all(bytes).unwrap();
+    }
+    let (ok, _, err) = rx.finish();
+    (ok, err)
+}
+
+#[test]
+fn rx_facing_garbage_wrong_version_or_a_cut_stream_errors_without_panic() {
+    let (ok, err) = raw_client(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n");
+    assert!(!ok);
+    assert!(err.contains("error") && !err.contains("panicked"), "{err}");
+    let (ok, err) = raw_client(b"CMSK\x07\x01\x10\x00\x00\x00");
+    assert!(!ok);
+    assert!(err.contains('7') && err.contains("version"), "{err}");
+    let (ok, err) = raw_client(b"CMSK\x01\x02\xff\xff\xff\x7f");
+    assert!(!ok && !err.contains("panicked"), "{err}");
+    // A valid header, then the connection closes mid-stream.
+    let mut buf = bytes::BytesMut::new();
+    chaomask_channel::Frame::Header(chaomask_channel::Header {
+        sample_rate: 16000,
+        kind: chaomask_channel::MessageKind::Audio,
+        masked_state: 1,
+        lead_in: 100,
+        message_len: Some(1000),
+        dt: 0.01,
+        msg_gain: 0.1,
+        wire: chaomask_channel::WireFormat::F32,
+        orig_sample_rate: 16000,
+        orig_bits: 16,
+        orig_float: false,
+        symbol_len: 0,
+        text_amplitude: 0.0,
+        orig_len: 1000,
+    })
+    .encode(&mut buf);
+    let (ok, err) = raw_client(&buf);
+    assert!(!ok && !err.contains("panicked"), "{err}");
+}
