@@ -13,6 +13,7 @@
 //! - [`lyapunov`]: largest and conditional Lyapunov exponents.
 //! - [`sync`]: the synchronisation experiment and envelope fit.
 //! - [`link`]: the discrete-time transmitter/receiver maps at the sample clock.
+//! - [`filter`]: linear-phase FIR band filters (post-filter, attacks).
 //! - [`text`]: text framing as symbols.
 //! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
 //! - `cli` (feature `cli`): clap arguments for the model, shared by the binaries.
@@ -21,6 +22,7 @@
 pub mod cli;
 pub mod design;
 pub mod error;
+pub mod filter;
 pub mod link;
 pub mod lyapunov;
 pub mod metrics;

@@ -1,0 +1,195 @@
+//! Linear-phase FIR filters (Blackman-windowed sinc) with their delay
+//! compensated, batch and streaming, for the receiver's post-filter and the
+//! eavesdropper's spectral attacks. Streaming output equals batch output
+//! exactly; both are aligned with the input (zero group delay).
+
+use crate::error::CoreError;
+
+/// A symmetric FIR with an odd number of taps (delay `(taps - 1) / 2`).
+#[derive(Clone, Debug)]
+pub struct Fir {
+    h: Vec<f64>,
+}
+
+/// Most taps accepted.
+pub const MAX_TAPS: usize = 1 << 15;
+
+fn sinc_lowpass(fc: f64, n: usize) -> Vec<f64> {
+    // fc in cycles per sample (0 < fc < 0.5)
+    let m = (n - 1) as f64 / 2.0;
+    (0..n)
+        .map(|i| {
+            let t = i as f64 - m;
+            let ideal = if t == 0.0 {
+                2.0 * fc
+            } else {
+                (2.0 * std::f64::consts::PI * fc * t).sin() / (std::f64::consts::PI * t)
+            };
+            let w = 0.42 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / (n - 1) as f64).cos()
+                + 0.08 * (4.0 * std::f64::consts::PI * i as f64 / (n - 1) as f64).cos();
+            ideal * w
+        })
+        .collect()
+}
+
+impl Fir {
+    /// Pass `lo_hz..hi_hz` (either end may be 0 or fs/2 for low- or
+    /// high-pass). `taps` is made odd.
+    pub fn bandpass(lo_hz: f64, hi_hz: f64, fs: f64, taps: usize) -> Result<Fir, CoreError> {
+        let nyq = fs / 2.0;
+        if !(fs.is_finite() && fs > 0.0) {
+            return Err(CoreError::OutOfRange {
+                what: "sample rate".into(),
+                value: fs,
+                why: "must be positive".into(),
+            });
+        }
+        if !(lo_hz.is_finite() && hi_hz.is_finite() && lo_hz >= 0.0 && hi_hz <= nyq && lo_hz < hi_hz) {
+            return Err(CoreError::OutOfRange {
+                what: format!("band {lo_hz}-{hi_hz} Hz"),
+                value: lo_hz,
+                why: format!("needs 0 <= low < high <= {nyq} Hz (half the sample rate)"),
+            });
+        }
+        let n = (taps.clamp(3, MAX_TAPS)) | 1;
+        let mut h = vec![0.0; n];
+        if hi_hz < nyq {
+            for (a, b) in h.iter_mut().zip(sinc_lowpass(hi_hz / fs, n)) {
+                *a += b;
+            }
+        } else {
+            h[(n - 1) / 2] += 1.0;
+        }
+        if lo_hz > 0.0 {
+            for (a, b) in h.iter_mut().zip(sinc_lowpass(lo_hz / fs, n)) {
+                *a -= b;
+            }
+        }
+        Ok(Fir { h })
+    }
+
+    pub fn taps(&self) -> usize {
+        self.h.len()
+    }
+
+    pub fn delay(&self) -> usize {
+        (self.h.len() - 1) / 2
+    }
+
+    /// Filter `x`, output aligned with the input (zeros outside `x`).
+    pub fn apply(&self, x: &[f64]) -> Vec<f64> {
+        let mut s = FirStream::new(self.clone());
+        let mut out = Vec::with_capacity(x.len());
+        s.push(x, &mut out);
+        s.finish(&mut out);
+        out
+    }
+
+    /// Magnitude response at `f_hz`.
+    pub fn gain_at(&self, f_hz: f64, fs: f64) -> f64 {
+        let w = 2.0 * std::f64::consts::PI * f_hz / fs;
+        let (mut re, mut im) = (0.0, 0.0);
+        for (k, &c) in self.h.iter().enumerate() {
+            re += c * (w * k as f64).cos();
+            im -= c * (w * k as f64).sin();
+        }
+        (re * re + im * im).sqrt()
+    }
+}
+
+/// Streaming form: push blocks, then `finish` flushes the last `delay`
+/// samples, so the total output has exactly the input's length.
+#[derive(Clone, Debug)]
+pub struct FirStream {
+    fir: Fir,
+    hist: Vec<f64>,
+    pos: usize,
+    seen: u64,
+    emitted: u64,
+}
+
+impl FirStream {
+    pub fn new(fir: Fir) -> FirStream {
+        let n = fir.h.len();
+        FirStream {
+            fir,
+            hist: vec![0.0; n],
+            pos: 0,
+            seen: 0,
+            emitted: 0,
+        }
+    }
+
+    fn one(&mut self, v: f64) -> f64 {
+        let n = self.hist.len();
+        self.hist[self.pos] = v;
+        self.pos = (self.pos + 1) % n;
+        // hist[pos] is now the oldest sample.
+        let mut acc = 0.0;
+        for (k, &c) in self.fir.h.iter().enumerate() {
+            acc += c * self.hist[(self.pos + n - 1 - k) % n];
+        }
+        acc
+    }
+
+    pub fn push(&mut self, x: &[f64], out: &mut Vec<f64>) {
+        let d = self.fir.delay() as u64;
+        for &v in x {
+            let y = self.one(v);
+            self.seen += 1;
+            if self.seen > d {
+                out.push(y);
+                self.emitted += 1;
+            }
+        }
+    }
+
+    pub fn finish(&mut self, out: &mut Vec<f64>) {
+        while self.emitted < self.seen {
+            let y = self.one(0.0);
+            out.push(y);
+            self.emitted += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn passes_in_band_and_stops_out_of_band() {
+        // Blackman: transition about 5.5 fs / taps wide, stopband below -70 dB.
+        let f = Fir::bandpass(300.0, 4000.0, 16000.0, 511).unwrap();
+        assert!((f.gain_at(1000.0, 16000.0) - 1.0).abs() < 1e-3);
+        assert!(f.gain_at(6000.0, 16000.0) < 1e-3);
+        assert!(f.gain_at(0.0, 16000.0) < 1e-3);
+        let lp = Fir::bandpass(0.0, 2000.0, 16000.0, 127).unwrap();
+        assert!((lp.gain_at(0.0, 16000.0) - 1.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn output_is_aligned_and_streaming_equals_batch() {
+        let f = Fir::bandpass(0.0, 3000.0, 16000.0, 101).unwrap();
+        let x: Vec<f64> = (0..5000).map(|i| (i as f64 * 2.0 * std::f64::consts::PI * 500.0 / 16000.0).sin()).collect();
+        let y = f.apply(&x);
+        assert_eq!(y.len(), x.len());
+        // in-band sine passes unchanged in phase away from the edges
+        let err = (200..4800).map(|i| (y[i] - x[i]).abs()).fold(0.0, f64::max);
+        assert!(err < 1e-3, "{err}");
+        let mut s = FirStream::new(f);
+        let mut z = Vec::new();
+        for c in x.chunks(333) {
+            s.push(c, &mut z);
+        }
+        s.finish(&mut z);
+        assert_eq!(y, z);
+    }
+
+    #[test]
+    fn bad_bands_are_errors() {
+        assert!(Fir::bandpass(4000.0, 100.0, 16000.0, 63).is_err());
+        assert!(Fir::bandpass(0.0, 9000.0, 16000.0, 63).is_err());
+        assert!(Fir::bandpass(-1.0, 100.0, 16000.0, 63).is_err());
+    }
+}
