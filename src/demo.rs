@@ -32,7 +32,7 @@ pub struct DemoArgs {
     pub timeout_s: f64,
 }
 
-fn sample(name: &str) -> PathBuf {
+pub fn sample(name: &str) -> PathBuf {
     let here = Path::new("samples").join(name);
     if here.exists() {
         return here;

@@ -8,6 +8,7 @@ mod lab;
 mod model;
 mod out;
 mod plot;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 
@@ -34,6 +35,8 @@ enum Cmd {
     /// Receiver and transmitter as two processes over loopback: speech, a
     /// 16-bit transmission file, text, and a wrong key.
     Demo(demo::DemoArgs),
+    /// Channel-noise, gain, level and key-mismatch experiments over a grid.
+    Sweep(sweep::SweepArgs),
     /// The transmitter (same flags as `chaomask-tx`).
     Tx(chaomask_tx::TxArgs),
     /// The receiver (same flags as `chaomask-rx`).
@@ -48,6 +51,7 @@ fn main() {
         Cmd::Simulate(lab::SimulateCmd::Sync(a)) => lab::sync(a),
         Cmd::Scan(a) => lab::scan(a),
         Cmd::Demo(a) => demo::run(a),
+        Cmd::Sweep(a) => sweep::run(a),
         Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()),
         Cmd::Rx(a) => chaomask_rx::run(a).map(|_| ()),
     };

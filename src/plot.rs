@@ -20,6 +20,8 @@ pub struct Series {
     pub name: String,
     pub points: Vec<(f64, f64)>,
     pub style: Style,
+    /// Vertical error bars `(x, low, high)`, drawn in the series' colour.
+    pub errors: Vec<(f64, f64, f64)>,
 }
 
 impl Series {
@@ -28,6 +30,7 @@ impl Series {
             name: name.into(),
             points,
             style: Style::Line,
+            errors: Vec::new(),
         }
     }
     pub fn points(name: impl Into<String>, points: Vec<(f64, f64)>) -> Series {
@@ -35,6 +38,7 @@ impl Series {
             name: name.into(),
             points,
             style: Style::Points,
+            errors: Vec::new(),
         }
     }
     pub fn line_points(name: impl Into<String>, points: Vec<(f64, f64)>) -> Series {
@@ -42,6 +46,7 @@ impl Series {
             name: name.into(),
             points,
             style: Style::LinePoints,
+            errors: Vec::new(),
         }
     }
 }
@@ -90,6 +95,11 @@ impl Plot {
                 if x.is_finite() && y.is_finite() {
                     xs = (xs.0.min(x), xs.1.max(x));
                     ys = (ys.0.min(y), ys.1.max(y));
+                }
+            }
+            for &(x, lo, hi) in &s.errors {
+                if x.is_finite() && lo.is_finite() && hi.is_finite() {
+                    ys = (ys.0.min(lo), ys.1.max(hi));
                 }
             }
         }
@@ -176,6 +186,13 @@ impl Plot {
                 .copied()
                 .filter(|(x, y)| x.is_finite() && y.is_finite())
                 .collect();
+            if !s.errors.is_empty() {
+                chart
+                    .draw_series(s.errors.iter().filter(|e| e.1.is_finite() && e.2.is_finite()).map(|&(x, lo, hi)| {
+                        PathElement::new(vec![(x, lo), (x, hi)], c.stroke_width(1))
+                    }))
+                    .map_err(e)?;
+            }
             match s.style {
                 Style::Line | Style::LinePoints => {
                     chart

@@ -1,7 +1,7 @@
 //! Linear-phase FIR filters (Blackman-windowed sinc) with their delay
 //! compensated, batch and streaming, for the receiver's post-filter and the
 //! eavesdropper's spectral attacks. Streaming output equals batch output
-//! exactly; both are aligned with the input (zero group delay).
+//! to rounding; both are aligned with the input (zero group delay).
 
 use crate::error::CoreError;
 
@@ -77,12 +77,24 @@ impl Fir {
     }
 
     /// Filter `x`, output aligned with the input (zeros outside `x`).
+    /// Equals [`FirStream`] fed the same samples, to rounding.
     pub fn apply(&self, x: &[f64]) -> Vec<f64> {
-        let mut s = FirStream::new(self.clone());
-        let mut out = Vec::with_capacity(x.len());
-        s.push(x, &mut out);
-        s.finish(&mut out);
-        out
+        let n = self.h.len();
+        let d = self.delay();
+        // Zero-padded copy so the inner loop has no bounds juggling.
+        let mut padded = vec![0.0; x.len() + n - 1];
+        padded[n - 1 - d..n - 1 - d + x.len()].copy_from_slice(x);
+        // out[i] = sum_k h[k] x[i + d - k] = sum_k h[k] padded[i + n - 1 - k]
+        let rev: Vec<f64> = self.h.iter().rev().copied().collect();
+        (0..x.len())
+            .map(|i| {
+                padded[i..i + n]
+                    .iter()
+                    .zip(&rev)
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>()
+            })
+            .collect()
     }
 
     /// Magnitude response at `f_hz`.
@@ -183,7 +195,9 @@ mod tests {
             s.push(c, &mut z);
         }
         s.finish(&mut z);
-        assert_eq!(y, z);
+        assert_eq!(y.len(), z.len());
+        let d = y.iter().zip(&z).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(d < 1e-12, "{d}");
     }
 
     #[test]

@@ -1,0 +1,83 @@
+//! Whole-program tests of `chaomask sweep`: the theory line, sharding and
+//! merging, and bad grids.
+
+mod common;
+
+use common::*;
+
+#[test]
+fn masked_channel_noise_follows_the_theory_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "sweep", "--axis", "snr_masked=20:80:20", "--seeds", "2", "--duration-s", "2", "--json", "--out", &s(dir.path()),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let pts = j["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 4);
+    for p in pts {
+        let (m, t) = (p["snr_mean_db"].as_f64().unwrap(), p["theory_db"].as_f64().unwrap());
+        assert!((m - t).abs() < 2.0, "measured {m} vs theory {t}");
+    }
+    for f in ["sweep.csv", "sweep-runs.csv", "sweep.svg", "sweep.png"] {
+        assert!(dir.path().join(f).exists(), "{f}");
+    }
+}
+
+#[test]
+fn merged_shards_equal_the_single_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["--axis", "snr_both=10,40", "--axis", "mask=x1,x3", "--seeds", "2", "--duration-s", "1"];
+    let single = dir.path().join("single");
+    let o = run(&[&["sweep"][..], &args, &["--out", &s(&single)]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut shards = Vec::new();
+    for i in 0..3 {
+        let d = dir.path().join(format!("shard{i}"));
+        let sh = format!("{i}/3");
+        let o = run(&[&["sweep"][..], &args, &["--shard", &sh, "--out", &s(&d)]].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        shards.push(s(&d));
+    }
+    let merged = dir.path().join("merged");
+    let mut a = vec!["sweep", "merge"];
+    a.extend(shards.iter().map(String::as_str));
+    let m = s(&merged);
+    a.extend(["--out", &m]);
+    let o = run(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["sweep-runs.csv", "sweep.csv"] {
+        assert_eq!(
+            std::fs::read(single.join(f)).unwrap(),
+            std::fs::read(merged.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+    // A missing shard is an error, not a silently smaller result.
+    let o = run(&["sweep", "merge", &shards[0], "--out", &s(&dir.path().join("m2"))]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("missing"), "{}", stderr(&o));
+}
+
+#[test]
+fn bad_grids_name_the_bad_part() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = s(dir.path());
+    for (arg, needle) in [
+        ("snr=1", "snr"),
+        ("bits=-3", "-3"),
+        ("beta=0:10:-1", "step"),
+        ("mask=x2", "x2"),
+        ("level_db=", "no values"),
+    ] {
+        let o = run(&["sweep", "--axis", arg, "--out", &out, "--force"]);
+        assert!(!o.status.success(), "{arg}");
+        assert!(stderr(&o).contains(needle), "{arg}: {}", stderr(&o));
+    }
+    let o = run(&["sweep", "--out", &out, "--force"]);
+    assert!(stderr(&o).contains("empty"), "{}", stderr(&o));
+    let o = run(&["sweep", "--axis", "snr_masked=10", "--impair", "loss:120%", "--out", &out, "--force"]);
+    assert!(stderr(&o).contains("120%"), "{}", stderr(&o));
+    let o = run(&["sweep", "--axis", "snr_masked=10", "--shard", "3/3", "--out", &out, "--force"]);
+    assert!(stderr(&o).contains("3/3"), "{}", stderr(&o));
+}
