@@ -510,15 +510,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
         bail!("{} is silent", input.display());
     }
     let pf = match &a.postfilter {
-        Some(band) => {
-            let (lo, hi) = band
-                .trim_end_matches("Hz")
-                .split_once('-')
-                .ok_or_else(|| anyhow::anyhow!("--postfilter `{band}` is not LOW-HIGH in Hz, e.g. 100-4000"))?;
-            let lo: f64 = lo.trim().parse().map_err(|_| anyhow::anyhow!("--postfilter `{band}`: `{lo}` is not a number"))?;
-            let hi: f64 = hi.trim().parse().map_err(|_| anyhow::anyhow!("--postfilter `{band}`: `{hi}` is not a number"))?;
-            Some(Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511).with_context(|| format!("--postfilter {band}"))?)
-        }
+        Some(band) => Some(chaomask_rx::sink::parse_band(band, fs)?),
         None => None,
     };
     model.check_chaotic(false)?;

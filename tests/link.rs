@@ -285,3 +285,30 @@ fn rx_facing_garbage_wrong_version_or_a_cut_stream_errors_without_panic() {
     let (ok, err) = raw_client(&buf);
     assert!(!ok && !err.contains("panicked"), "{err}");
 }
+
+#[test]
+fn receiver_post_filter_gains_on_a_noisy_masked_channel() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("noisy.wav");
+    let speech = sample("speech-16k-mono-s16.wav");
+    let o = run(&[
+        "tx", "--input", &s(&speech), "--to", &format!("file:{}", s(&t)), "--format", "f32",
+        "--impair", "awgn:masked=35dB", "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let snr = |extra: &[&str]| {
+        let mut a = vec!["rx", "--from", &format!("file:{}", s(&t))];
+        let r = s(&speech);
+        a.extend(["--reference", &r, "--json"]);
+        a.extend_from_slice(extra);
+        let o = run(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        num(&j, "snr_db")
+    };
+    let (plain, filtered) = (snr(&[]), snr(&["--postfilter"]));
+    // 35 dB channel SNR at -30 dB masking: about 5 dB; the 100-4000 Hz
+    // post-filter removes half the white noise band.
+    assert!((plain - 5.0).abs() < 1.5, "plain {plain}");
+    assert!(filtered > plain + 1.5, "post-filter {filtered} vs {plain}");
+}

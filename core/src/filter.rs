@@ -125,7 +125,9 @@ impl FirStream {
         let n = fir.h.len();
         FirStream {
             fir,
-            hist: vec![0.0; n],
+            // Each sample is stored twice, n apart, so the last n samples
+            // are always one contiguous slice.
+            hist: vec![0.0; 2 * n],
             pos: 0,
             seen: 0,
             emitted: 0,
@@ -133,15 +135,17 @@ impl FirStream {
     }
 
     fn one(&mut self, v: f64) -> f64 {
-        let n = self.hist.len();
+        let n = self.fir.h.len();
         self.hist[self.pos] = v;
+        self.hist[self.pos + n] = v;
         self.pos = (self.pos + 1) % n;
-        // hist[pos] is now the oldest sample.
-        let mut acc = 0.0;
-        for (k, &c) in self.fir.h.iter().enumerate() {
-            acc += c * self.hist[(self.pos + n - 1 - k) % n];
-        }
-        acc
+        // hist[pos..pos + n] holds the last n samples, oldest first; the
+        // filter is symmetric, so oldest-first times h is the convolution.
+        self.hist[self.pos..self.pos + n]
+            .iter()
+            .zip(&self.fir.h)
+            .map(|(a, b)| a * b)
+            .sum()
     }
 
     pub fn push(&mut self, x: &[f64], out: &mut Vec<f64>) {

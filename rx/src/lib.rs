@@ -44,6 +44,10 @@ pub struct RxArgs {
     /// The original message (WAV or text file), for metrics.
     #[arg(long)]
     pub reference: Option<PathBuf>,
+    /// Band-limit the recovered audio to the message band LOW-HIGH Hz
+    /// (linear-phase FIR, 511 taps; default band 100-4000).
+    #[arg(long, value_name = "LOW-HIGH", num_args = 0..=1, default_missing_value = "100-4000")]
+    pub postfilter: Option<String>,
     /// Write the metrics as JSON to this file.
     #[arg(long)]
     pub metrics_json: Option<PathBuf>,
@@ -314,11 +318,16 @@ async fn receive(
         slave: SlaveMap::new(params, args.beta, header.dt, Quant::None, y0),
         mask,
     };
+    let post = match &args.postfilter {
+        Some(band) => Some(sink::parse_band(band, header.sample_rate as f64)?),
+        None => None,
+    };
     let mut sink = Sink::new(
         &header,
         args.output.as_deref(),
         args.reference.as_deref(),
         args.force,
+        post,
     )?;
     let mut lock = LockTracker {
         thr,

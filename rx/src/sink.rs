@@ -9,6 +9,7 @@ use std::path::Path;
 use anyhow::{Context, Result, bail};
 use chaomask_channel::message::{MessageReader, MessageWriter, Resampler};
 use chaomask_channel::{Header, MessageKind};
+use chaomask_core::filter::{Fir, FirStream};
 use chaomask_core::metrics::{StreamMetrics, bit_errors};
 use chaomask_core::text;
 
@@ -35,6 +36,8 @@ pub struct AudioSink {
     msg_len: u64,
     orig_len: u64,
     gain: f64,
+    post: Option<FirStream>,
+    filtered: Vec<f64>,
     resampler: Option<Resampler>,
     writer: Option<MessageWriter>,
     output: Option<String>,
@@ -58,6 +61,23 @@ pub struct TextSink {
     force: bool,
 }
 
+/// Parse `LOW-HIGH` (Hz) into the receiver's post-filter.
+pub fn parse_band(band: &str, fs: f64) -> Result<Fir> {
+    let (lo, hi) = band
+        .trim_end_matches("Hz")
+        .split_once('-')
+        .ok_or_else(|| anyhow::anyhow!("--postfilter `{band}` is not LOW-HIGH in Hz, e.g. 100-4000"))?;
+    let lo: f64 = lo
+        .trim()
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--postfilter `{band}`: `{lo}` is not a number"))?;
+    let hi: f64 = hi
+        .trim()
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--postfilter `{band}`: `{hi}` is not a number"))?;
+    Ok(Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511).with_context(|| format!("--postfilter {band}"))?)
+}
+
 /// Most text symbols a receiver accepts (bounded before allocating).
 fn max_text_symbols(symbol_len: usize) -> u64 {
     text::symbols_len(text::MAX_TEXT_BYTES, symbol_len) as u64
@@ -69,6 +89,7 @@ impl Sink {
         output: Option<&Path>,
         reference: Option<&Path>,
         force: bool,
+        post: Option<Fir>,
     ) -> Result<Sink> {
         let msg_len = h.message_len.unwrap_or(0);
         match h.kind {
@@ -114,6 +135,8 @@ impl Sink {
                     msg_len,
                     orig_len: h.orig_len,
                     gain: h.msg_gain,
+                    post: post.map(FirStream::new),
+                    filtered: Vec::new(),
                     resampler,
                     writer,
                     output: output.map(|p| p.display().to_string()),
@@ -129,6 +152,9 @@ impl Sink {
                 let sl = h.symbol_len as usize;
                 if sl == 0 {
                     bail!("text header with symbol length 0");
+                }
+                if post.is_some() {
+                    bail!("--postfilter is for audio messages; text symbols are already averaged");
                 }
                 if msg_len > max_text_symbols(sl) {
                     bail!(
@@ -204,6 +230,26 @@ impl AudioSink {
     fn push(&mut self, part: &[f64]) -> Result<()> {
         self.scratch.clear();
         self.scratch.extend(part.iter().map(|v| v / self.gain));
+        if let Some(f) = &mut self.post {
+            self.filtered.clear();
+            f.push(&self.scratch, &mut self.filtered);
+            std::mem::swap(&mut self.scratch, &mut self.filtered);
+        }
+        self.rate_convert()
+    }
+
+    /// The post-filter's last samples, at the end of the message.
+    fn flush_post(&mut self) -> Result<()> {
+        if let Some(f) = &mut self.post {
+            self.scratch.clear();
+            f.finish(&mut self.scratch);
+            self.rate_convert()?;
+        }
+        Ok(())
+    }
+
+    /// `scratch` (at the simulation rate) on to the original rate and out.
+    fn rate_convert(&mut self) -> Result<()> {
         match &mut self.resampler {
             None => {
                 let s = std::mem::take(&mut self.scratch);
@@ -241,6 +287,7 @@ impl AudioSink {
     }
 
     fn finish(mut self) -> Result<Finished> {
+        self.flush_post()?;
         if let Some(mut r) = self.resampler.take() {
             let mut tail = Vec::new();
             r.finish(&mut tail)?;
