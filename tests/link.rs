@@ -297,7 +297,8 @@ fn receiver_post_filter_gains_on_a_noisy_masked_channel() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let snr = |extra: &[&str]| {
-        let mut a = vec!["rx", "--from", &format!("file:{}", s(&t))];
+        let from = format!("file:{}", s(&t));
+        let mut a = vec!["rx", "--from", &from];
         let r = s(&speech);
         a.extend(["--reference", &r, "--json"]);
         a.extend_from_slice(extra);
