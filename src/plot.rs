@@ -188,9 +188,14 @@ impl Plot {
                 .collect();
             if !s.errors.is_empty() {
                 chart
-                    .draw_series(s.errors.iter().filter(|e| e.1.is_finite() && e.2.is_finite()).map(|&(x, lo, hi)| {
-                        PathElement::new(vec![(x, lo), (x, hi)], c.stroke_width(1))
-                    }))
+                    .draw_series(
+                        s.errors
+                            .iter()
+                            .filter(|e| e.1.is_finite() && e.2.is_finite())
+                            .map(|&(x, lo, hi)| {
+                                PathElement::new(vec![(x, lo), (x, hi)], c.stroke_width(1))
+                            }),
+                    )
                     .map_err(e)?;
             }
             match s.style {

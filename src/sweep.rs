@@ -139,14 +139,19 @@ struct Axis {
 }
 
 fn parse_axis(s: &str) -> Result<Axis> {
-    let (name, vals) = s
-        .split_once('=')
-        .ok_or_else(|| anyhow::anyhow!("bad axis `{s}`: expected NAME=VALUES, e.g. snr_masked=0:80:5"))?;
+    let (name, vals) = s.split_once('=').ok_or_else(|| {
+        anyhow::anyhow!("bad axis `{s}`: expected NAME=VALUES, e.g. snr_masked=0:80:5")
+    })?;
     let name = AXES
         .iter()
         .find(|a| **a == name.trim())
         .copied()
-        .ok_or_else(|| anyhow::anyhow!("bad axis `{s}`: unknown name `{name}` (known: {})", AXES.join(", ")))?;
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "bad axis `{s}`: unknown name `{name}` (known: {})",
+                AXES.join(", ")
+            )
+        })?;
     let bad = |why: String| anyhow::anyhow!("bad axis `{s}`: {why}");
     let words = matches!(name, "mask" | "mismatch_param");
     let values: Vec<Value> = if words {
@@ -158,7 +163,10 @@ fn parse_axis(s: &str) -> Result<Axis> {
     } else if vals.matches(':').count() == 2 {
         let p: Vec<&str> = vals.split(':').collect();
         let f = |t: &str| -> Result<f64> {
-            let v: f64 = t.trim().parse().map_err(|_| bad(format!("`{t}` is not a number")))?;
+            let v: f64 = t
+                .trim()
+                .parse()
+                .map_err(|_| bad(format!("`{t}` is not a number")))?;
             if !v.is_finite() {
                 return Err(bad(format!("range bound `{t}` must be finite")));
             }
@@ -184,7 +192,9 @@ fn parse_axis(s: &str) -> Result<Axis> {
                 if t == "inf" {
                     Ok(Value::Num(f64::INFINITY))
                 } else {
-                    let v: f64 = t.parse().map_err(|_| bad(format!("`{t}` is not a number")))?;
+                    let v: f64 = t
+                        .parse()
+                        .map_err(|_| bad(format!("`{t}` is not a number")))?;
                     if v.is_nan() {
                         return Err(bad("NaN is not a value".into()));
                     }
@@ -202,7 +212,9 @@ fn parse_axis(s: &str) -> Result<Axis> {
                 return Err(bad(format!("mask `{w}` is not x1 or x3")));
             }
             ("mismatch_param", Value::Word(w)) if Params::PAPER.perturbed(w, 0.0).is_err() => {
-                return Err(bad(format!("parameter `{w}` is not one of a, a_pos, b, c, u0, u1")));
+                return Err(bad(format!(
+                    "parameter `{w}` is not one of a, a_pos, b, c, u0, u1"
+                )));
             }
             ("bits", Value::Num(b)) if !(b.fract() == 0.0 && (2.0..=32.0).contains(b)) => {
                 return Err(bad(format!("bits {b} must be a whole number from 2 to 32")));
@@ -286,6 +298,7 @@ fn run_seed(base: u64, point: usize, rep: u32) -> u64 {
 
 /// What depends only on the key and the time scale: computed once.
 struct Scale {
+    nu: f64,
     dt: f64,
     stats: AttractorStats,
     lead_in: u64,
@@ -294,10 +307,18 @@ struct Scale {
 fn scale(p: &Params, carrier: f64, fs: f64, nu: f64) -> Result<Scale> {
     let dt = dt_for_carrier(nu, carrier, fs)?;
     let x0 = [0.1, 0.0, 0.0];
-    let stats = AttractorStats::measure(p, dt, x0, 100.0, 2000.0)?;
-    let cle = link_conditional_lyapunov(p, -10.0, dt, x0, 500.0)?;
+    let (stats, cle) = rayon::join(
+        || AttractorStats::measure(p, dt, x0, 100.0, 2000.0),
+        || link_conditional_lyapunov(p, -10.0, dt, x0, 500.0),
+    );
+    let (stats, cle) = (stats?, cle?);
     let lead_in = lead_in_samples(cle, dt, 10.0)?;
-    Ok(Scale { dt, stats, lead_in })
+    Ok(Scale {
+        nu,
+        dt,
+        stats,
+        lead_in,
+    })
 }
 
 struct RunResult {
@@ -347,7 +368,10 @@ fn run_one(
     };
     let mut spec = String::new();
     if pt.snr_masked.is_finite() || pt.snr_sync.is_finite() {
-        spec.push_str(&format!("awgn:sync={}dB,masked={}dB", pt.snr_sync, pt.snr_masked));
+        spec.push_str(&format!(
+            "awgn:sync={}dB,masked={}dB",
+            pt.snr_sync, pt.snr_masked
+        ));
     }
     if let Some(b) = pt.bits {
         if !spec.is_empty() {
@@ -423,9 +447,9 @@ fn run_one(
 /// Student-t 0.975 quantiles for n - 1 degrees of freedom.
 fn t975(df: usize) -> f64 {
     const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160, 2.145,
-        2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056, 2.052, 2.048,
-        2.045, 2.042,
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
+        2.052, 2.048, 2.045, 2.042,
     ];
     if df == 0 {
         f64::NAN
@@ -450,7 +474,15 @@ fn mean_ci(v: &[f64]) -> (f64, f64) {
     (m, t975(n - 1) * (var / n as f64).sqrt())
 }
 
-const RUN_HEADER: [&str; 7] = ["point", "rep", "seed", "snr_db", "seg_snr_db", "correlation", "snr_postfilter_db"];
+const RUN_HEADER: [&str; 7] = [
+    "point",
+    "rep",
+    "seed",
+    "snr_db",
+    "seg_snr_db",
+    "correlation",
+    "snr_postfilter_db",
+];
 
 pub fn run(a: &SweepArgs) -> Result<()> {
     match &a.cmd {
@@ -463,8 +495,14 @@ fn parse_shard(s: &str) -> Result<(usize, usize)> {
     let (i, n) = s
         .split_once('/')
         .ok_or_else(|| anyhow::anyhow!("--shard `{s}` is not I/N, e.g. 0/4"))?;
-    let i: usize = i.trim().parse().map_err(|_| anyhow::anyhow!("--shard `{s}`: `{i}` is not a whole number"))?;
-    let n: usize = n.trim().parse().map_err(|_| anyhow::anyhow!("--shard `{s}`: `{n}` is not a whole number"))?;
+    let i: usize = i
+        .trim()
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--shard `{s}`: `{i}` is not a whole number"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--shard `{s}`: `{n}` is not a whole number"))?;
     if n == 0 || i >= n {
         bail!("--shard `{s}`: need 0 <= I < N");
     }
@@ -475,9 +513,15 @@ fn sweep(a: &SweepRun) -> Result<()> {
     let t0 = Instant::now();
     let model = a.model.resolve()?;
     if a.axes.is_empty() {
-        bail!("the grid is empty: give at least one --axis NAME=VALUES, e.g. --axis snr_masked=0:80:5");
+        bail!(
+            "the grid is empty: give at least one --axis NAME=VALUES, e.g. --axis snr_masked=0:80:5"
+        );
     }
-    let axes: Vec<Axis> = a.axes.iter().map(|s| parse_axis(s)).collect::<Result<_>>()?;
+    let axes: Vec<Axis> = a
+        .axes
+        .iter()
+        .map(|s| parse_axis(s))
+        .collect::<Result<_>>()?;
     for (i, ax) in axes.iter().enumerate() {
         if axes[..i].iter().any(|b| b.name == ax.name) {
             bail!("axis `{}` is given twice", ax.name);
@@ -500,7 +544,10 @@ fn sweep(a: &SweepRun) -> Result<()> {
     {
         bail!("--impair: loss, reorder and duplicate have no meaning in an in-process sweep");
     }
-    let input = a.input.clone().unwrap_or_else(|| crate::demo::sample("speech-16k-mono-s16.wav"));
+    let input = a
+        .input
+        .clone()
+        .unwrap_or_else(|| crate::demo::sample("speech-16k-mono-s16.wav"));
     let (info, mut msg) = chaomask_channel::message::read_message(&input)?;
     let fs = info.sample_rate as f64;
     let n_keep = ((a.duration_s * fs) as usize).min(msg.len());
@@ -513,39 +560,73 @@ fn sweep(a: &SweepRun) -> Result<()> {
         Some(band) => Some(chaomask_rx::sink::parse_band(band, fs)?),
         None => None,
     };
-    model.check_chaotic(false)?;
-    let key = model.params;
-    let nu = peak_frequency(&key, [0.1, 0.0, 0.0])?;
-
-    let points: Vec<usize> = (0..n_points)
-        .filter(|p| shard.is_none_or(|(i, n)| p % n == i))
-        .collect();
-    // Time scales needed by this slice, computed once each.
-    let mut scales: BTreeMap<u64, Scale> = BTreeMap::new();
-    for &p in &points {
-        let c = point(&axes, p).0.carrier_hz;
-        if let std::collections::btree_map::Entry::Vacant(v) = scales.entry(c.to_bits()) {
-            v.insert(scale(&key, c, fs, nu)?);
-        }
-    }
-    let jobs: Vec<(usize, u32)> = points.iter().flat_map(|&p| (0..a.seeds).map(move |r| (p, r))).collect();
-    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template("sweep {bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1));
+    let threads = a.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
     if threads == 0 || threads > 1024 {
         bail!("--threads = {threads} must be between 1 and 1024");
     }
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    let key = model.params;
+    let points: Vec<usize> = (0..n_points)
+        .filter(|p| shard.is_none_or(|(i, n)| p % n == i))
+        .collect();
+    let mut carriers: Vec<f64> = points
+        .iter()
+        .map(|&p| point(&axes, p).0.carrier_hz)
+        .collect();
+    carriers.sort_by(f64::total_cmp);
+    carriers.dedup();
+    // The set-up (chaos check, time scales) runs in parallel too: it is
+    // the serial part of a short sweep.
+    let (chaotic, scales) = pool.install(|| {
+        rayon::join(
+            || model.check_chaotic(false),
+            || -> Result<BTreeMap<u64, Scale>> {
+                let nu = peak_frequency(&key, [0.1, 0.0, 0.0])?;
+                let v: Vec<(u64, Scale)> = carriers
+                    .par_iter()
+                    .map(|&c| Ok((c.to_bits(), scale(&key, c, fs, nu)?)))
+                    .collect::<Result<_>>()?;
+                Ok(v.into_iter().collect())
+            },
+        )
+    });
+    chaotic?;
+    let scales = scales?;
+    let nu = scales.values().next().map(|s| s.nu).unwrap_or(f64::NAN);
+    let jobs: Vec<(usize, u32)> = points
+        .iter()
+        .flat_map(|&p| (0..a.seeds).map(move |r| (p, r)))
+        .collect();
+    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "sweep {bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
     let results: Vec<(usize, u32, u64, RunResult)> = pool.install(|| {
         jobs.par_iter()
             .map(|&(p, r)| -> Result<_> {
                 let (pt, _) = point(&axes, p);
                 let sc = &scales[&pt.carrier_hz.to_bits()];
                 let seed = run_seed(a.seed, p, r);
-                let res = run_one(&key, sc, &pt, &msg, msg_rms, fs, extra.as_ref(), pf.as_ref(), seed)?;
+                let res = run_one(
+                    &key,
+                    sc,
+                    &pt,
+                    &msg,
+                    msg_rms,
+                    fs,
+                    extra.as_ref(),
+                    pf.as_ref(),
+                    seed,
+                )?;
                 bar.inc(1);
                 Ok((p, r, seed, res))
             })
@@ -554,7 +635,16 @@ fn sweep(a: &SweepRun) -> Result<()> {
     bar.finish_and_clear();
     let elapsed = t0.elapsed().as_secs_f64();
 
-    let comments = header_comments(a, &model.describe(), &input, msg.len(), fs, &axes, extra.as_ref(), nu);
+    let comments = header_comments(
+        a,
+        &model.describe(),
+        &input,
+        msg.len(),
+        fs,
+        &axes,
+        extra.as_ref(),
+        nu,
+    );
     let rows: Vec<RunRow> = results
         .iter()
         .map(|(p, r, seed, res)| RunRow {
@@ -581,17 +671,24 @@ fn sweep(a: &SweepRun) -> Result<()> {
         "{} runs of {:.2} s of audio + {:.2} s lead-in at {} Hz on {threads} threads in {elapsed:.2} s",
         results.len(),
         msg.len() as f64 / fs,
-        scales.values().next().map(|s| s.lead_in as f64 / fs).unwrap_or(0.0),
+        scales
+            .values()
+            .next()
+            .map(|s| s.lead_in as f64 / fs)
+            .unwrap_or(0.0),
         fs
     );
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({
-            "elapsed_s": elapsed,
-            "threads": threads,
-            "runs": results.len(),
-            "seed": a.seed,
-            "points": summary,
-        }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "elapsed_s": elapsed,
+                "threads": threads,
+                "runs": results.len(),
+                "seed": a.seed,
+                "points": summary,
+            }))?
+        );
     } else {
         print_summary(&axes, &summary);
         println!("{speed}");
@@ -615,19 +712,31 @@ fn header_comments(
         format!("chaomask sweep {}", env!("CARGO_PKG_VERSION")),
         format!("model: {model}"),
         format!("message: {} ({n} samples at {fs} Hz)", input.display()),
-        format!("base seed {}, {} seeds per point; run seed = splitmix64(base, point, rep)", a.seed, a.seeds),
+        format!(
+            "base seed {}, {} seeds per point; run seed = splitmix64(base, point, rep)",
+            a.seed, a.seeds
+        ),
         format!("chaos peak {nu:.6} cycles per time unit; wire f32; lead-in designed for beta -10"),
         format!(
             "defaults: snr inf, beta -10, level_db -30, mask x1, no quantisation, no mismatch, carrier 1000 Hz; extra impairments: {}",
-            extra.map(|e| e.to_string()).unwrap_or_else(|| "none".into())
+            extra
+                .map(|e| e.to_string())
+                .unwrap_or_else(|| "none".into())
         ),
-        format!("postfilter: {}", a.postfilter.clone().unwrap_or_else(|| "none".into())),
+        format!(
+            "postfilter: {}",
+            a.postfilter.clone().unwrap_or_else(|| "none".into())
+        ),
     ];
     for ax in axes {
         c.push(format!(
             "axis {} = {}",
             ax.name,
-            ax.values.iter().map(Value::text).collect::<Vec<_>>().join(",")
+            ax.values
+                .iter()
+                .map(Value::text)
+                .collect::<Vec<_>>()
+                .join(",")
         ));
     }
     c
@@ -655,7 +764,10 @@ struct PointSummary {
 /// Additive noise on the masked signal only: recovered SNR = channel SNR
 /// plus the masking ratio (dB), both relative to the masked state's RMS.
 fn theory(values: &BTreeMap<String, String>) -> Option<f64> {
-    let level: f64 = values.get("level_db").and_then(|v| v.parse().ok()).unwrap_or(-30.0);
+    let level: f64 = values
+        .get("level_db")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(-30.0);
     let snr: f64 = values
         .get("snr_masked")
         .or_else(|| values.get("snr_both"))
@@ -671,7 +783,12 @@ fn write_results(
     complete: bool,
 ) -> Result<Vec<PointSummary>> {
     rows.sort_by_key(|r| (r.point, r.rep));
-    out.write_csv("sweep-runs.csv", comments, &RUN_HEADER, rows.iter().map(|r| r.fields.clone()))?;
+    out.write_csv(
+        "sweep-runs.csv",
+        comments,
+        &RUN_HEADER,
+        rows.iter().map(|r| r.fields.clone()),
+    )?;
     let mut by_point: BTreeMap<usize, Vec<&RunRow>> = BTreeMap::new();
     for r in &rows {
         by_point.entry(r.point).or_default().push(r);
@@ -680,8 +797,11 @@ fn write_results(
     let mut summary = Vec::new();
     for (p, rs) in &by_point {
         let (_, labels) = point(axes, *p);
-        let values: BTreeMap<String, String> =
-            axes.iter().zip(labels).map(|(a, l)| (a.name.to_string(), l)).collect();
+        let values: BTreeMap<String, String> = axes
+            .iter()
+            .zip(labels)
+            .map(|(a, l)| (a.name.to_string(), l))
+            .collect();
         let snr: Vec<f64> = rs.iter().map(|r| col(r, 3)).collect();
         let seg: Vec<f64> = rs.iter().map(|r| col(r, 4)).collect();
         let pf: Vec<f64> = rs.iter().map(|r| col(r, 6)).collect();
@@ -700,7 +820,16 @@ fn write_results(
         });
     }
     let mut header: Vec<&str> = axes.iter().map(|a| a.name).collect();
-    header.extend(["point", "n", "snr_mean_db", "snr_ci95_db", "seg_snr_mean_db", "postfilter_mean_db", "postfilter_gain_db", "theory_db"]);
+    header.extend([
+        "point",
+        "n",
+        "snr_mean_db",
+        "snr_ci95_db",
+        "seg_snr_mean_db",
+        "postfilter_mean_db",
+        "postfilter_gain_db",
+        "theory_db",
+    ]);
     out.write_csv(
         "sweep.csv",
         comments,
@@ -743,17 +872,32 @@ fn plot(out: &OutDir, axes: &[Axis], summary: &[PointSummary]) -> Result<()> {
     let xnum = |s: &PointSummary| s.values[xa.name].parse::<f64>().unwrap_or(f64::NAN);
     let mut series = Vec::new();
     for (name, pts) in &groups {
-        let label = if name.is_empty() { "measured (mean, 95% CI)".to_string() } else { name.clone() };
-        let mut s = Series::line_points(label, pts.iter().map(|p| (xnum(p), p.snr_mean_db)).collect());
+        let label = if name.is_empty() {
+            "measured (mean, 95% CI)".to_string()
+        } else {
+            name.clone()
+        };
+        let mut s = Series::line_points(
+            label,
+            pts.iter().map(|p| (xnum(p), p.snr_mean_db)).collect(),
+        );
         s.errors = pts
             .iter()
-            .map(|p| (xnum(p), p.snr_mean_db - p.snr_ci95_db, p.snr_mean_db + p.snr_ci95_db))
+            .map(|p| {
+                (
+                    xnum(p),
+                    p.snr_mean_db - p.snr_ci95_db,
+                    p.snr_mean_db + p.snr_ci95_db,
+                )
+            })
             .collect();
         series.push(s);
         if pts.iter().any(|p| p.postfilter_mean_db.is_finite()) {
             series.push(Series::line_points(
                 format!("{name} post-filtered").trim().to_string(),
-                pts.iter().map(|p| (xnum(p), p.postfilter_mean_db)).collect(),
+                pts.iter()
+                    .map(|p| (xnum(p), p.postfilter_mean_db))
+                    .collect(),
             ));
         }
     }
@@ -782,7 +926,10 @@ fn print_summary(axes: &[Axis], summary: &[PointSummary]) {
     for a in axes {
         head.push_str(&format!("{:>14}", a.name));
     }
-    println!("{head} {:>10} {:>8} {:>10} {:>10} {:>10}", "SNR dB", "±95%", "segSNR", "postfilt", "theory");
+    println!(
+        "{head} {:>10} {:>8} {:>10} {:>10} {:>10}",
+        "SNR dB", "±95%", "segSNR", "postfilt", "theory"
+    );
     for s in summary {
         let mut line = String::new();
         for a in axes {
@@ -793,8 +940,14 @@ fn print_summary(axes: &[Axis], summary: &[PointSummary]) {
             s.snr_mean_db,
             s.snr_ci95_db,
             s.seg_snr_mean_db,
-            if s.postfilter_mean_db.is_finite() { format!("{:.2}", s.postfilter_mean_db) } else { "-".into() },
-            s.theory_db.map(|t| format!("{t:.2}")).unwrap_or_else(|| "-".into())
+            if s.postfilter_mean_db.is_finite() {
+                format!("{:.2}", s.postfilter_mean_db)
+            } else {
+                "-".into()
+            },
+            s.theory_db
+                .map(|t| format!("{t:.2}"))
+                .unwrap_or_else(|| "-".into())
         );
     }
 }
@@ -805,12 +958,22 @@ fn merge(m: &MergeArgs) -> Result<()> {
     let mut comments: Option<Vec<String>> = None;
     let mut rows: Vec<RunRow> = Vec::new();
     for input in &m.inputs {
-        let path = if input.is_dir() { input.join("sweep-runs.csv") } else { input.clone() };
-        let meta = std::fs::metadata(&path).with_context(|| format!("reading {}", path.display()))?;
+        let path = if input.is_dir() {
+            input.join("sweep-runs.csv")
+        } else {
+            input.clone()
+        };
+        let meta =
+            std::fs::metadata(&path).with_context(|| format!("reading {}", path.display()))?;
         if meta.len() > 1 << 30 {
-            bail!("{} is {} bytes; at most 1 GiB per shard", path.display(), meta.len());
+            bail!(
+                "{} is {} bytes; at most 1 GiB per shard",
+                path.display(),
+                meta.len()
+            );
         }
-        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
         let mut c: Vec<String> = Vec::new();
         let mut body = String::new();
         for line in text.lines() {
@@ -838,13 +1001,21 @@ fn merge(m: &MergeArgs) -> Result<()> {
         let mut rd = csv::Reader::from_reader(body.as_bytes());
         let hdr: Vec<String> = rd.headers()?.iter().map(str::to_string).collect();
         if hdr != RUN_HEADER {
-            bail!("{} is not a sweep-runs.csv (columns {:?})", path.display(), hdr);
+            bail!(
+                "{} is not a sweep-runs.csv (columns {:?})",
+                path.display(),
+                hdr
+            );
         }
         for rec in rd.records() {
             let rec = rec.with_context(|| format!("reading {}", path.display()))?;
             let fields: Vec<String> = rec.iter().map(str::to_string).collect();
-            let point: usize = fields[0].parse().with_context(|| format!("bad point in {}", path.display()))?;
-            let rep: u32 = fields[1].parse().with_context(|| format!("bad rep in {}", path.display()))?;
+            let point: usize = fields[0]
+                .parse()
+                .with_context(|| format!("bad point in {}", path.display()))?;
+            let rep: u32 = fields[1]
+                .parse()
+                .with_context(|| format!("bad rep in {}", path.display()))?;
             rows.push(RunRow { point, rep, fields });
         }
     }
@@ -867,11 +1038,18 @@ fn merge(m: &MergeArgs) -> Result<()> {
     }
     let points: std::collections::BTreeSet<usize> = rows.iter().map(|r| r.point).collect();
     if points.len() != n_points {
-        bail!("the shards cover {} of the {n_points} grid points: a shard is missing", points.len());
+        bail!(
+            "the shards cover {} of the {n_points} grid points: a shard is missing",
+            points.len()
+        );
     }
     let out = OutDir::open(&m.out, m.force)?;
     write_results(&out, &comments, &axes, rows, true)?;
-    println!("merged {} shard files into {}", m.inputs.len(), out.path.display());
+    println!(
+        "merged {} shard files into {}",
+        m.inputs.len(),
+        out.path.display()
+    );
     Ok(())
 }
 
@@ -886,14 +1064,26 @@ mod tests {
         let a = parse_axis("snr_both=10,20,inf").unwrap();
         assert_eq!(a.values[2], Value::Num(f64::INFINITY));
         assert!(parse_axis("mask=x1,x3").is_ok());
-        for bad in ["snr=1", "beta", "bits=1,40", "mask=x2", "beta=0:10:-1", "level_db=a,b", "mismatch_param=q", "beta="] {
+        for bad in [
+            "snr=1",
+            "beta",
+            "bits=1,40",
+            "mask=x2",
+            "beta=0:10:-1",
+            "level_db=a,b",
+            "mismatch_param=q",
+            "beta=",
+        ] {
             assert!(parse_axis(bad).is_err(), "{bad}");
         }
     }
 
     #[test]
     fn points_enumerate_the_grid() {
-        let axes = vec![parse_axis("beta=-1,-2").unwrap(), parse_axis("mask=x1,x3").unwrap()];
+        let axes = vec![
+            parse_axis("beta=-1,-2").unwrap(),
+            parse_axis("mask=x1,x3").unwrap(),
+        ];
         let (p, l) = point(&axes, 3);
         assert_eq!(p.beta, -2.0);
         assert_eq!(p.mask, MaskState::X3);

@@ -292,8 +292,16 @@ fn receiver_post_filter_gains_on_a_noisy_masked_channel() {
     let t = dir.path().join("noisy.wav");
     let speech = sample("speech-16k-mono-s16.wav");
     let o = run(&[
-        "tx", "--input", &s(&speech), "--to", &format!("file:{}", s(&t)), "--format", "f32",
-        "--impair", "awgn:masked=35dB", "--quiet",
+        "tx",
+        "--input",
+        &s(&speech),
+        "--to",
+        &format!("file:{}", s(&t)),
+        "--format",
+        "f32",
+        "--impair",
+        "awgn:masked=35dB",
+        "--quiet",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let snr = |extra: &[&str]| {

@@ -9,14 +9,26 @@ use common::*;
 fn masked_channel_noise_follows_the_theory_line() {
     let dir = tempfile::tempdir().unwrap();
     let o = run(&[
-        "sweep", "--axis", "snr_masked=20:80:20", "--seeds", "2", "--duration-s", "2", "--json", "--out", &s(dir.path()),
+        "sweep",
+        "--axis",
+        "snr_masked=20:80:20",
+        "--seeds",
+        "2",
+        "--duration-s",
+        "2",
+        "--json",
+        "--out",
+        &s(dir.path()),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let pts = j["points"].as_array().unwrap();
     assert_eq!(pts.len(), 4);
     for p in pts {
-        let (m, t) = (p["snr_mean_db"].as_f64().unwrap(), p["theory_db"].as_f64().unwrap());
+        let (m, t) = (
+            p["snr_mean_db"].as_f64().unwrap(),
+            p["theory_db"].as_f64().unwrap(),
+        );
         assert!((m - t).abs() < 2.0, "measured {m} vs theory {t}");
     }
     for f in ["sweep.csv", "sweep-runs.csv", "sweep.svg", "sweep.png"] {
@@ -27,7 +39,16 @@ fn masked_channel_noise_follows_the_theory_line() {
 #[test]
 fn merged_shards_equal_the_single_run() {
     let dir = tempfile::tempdir().unwrap();
-    let args = ["--axis", "snr_both=10,40", "--axis", "mask=x1,x3", "--seeds", "2", "--duration-s", "1"];
+    let args = [
+        "--axis",
+        "snr_both=10,40",
+        "--axis",
+        "mask=x1,x3",
+        "--seeds",
+        "2",
+        "--duration-s",
+        "1",
+    ];
     let single = dir.path().join("single");
     let o = run(&[&["sweep"][..], &args, &["--out", &s(&single)]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
@@ -54,7 +75,13 @@ fn merged_shards_equal_the_single_run() {
         );
     }
     // A missing shard is an error, not a silently smaller result.
-    let o = run(&["sweep", "merge", &shards[0], "--out", &s(&dir.path().join("m2"))]);
+    let o = run(&[
+        "sweep",
+        "merge",
+        &shards[0],
+        "--out",
+        &s(&dir.path().join("m2")),
+    ]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("missing"), "{}", stderr(&o));
 }
@@ -76,8 +103,26 @@ fn bad_grids_name_the_bad_part() {
     }
     let o = run(&["sweep", "--out", &out, "--force"]);
     assert!(stderr(&o).contains("empty"), "{}", stderr(&o));
-    let o = run(&["sweep", "--axis", "snr_masked=10", "--impair", "loss:120%", "--out", &out, "--force"]);
+    let o = run(&[
+        "sweep",
+        "--axis",
+        "snr_masked=10",
+        "--impair",
+        "loss:120%",
+        "--out",
+        &out,
+        "--force",
+    ]);
     assert!(stderr(&o).contains("120%"), "{}", stderr(&o));
-    let o = run(&["sweep", "--axis", "snr_masked=10", "--shard", "3/3", "--out", &out, "--force"]);
+    let o = run(&[
+        "sweep",
+        "--axis",
+        "snr_masked=10",
+        "--shard",
+        "3/3",
+        "--out",
+        &out,
+        "--force",
+    ]);
     assert!(stderr(&o).contains("3/3"), "{}", stderr(&o));
 }

@@ -44,7 +44,12 @@ impl Fir {
                 why: "must be positive".into(),
             });
         }
-        if !(lo_hz.is_finite() && hi_hz.is_finite() && lo_hz >= 0.0 && hi_hz <= nyq && lo_hz < hi_hz) {
+        if !(lo_hz.is_finite()
+            && hi_hz.is_finite()
+            && lo_hz >= 0.0
+            && hi_hz <= nyq
+            && lo_hz < hi_hz)
+        {
             return Err(CoreError::OutOfRange {
                 what: format!("band {lo_hz}-{hi_hz} Hz"),
                 value: lo_hz,
@@ -187,7 +192,9 @@ mod tests {
     #[test]
     fn output_is_aligned_and_streaming_equals_batch() {
         let f = Fir::bandpass(0.0, 3000.0, 16000.0, 101).unwrap();
-        let x: Vec<f64> = (0..5000).map(|i| (i as f64 * 2.0 * std::f64::consts::PI * 500.0 / 16000.0).sin()).collect();
+        let x: Vec<f64> = (0..5000)
+            .map(|i| (i as f64 * 2.0 * std::f64::consts::PI * 500.0 / 16000.0).sin())
+            .collect();
         let y = f.apply(&x);
         assert_eq!(y.len(), x.len());
         // in-band sine passes unchanged in phase away from the edges
@@ -200,7 +207,11 @@ mod tests {
         }
         s.finish(&mut z);
         assert_eq!(y.len(), z.len());
-        let d = y.iter().zip(&z).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        let d = y
+            .iter()
+            .zip(&z)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
         assert!(d < 1e-12, "{d}");
     }
 

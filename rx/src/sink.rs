@@ -63,10 +63,9 @@ pub struct TextSink {
 
 /// Parse `LOW-HIGH` (Hz) into the receiver's post-filter.
 pub fn parse_band(band: &str, fs: f64) -> Result<Fir> {
-    let (lo, hi) = band
-        .trim_end_matches("Hz")
-        .split_once('-')
-        .ok_or_else(|| anyhow::anyhow!("--postfilter `{band}` is not LOW-HIGH in Hz, e.g. 100-4000"))?;
+    let (lo, hi) = band.trim_end_matches("Hz").split_once('-').ok_or_else(|| {
+        anyhow::anyhow!("--postfilter `{band}` is not LOW-HIGH in Hz, e.g. 100-4000")
+    })?;
     let lo: f64 = lo
         .trim()
         .parse()
@@ -75,7 +74,8 @@ pub fn parse_band(band: &str, fs: f64) -> Result<Fir> {
         .trim()
         .parse()
         .map_err(|_| anyhow::anyhow!("--postfilter `{band}`: `{hi}` is not a number"))?;
-    Ok(Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511).with_context(|| format!("--postfilter {band}"))?)
+    Ok(Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511)
+        .with_context(|| format!("--postfilter {band}"))?)
 }
 
 /// Most text symbols a receiver accepts (bounded before allocating).
