@@ -3,15 +3,7 @@
 /// `10 log10(sum ref^2 / sum (ref - rec)^2)` over the common length.
 /// `+inf` for an exact recovery, `NaN` for empty or silent references.
 pub fn snr_db(reference: &[f64], recovered: &[f64]) -> f64 {
-    let (mut s, mut e) = (0.0, 0.0);
-    for (r, y) in reference.iter().zip(recovered) {
-        s += r * r;
-        e += (r - y) * (r - y);
-    }
-    if s == 0.0 {
-        return f64::NAN;
-    }
-    10.0 * (s / e).log10()
+    StreamMetrics::of(reference, recovered).snr_db()
 }
 
 /// Frames used by [`seg_snr_db`].
@@ -23,47 +15,12 @@ pub const SEG_CLAMP: (f64, f64) = (-10.0, 150.0);
 /// to [`SEG_CLAMP`]; frames whose reference energy is below 1e-6 of the mean
 /// frame energy (silence) are skipped.
 pub fn seg_snr_db(reference: &[f64], recovered: &[f64]) -> f64 {
-    let n = reference.len().min(recovered.len());
-    let frames: Vec<(f64, f64)> = (0..n / SEG_FRAME)
-        .map(|k| {
-            let r = &reference[k * SEG_FRAME..(k + 1) * SEG_FRAME];
-            let y = &recovered[k * SEG_FRAME..(k + 1) * SEG_FRAME];
-            let s: f64 = r.iter().map(|v| v * v).sum();
-            let e: f64 = r.iter().zip(y).map(|(a, b)| (a - b) * (a - b)).sum();
-            (s, e)
-        })
-        .collect();
-    if frames.is_empty() {
-        return f64::NAN;
-    }
-    let mean_s = frames.iter().map(|f| f.0).sum::<f64>() / frames.len() as f64;
-    let vals: Vec<f64> = frames
-        .iter()
-        .filter(|f| f.0 > 1e-6 * mean_s && f.0 > 0.0)
-        .map(|&(s, e)| (10.0 * (s / e).log10()).clamp(SEG_CLAMP.0, SEG_CLAMP.1))
-        .collect();
-    if vals.is_empty() {
-        return f64::NAN;
-    }
-    vals.iter().sum::<f64>() / vals.len() as f64
+    StreamMetrics::of(reference, recovered).seg_snr_db()
 }
 
 /// Pearson correlation coefficient.
 pub fn correlation(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    if n == 0 {
-        return f64::NAN;
-    }
-    let ma = a[..n].iter().sum::<f64>() / n as f64;
-    let mb = b[..n].iter().sum::<f64>() / n as f64;
-    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
-    for i in 0..n {
-        let (x, y) = (a[i] - ma, b[i] - mb);
-        sab += x * y;
-        saa += x * x;
-        sbb += y * y;
-    }
-    sab / (saa * sbb).sqrt()
+    StreamMetrics::of(a, b).correlation()
 }
 
 /// RMS of a signal.
@@ -102,6 +59,13 @@ pub struct StreamMetrics {
 }
 
 impl StreamMetrics {
+    /// The metrics of two whole signals.
+    pub fn of(reference: &[f64], recovered: &[f64]) -> StreamMetrics {
+        let mut m = StreamMetrics::default();
+        m.push(reference, recovered);
+        m
+    }
+
     pub fn push(&mut self, reference: &[f64], recovered: &[f64]) {
         for (&r, &y) in reference.iter().zip(recovered) {
             self.n += 1;
@@ -172,9 +136,16 @@ mod tests {
         for (a, b) in r.chunks(333).zip(y.chunks(333)) {
             m.push(a, b);
         }
+        // chunked pushes equal one push of everything
         assert!((m.snr_db() - snr_db(&r, &y)).abs() < 1e-9);
         assert!((m.seg_snr_db() - seg_snr_db(&r, &y)).abs() < 1e-9);
         assert!((m.correlation() - correlation(&r, &y)).abs() < 1e-9);
+        // and the correlation matches the two-pass textbook formula
+        let (ma, mb) = (r.iter().sum::<f64>() / 5000.0, y.iter().sum::<f64>() / 5000.0);
+        let cov: f64 = r.iter().zip(&y).map(|(a, b)| (a - ma) * (b - mb)).sum();
+        let va: f64 = r.iter().map(|a| (a - ma) * (a - ma)).sum();
+        let vb: f64 = y.iter().map(|b| (b - mb) * (b - mb)).sum();
+        assert!((m.correlation() - cov / (va * vb).sqrt()).abs() < 1e-9);
         assert_eq!(m.samples(), 5000);
     }
 
