@@ -1,8 +1,8 @@
 //! [`Endpoint`]: where frames go or come from, parsed from a user's string
-//! (`tcp://HOST:PORT`, `udp://HOST:PORT`, `file:PATH.wav`).
+//! (`tcp://HOST:PORT`, `udp://HOST:PORT`, `file:PATH.wav`, `audio[:DEVICE]`).
 //!
-//! The enum is `#[non_exhaustive]` so a sound-card variant (`audio[:DEVICE]`)
-//! can be added without breaking callers.
+//! The enum is `#[non_exhaustive]`. `audio` parses in every build; opening
+//! it needs the `audio` feature (see `transport::audio`).
 
 use std::fmt;
 use std::path::PathBuf;
@@ -20,6 +20,11 @@ pub enum Endpoint {
     Udp { addr: String },
     /// `file:PATH.wav`: a stereo WAV file (left = sync, right = masked).
     File { path: PathBuf },
+    /// `audio` or `audio:DEVICE`: the sound card's default (or named)
+    /// output for a sender, input for a receiver (left = sync, right =
+    /// masked). DEVICE is a cpal device id such as `alsa:pulse` (see
+    /// `--list-devices`) or a part of a device's name.
+    Audio { device: Option<String> },
 }
 
 impl Endpoint {
@@ -57,17 +62,29 @@ impl Endpoint {
                 return Err(bad("the file name must end in .wav"));
             }
             Ok(Endpoint::File { path })
+        } else if input == "audio" {
+            Ok(Endpoint::Audio { device: None })
+        } else if let Some(dev) = input.strip_prefix("audio:") {
+            if dev.is_empty() {
+                return Err(bad(
+                    "the device name after audio: is empty (use plain `audio` for the default)",
+                ));
+            }
+            Ok(Endpoint::Audio {
+                device: Some(dev.to_string()),
+            })
         } else {
             Err(bad("unknown scheme"))
         }
     }
 
-    /// Short transport name for messages: `tcp`, `udp` or `file`.
+    /// Short transport name for messages: `tcp`, `udp`, `file` or `audio`.
     pub fn scheme(&self) -> &'static str {
         match self {
             Endpoint::Tcp { .. } => "tcp",
             Endpoint::Udp { .. } => "udp",
             Endpoint::File { .. } => "file",
+            Endpoint::Audio { .. } => "audio",
         }
     }
 }
@@ -102,6 +119,8 @@ impl fmt::Display for Endpoint {
             Endpoint::Tcp { addr } => write!(f, "tcp://{addr}"),
             Endpoint::Udp { addr } => write!(f, "udp://{addr}"),
             Endpoint::File { path } => write!(f, "file:{}", path.display()),
+            Endpoint::Audio { device: None } => write!(f, "audio"),
+            Endpoint::Audio { device: Some(d) } => write!(f, "audio:{d}"),
         }
     }
 }
@@ -134,6 +153,25 @@ mod tests {
             Endpoint::parse("udp://localhost:7").unwrap().to_string(),
             "udp://localhost:7"
         );
+    }
+
+    #[test]
+    fn parses_audio_with_and_without_a_device() {
+        assert_eq!(
+            Endpoint::parse("audio").unwrap(),
+            Endpoint::Audio { device: None }
+        );
+        let e = Endpoint::parse("audio:alsa:hw:0,0").unwrap();
+        assert_eq!(
+            e,
+            Endpoint::Audio {
+                device: Some("alsa:hw:0,0".into())
+            }
+        );
+        assert_eq!(e.to_string(), "audio:alsa:hw:0,0");
+        assert_eq!(e.scheme(), "audio");
+        assert!(Endpoint::parse("audio:").is_err());
+        assert!(Endpoint::parse("audiox").is_err());
     }
 
     #[test]

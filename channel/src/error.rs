@@ -14,7 +14,7 @@ use crate::frame::FrameError;
 #[derive(Debug, Error)]
 pub enum ChannelError {
     #[error(
-        "cannot parse endpoint {input:?}: {why} (expected tcp://HOST:PORT, udp://HOST:PORT or file:PATH.wav)"
+        "cannot parse endpoint {input:?}: {why} (expected tcp://HOST:PORT, udp://HOST:PORT, file:PATH.wav or audio[:DEVICE])"
     )]
     BadEndpoint { input: String, why: String },
     #[error(transparent)]
@@ -75,6 +75,34 @@ pub enum ChannelError {
     Io(#[from] io::Error),
     #[error("{path}: not a usable message WAV file: {why}")]
     BadMessage { path: PathBuf, why: String },
+    #[error(
+        "this build has no sound-card support: rebuild with `--features audio` (needs libasound2-dev and pkg-config)"
+    )]
+    AudioUnavailable,
+    #[error("audio device: {what}")]
+    Audio { what: String },
+    #[error(
+        "the audio input is silent (peak {peak_dbfs:.1} dBFS) after {after:.1?} {during}: check that the transmitter is playing, the cable, and the capture device and its volume"
+    )]
+    InputSilent {
+        after: Duration,
+        peak_dbfs: f64,
+        during: &'static str,
+    },
+    #[error(
+        "no chaomask preamble in {after:.1?} of audio input (peak {peak_dbfs:.1} dBFS): is the transmitter running, at the same --rate, into this device?"
+    )]
+    NoPreamble { after: Duration, peak_dbfs: f64 },
+    #[error(
+        "the audio input clips ({count} samples at full scale on the {channel} channel during {during}): lower the playback or capture volume"
+    )]
+    InputClipping {
+        channel: &'static str,
+        count: u64,
+        during: &'static str,
+    },
+    #[error("audio stream header: {why}")]
+    BadAnalogHeader { why: String },
     #[error("cannot resample {from_hz} Hz -> {to_hz} Hz: {why}")]
     Resample {
         from_hz: u32,

@@ -12,9 +12,11 @@
 //! - [`frame`] — the versioned [`Frame`] type, its byte layout, bounds,
 //!   [`Crc`] and the PCM16 quantiser. No I/O.
 //! - [`codec`] — [`FrameCodec`], the `tokio_util::codec` shim over `frame`.
-//! - [`endpoint`] — [`Endpoint`], parsed from `tcp://`, `udp://`, `file:`.
+//! - [`endpoint`] — [`Endpoint`], parsed from `tcp://`, `udp://`, `file:`,
+//!   `audio[:DEVICE]`.
 //! - [`transport`] — [`FrameSender`] / [`FrameReceiver`] over the `tcp`,
-//!   `udp` and `file` transports, with their options and [`UdpStats`].
+//!   `udp` and `file` transports (and `audio`, cpal, with the `audio`
+//!   feature), with their options and [`UdpStats`].
 //! - [`impair`] — seeded channel impairments parsed from a spec such as
 //!   `awgn:30dB;delay:0.5;loss:2%`: [`Impairments`] on sample pairs (sans-IO,
 //!   allocation-free), [`PacketImpairer`] / [`PacketScheduler`] for datagrams,
@@ -22,6 +24,8 @@
 //! - [`message`] — the message audio: [`MessageReader`] / [`MessageWriter`]
 //!   for WAV files of any common PCM layout (mono `f64` in `[-1, 1]`), and the
 //!   delay-compensated fixed-ratio [`Resampler`] to and from the simulation rate.
+//! - [`analog`] — sans-IO framing for a sound card's two analog channels:
+//!   preamble, in-band header, gain/DC/scale recovery, [`LevelMeter`].
 //! - [`error`] — [`ChannelError`], the one transport error type.
 //!
 //! # Example
@@ -38,6 +42,7 @@
 //! assert_eq!(Frame::decode(&mut buf).unwrap(), None); // nothing left
 //! ```
 
+pub mod analog;
 pub mod codec;
 pub mod endpoint;
 pub mod error;
@@ -46,6 +51,7 @@ pub mod impair;
 pub mod message;
 pub mod transport;
 
+pub use analog::{AnalogDecoder, AnalogEncoder, AnalogScale, LevelMeter, Levels};
 pub use codec::FrameCodec;
 pub use endpoint::Endpoint;
 pub use error::ChannelError;
@@ -61,4 +67,7 @@ pub use message::{
     MAX_MESSAGE_FRAMES, MessageReader, MessageWriter, Resampler, WavInfo, read_message,
     resample_all,
 };
-pub use transport::{FrameReceiver, FrameSender, RecvOptions, SendOptions, UdpStats};
+pub use transport::{
+    AudioDeviceInfo, AudioOptions, FrameReceiver, FrameSender, MeterFn, RecvOptions, SendOptions,
+    UdpStats, list_audio_devices, negotiate_audio_rate,
+};

@@ -1,19 +1,25 @@
 //! One sending and one receiving interface over every transport.
 //!
 //! [`FrameSender`] and [`FrameReceiver`] are enums over the TCP, UDP and
-//! WAV-file implementations, opened from an [`Endpoint`]. Each
-//! implementation is also usable on its own (`tcp`, `udp`, `file`).
+//! WAV-file implementations, and the sound card (`audio`, with the `audio`
+//! feature), opened from an [`Endpoint`]. Each implementation is also
+//! usable on its own (`tcp`, `udp`, `file`, `audio`).
 //!
 //! Shutdown comes from outside: every wait is bounded by an option in
 //! [`RecvOptions`], and dropping a pending `recv` future (e.g. in
 //! `tokio::select!` against a shutdown signal) is always safe.
 
+#[cfg(feature = "audio")]
+pub mod audio;
 pub mod file;
 pub mod tcp;
 pub mod udp;
 
 use std::net::SocketAddr;
+use std::sync::Arc;
 use std::time::Duration;
+
+use crate::analog::{AnalogScale, Levels};
 
 use crate::endpoint::Endpoint;
 use crate::error::ChannelError;
@@ -38,6 +44,95 @@ impl Default for SendOptions {
             force: false,
             connect_timeout: Duration::from_secs(5),
         }
+    }
+}
+
+/// Called with the levels of every 0.1 s block played or captured.
+pub type MeterFn = Arc<dyn Fn(&Levels) + Send + Sync>;
+
+/// Frames per device buffer: `BufferSize::Fixed(1024)` (the ALSA default
+/// period of 512 underran about one run in 15 through PulseAudio).
+pub const AUDIO_BUFFER_FRAMES: u32 = 1024;
+/// The rate asked of a device when none is given.
+pub const AUDIO_DEFAULT_RATE: u32 = 48_000;
+
+/// How to open the sound card.
+#[derive(Clone)]
+pub struct AudioOptions {
+    /// Device rate; `None`: [`AUDIO_DEFAULT_RATE`] if the device supports
+    /// it, else the device's default.
+    pub rate: Option<u32>,
+    /// Frames per device buffer.
+    pub buffer_frames: u32,
+    /// Sender: how the two signals map into `[-1, 1]` (required to send).
+    pub scale: Option<AnalogScale>,
+    /// Level meter callback.
+    pub meter: Option<MeterFn>,
+}
+
+impl Default for AudioOptions {
+    fn default() -> Self {
+        AudioOptions {
+            rate: None,
+            buffer_frames: AUDIO_BUFFER_FRAMES,
+            scale: None,
+            meter: None,
+        }
+    }
+}
+
+impl std::fmt::Debug for AudioOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AudioOptions")
+            .field("rate", &self.rate)
+            .field("buffer_frames", &self.buffer_frames)
+            .field("scale", &self.scale)
+            .field("meter", &self.meter.is_some())
+            .finish()
+    }
+}
+
+/// One sound-card device as cpal sees it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct AudioDeviceInfo {
+    /// Pass this as `audio:ID`.
+    pub id: String,
+    pub name: String,
+    /// Default input config, e.g. `2 ch 48000 Hz F32`, if it can capture.
+    pub input: Option<String>,
+    /// Default output config, if it can play.
+    pub output: Option<String>,
+    pub default_input: bool,
+    pub default_output: bool,
+}
+
+/// Every device of every available cpal host.
+pub fn list_audio_devices() -> Result<Vec<AudioDeviceInfo>, ChannelError> {
+    #[cfg(feature = "audio")]
+    {
+        audio::list_devices()
+    }
+    #[cfg(not(feature = "audio"))]
+    {
+        Err(ChannelError::AudioUnavailable)
+    }
+}
+
+/// The rate a device would run at for `want` (see [`AudioOptions::rate`]),
+/// without opening a stream. `output`: playback, else capture.
+pub fn negotiate_audio_rate(
+    device: Option<&str>,
+    output: bool,
+    want: Option<u32>,
+) -> Result<u32, ChannelError> {
+    #[cfg(feature = "audio")]
+    {
+        audio::negotiate_rate(device, output, want)
+    }
+    #[cfg(not(feature = "audio"))]
+    {
+        let _ = (device, output, want);
+        Err(ChannelError::AudioUnavailable)
     }
 }
 
@@ -74,17 +169,37 @@ pub enum FrameSender {
     Tcp(TcpSender),
     Udp(UdpSender),
     File(FileSender),
+    #[cfg(feature = "audio")]
+    Audio(audio::AudioSender),
 }
 
 impl FrameSender {
     /// Connects (TCP), targets (UDP) or creates (file) `endpoint`.
     pub async fn open(endpoint: &Endpoint, opts: &SendOptions) -> Result<Self, ChannelError> {
+        Self::open_with(endpoint, opts, &AudioOptions::default()).await
+    }
+
+    /// [`FrameSender::open`], with the sound card's options (an audio
+    /// sender needs [`AudioOptions::scale`]).
+    pub async fn open_with(
+        endpoint: &Endpoint,
+        opts: &SendOptions,
+        audio: &AudioOptions,
+    ) -> Result<Self, ChannelError> {
+        #[cfg(not(feature = "audio"))]
+        let _ = audio;
         Ok(match endpoint {
             Endpoint::Tcp { addr } => {
                 FrameSender::Tcp(TcpSender::connect(addr, opts.connect_timeout).await?)
             }
             Endpoint::Udp { addr } => FrameSender::Udp(UdpSender::connect(addr).await?),
             Endpoint::File { path } => FrameSender::File(FileSender::create(path, opts.force)?),
+            #[cfg(feature = "audio")]
+            Endpoint::Audio { device } => {
+                FrameSender::Audio(audio::AudioSender::open(device.as_deref(), audio)?)
+            }
+            #[cfg(not(feature = "audio"))]
+            Endpoint::Audio { .. } => return Err(ChannelError::AudioUnavailable),
         })
     }
 
@@ -94,6 +209,8 @@ impl FrameSender {
             FrameSender::Tcp(s) => s.send(frame).await,
             FrameSender::Udp(s) => s.send(frame).await,
             FrameSender::File(s) => s.send(frame),
+            #[cfg(feature = "audio")]
+            FrameSender::Audio(s) => s.send(frame).await,
         }
     }
 
@@ -103,6 +220,8 @@ impl FrameSender {
             FrameSender::Tcp(s) => s.finish().await,
             FrameSender::Udp(s) => s.finish().await,
             FrameSender::File(s) => s.finish(),
+            #[cfg(feature = "audio")]
+            FrameSender::Audio(s) => s.finish().await,
         }
     }
 }
@@ -113,6 +232,8 @@ pub enum FrameReceiver {
     Tcp(TcpReceiver),
     Udp(UdpReceiver),
     File(FileReceiver),
+    #[cfg(feature = "audio")]
+    Audio(Box<audio::AudioReceiver>),
 }
 
 impl FrameReceiver {
@@ -123,6 +244,19 @@ impl FrameReceiver {
         endpoint: &Endpoint,
         opts: &RecvOptions,
     ) -> Result<(Self, Option<SocketAddr>), ChannelError> {
+        Self::bind_with(endpoint, opts, &AudioOptions::default()).await
+    }
+
+    /// [`FrameReceiver::bind`], with the sound card's options. For audio,
+    /// `accept_timeout` bounds the search for the preamble and
+    /// `read_timeout` a stall of the capture stream.
+    pub async fn bind_with(
+        endpoint: &Endpoint,
+        opts: &RecvOptions,
+        audio: &AudioOptions,
+    ) -> Result<(Self, Option<SocketAddr>), ChannelError> {
+        #[cfg(not(feature = "audio"))]
+        let _ = audio;
         Ok(match endpoint {
             Endpoint::Tcp { addr } => {
                 let (r, a) = TcpReceiver::bind(addr, opts).await?;
@@ -133,6 +267,17 @@ impl FrameReceiver {
                 (FrameReceiver::Udp(r), Some(a))
             }
             Endpoint::File { path } => (FrameReceiver::File(FileReceiver::open(path)?), None),
+            #[cfg(feature = "audio")]
+            Endpoint::Audio { device } => (
+                FrameReceiver::Audio(Box::new(audio::AudioReceiver::open(
+                    device.as_deref(),
+                    opts,
+                    audio,
+                )?)),
+                None,
+            ),
+            #[cfg(not(feature = "audio"))]
+            Endpoint::Audio { .. } => return Err(ChannelError::AudioUnavailable),
         })
     }
 
@@ -142,6 +287,17 @@ impl FrameReceiver {
             FrameReceiver::Tcp(r) => r.recv().await,
             FrameReceiver::Udp(r) => r.recv().await,
             FrameReceiver::File(r) => r.recv(),
+            #[cfg(feature = "audio")]
+            FrameReceiver::Audio(r) => r.recv().await,
+        }
+    }
+
+    /// For the sound card: the capture device and rate in use.
+    pub fn audio_device(&self) -> Option<(String, u32)> {
+        match self {
+            #[cfg(feature = "audio")]
+            FrameReceiver::Audio(r) => Some((r.device_name().to_string(), r.sample_rate())),
+            _ => None,
         }
     }
 
