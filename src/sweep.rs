@@ -905,11 +905,16 @@ fn plot(out: &OutDir, axes: &[Axis], summary: &[PointSummary]) -> Result<()> {
         .iter()
         .filter_map(|s| s.theory_db.map(|t| (xnum(s), t)))
         .collect();
-    if !theory.is_empty() && groups.len() == 1 {
+    // The theory line depends on the channel SNR and the masking level
+    // only; drawn first so the measured points sit on top of it.
+    if !theory.is_empty() && !axes.iter().any(|a| a.name == "level_db") {
         let mut t = theory;
         t.sort_by(|a, b| a.0.total_cmp(&b.0));
         t.dedup_by(|a, b| a.0 == b.0);
-        series.push(Series::line("theory: channel SNR + masking ratio", t));
+        series.insert(
+            0,
+            Series::line("theory: channel SNR + masking ratio (masked noise only)", t),
+        );
     }
     Plot {
         title: format!("Recovered SNR vs {}", xa.name),

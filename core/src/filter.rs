@@ -91,15 +91,7 @@ impl Fir {
         padded[n - 1 - d..n - 1 - d + x.len()].copy_from_slice(x);
         // out[i] = sum_k h[k] x[i + d - k] = sum_k h[k] padded[i + n - 1 - k]
         let rev: Vec<f64> = self.h.iter().rev().copied().collect();
-        (0..x.len())
-            .map(|i| {
-                padded[i..i + n]
-                    .iter()
-                    .zip(&rev)
-                    .map(|(a, b)| a * b)
-                    .sum::<f64>()
-            })
-            .collect()
+        (0..x.len()).map(|i| dot(&padded[i..i + n], &rev)).collect()
     }
 
     /// Magnitude response at `f_hz`.
@@ -112,6 +104,25 @@ impl Fir {
         }
         (re * re + im * im).sqrt()
     }
+}
+
+/// Dot product with eight independent accumulators, so the compiler can
+/// keep several multiply-adds in flight (and vectorise).
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s = acc.iter().sum::<f64>();
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
 }
 
 /// Streaming form: push blocks, then `finish` flushes the last `delay`
@@ -146,11 +157,7 @@ impl FirStream {
         self.pos = (self.pos + 1) % n;
         // hist[pos..pos + n] holds the last n samples, oldest first; the
         // filter is symmetric, so oldest-first times h is the convolution.
-        self.hist[self.pos..self.pos + n]
-            .iter()
-            .zip(&self.fir.h)
-            .map(|(a, b)| a * b)
-            .sum()
+        dot(&self.hist[self.pos..self.pos + n], &self.fir.h)
     }
 
     pub fn push(&mut self, x: &[f64], out: &mut Vec<f64>) {
