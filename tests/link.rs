@@ -321,3 +321,80 @@ fn receiver_post_filter_gains_on_a_noisy_masked_channel() {
     assert!((plain - 5.0).abs() < 1.5, "plain {plain}");
     assert!(filtered > plain + 1.5, "post-filter {filtered} vs {plain}");
 }
+
+#[test]
+fn text_over_udp_and_over_a_transmission_file_has_no_bit_errors() {
+    let text = sample("message.txt");
+    let j = send(
+        "udp",
+        &["--reference", &s(&text)],
+        &["--text-file", &s(&text)],
+    );
+    assert_eq!(num(&j, "bit_errors"), 0.0, "{j}");
+    assert_eq!(num(&j, "frames_lost"), 0.0, "{j}");
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("text.wav");
+    let o = run(&[
+        "tx",
+        "--text-file",
+        &s(&text),
+        "--to",
+        &format!("file:{}", s(&t)),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&[
+        "rx",
+        "--from",
+        &format!("file:{}", s(&t)),
+        "--reference",
+        &s(&text),
+        "--json",
+    ]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(num(&j, "bit_errors"), 0.0, "{j}");
+    assert_eq!(j["text_crc_ok"], serde_json::Value::Bool(true));
+}
+
+#[test]
+fn a_different_simulation_rate_resamples_both_ways() {
+    // 16 kHz speech simulated at 48 kHz: the receiver writes 16 kHz again,
+    // same length. The FFT resampler's round trip limits this speech to
+    // about 49 dB (its energy near 8 kHz falls in the transition band).
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t48.wav");
+    let out = dir.path().join("r16.wav");
+    let speech = sample("speech-16k-mono-s16.wav");
+    let o = run(&[
+        "tx",
+        "--input",
+        &s(&speech),
+        "--to",
+        &format!("file:{}", s(&t)),
+        "--format",
+        "f32",
+        "--rate",
+        "48000",
+        "--carrier-hz",
+        "3000",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let o = run(&[
+        "rx",
+        "--from",
+        &format!("file:{}", s(&t)),
+        "--reference",
+        &s(&speech),
+        "--output",
+        &s(&out),
+        "--json",
+    ]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(num(&j, "sample_rate"), 48000.0);
+    assert!(num(&j, "snr_db") > 45.0, "{j}");
+    let a = hound::WavReader::open(&speech).unwrap();
+    let b = hound::WavReader::open(&out).unwrap();
+    assert_eq!(a.spec(), b.spec());
+    assert_eq!(a.duration(), b.duration());
+}
