@@ -87,6 +87,18 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         .iter()
         .map(|&m| design::mode_report(&p, &gains, m))
         .collect();
+    for m in &modes {
+        if m.verdict == Verdict::Unstable {
+            eprintln!(
+                "warning: the design u = {} e1 + {} e2 + {} e3 leaves {} unstable (largest real part {:.4})",
+                gains.alpha,
+                gains.beta,
+                gains.gamma,
+                m.mode.label(),
+                m.max_real
+            );
+        }
+    }
     let single: Vec<GainDesign> = Gain::ALL
         .iter()
         .map(|&g| design::gain_design(&p, g))
