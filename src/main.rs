@@ -2,6 +2,7 @@
 //! the two-process demo, sweeps and attacks. Thin: parse flags, call the
 //! libraries, map errors to one line on stderr and a non-zero exit.
 
+mod attack;
 mod demo;
 mod design_cmd;
 mod lab;
@@ -37,6 +38,9 @@ enum Cmd {
     Demo(demo::DemoArgs),
     /// Channel-noise, gain, level and key-mismatch experiments over a grid.
     Sweep(sweep::SweepArgs),
+    /// An eavesdropper without the key: integration, differentiation,
+    /// spectral and parameter-fit attacks on a transmission file.
+    Attack(attack::AttackArgs),
     /// The transmitter (same flags as `chaomask-tx`).
     Tx(chaomask_tx::TxArgs),
     /// The receiver (same flags as `chaomask-rx`).
@@ -52,6 +56,7 @@ fn main() {
         Cmd::Scan(a) => lab::scan(a),
         Cmd::Demo(a) => demo::run(a),
         Cmd::Sweep(a) => sweep::run(a),
+        Cmd::Attack(a) => attack::run(a),
         Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()),
         Cmd::Rx(a) => chaomask_rx::run(a).map(|_| ()),
     };
