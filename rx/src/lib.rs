@@ -9,6 +9,7 @@
 //!   depth (streamed), or decoded text; scoring against a reference.
 //! - [`run`]: the receive loop (tokio, one thread) and the report.
 
+pub mod audio;
 pub mod sink;
 
 use std::io::Write;
@@ -30,9 +31,17 @@ use sink::Sink;
 #[derive(Parser, Debug, Clone)]
 #[command(name = "chaomask-rx", version, about = "chaomask receiver")]
 pub struct RxArgs {
-    /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind) or file:PATH.wav.
-    #[arg(long)]
+    /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind),
+    /// file:PATH.wav, or audio[:DEVICE] (the sound card; `audio` feature).
+    #[arg(long, required_unless_present = "list_devices", default_value = "")]
     pub from: String,
+    /// List the sound-card devices (for audio:DEVICE) and exit.
+    #[arg(long)]
+    pub list_devices: bool,
+    /// audio: capture rate in Hz (default 48000 if the device has it); must
+    /// be the transmitter's.
+    #[arg(long)]
+    pub rate: Option<u32>,
     /// Recovered message: a WAV (audio) or a text file.
     #[arg(long)]
     pub output: Option<PathBuf>,
@@ -150,6 +159,10 @@ fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
 /// (flushed) once a network endpoint is bound, so a parent process can
 /// connect to an OS-chosen port.
 pub fn run(args: &RxArgs) -> Result<RxReport> {
+    if args.list_devices {
+        audio::print_devices()?;
+        return Ok(RxReport::default());
+    }
     let endpoint = Endpoint::parse(&args.from)?;
     check_loopback(&endpoint, args.allow_remote)?;
     if !args.beta.is_finite() {
@@ -282,7 +295,7 @@ async fn receive(
         read_timeout: Some(Duration::from_secs_f64(args.read_timeout_s)),
         ..RecvOptions::default()
     };
-    let (mut rxch, bound) = FrameReceiver::bind(endpoint, &opts)
+    let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, &opts, &audio::options(args))
         .await
         .with_context(|| format!("opening {}", args.from))?;
     if let Some(a) = bound {
@@ -290,6 +303,7 @@ async fn receive(
         writeln!(out, "chaomask-rx: listening on {}://{a}", endpoint.scheme())?;
         out.flush()?;
     }
+    audio::announce(&rxch)?;
     let t0 = Instant::now();
     let header: Header = match rxch.recv().await? {
         Some(Frame::Header(h)) => h,
@@ -400,7 +414,7 @@ async fn receive(
                 sink.gap(expected, tail)?;
                 lost += tail;
             }
-            if !crc.broken && !matches!(endpoint, Endpoint::File { .. }) {
+            if !crc.broken && !matches!(endpoint, Endpoint::File { .. } | Endpoint::Audio { .. }) {
                 crc.ok = Some(running_crc.value() == e.crc32);
             }
         }

@@ -8,6 +8,7 @@
 //!   decided before the first sample.
 //! - [`run`]: the streaming loop (tokio, one thread).
 
+pub mod audio;
 pub mod plan;
 
 use std::path::PathBuf;
@@ -33,9 +34,13 @@ pub struct TxArgs {
     /// Message text from a UTF-8 file.
     #[arg(long, group = "message")]
     pub text_file: Option<PathBuf>,
-    /// Where to send: tcp://HOST:PORT, udp://HOST:PORT or file:PATH.wav.
-    #[arg(long)]
+    /// Where to send: tcp://HOST:PORT, udp://HOST:PORT, file:PATH.wav, or
+    /// audio[:DEVICE] (the sound card; needs the `audio` feature).
+    #[arg(long, required_unless_present = "list_devices", default_value = "")]
     pub to: String,
+    /// List the sound-card devices (for audio:DEVICE) and exit.
+    #[arg(long)]
+    pub list_devices: bool,
     #[command(flatten)]
     pub model: ModelArgs,
     /// State that carries the message: x1 or x3.
@@ -101,7 +106,7 @@ pub struct TxArgs {
 }
 
 /// What was sent.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct TxReport {
     pub to: String,
     pub model: String,
@@ -139,7 +144,12 @@ pub fn error_line(e: &anyhow::Error) -> String {
 
 pub fn run(args: &TxArgs) -> Result<TxReport> {
     let t0 = Instant::now();
+    if args.list_devices {
+        audio::print_devices()?;
+        return Ok(TxReport::default());
+    }
     let endpoint = Endpoint::parse(&args.to)?;
+    let args = &audio::prepare(args, &endpoint)?;
     let mut plan = TxPlan::new(args, &endpoint)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -166,7 +176,7 @@ async fn stream(
         force: args.force,
         connect_timeout: Duration::from_secs_f64(args.connect_timeout_s),
     };
-    let mut sender = FrameSender::open(endpoint, &opts)
+    let mut sender = FrameSender::open_with(endpoint, &opts, &audio::options(args, plan))
         .await
         .with_context(|| format!("opening {}", args.to))?;
     let mut impair = plan.impairments(args)?;

@@ -41,6 +41,8 @@ pub struct TxPlan {
     pub link_cle: f64,
     pub notes: Vec<String>,
     pub stats: AttractorStats,
+    /// Largest |scaled message sample| (for the sound card's headroom).
+    pub msg_peak: f64,
     pub impair_spec: Option<chaomask_channel::ImpairSpec>,
     source: MessageSource,
     gain: f64,
@@ -315,6 +317,7 @@ impl TxPlan {
         Ok(TxPlan {
             impair_spec,
             stats,
+            msg_peak: orig.3,
             model,
             header,
             tx,

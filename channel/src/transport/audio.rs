@@ -27,6 +27,10 @@ use crate::error::ChannelError;
 use crate::frame::{Frame, WireFormat};
 use crate::transport::{AUDIO_DEFAULT_RATE, AudioDeviceInfo, AudioOptions, MeterFn, RecvOptions};
 
+/// How long after starting a stream to check it did not fail at once.
+const START_CHECK: Duration = Duration::from_millis(150);
+/// Attempts to start a stream.
+const START_ATTEMPTS: u32 = 4;
 /// Buffers queued between `send` and the output callback (about 0.3 s).
 const OUT_QUEUE: usize = 16;
 /// Buffers queued between the input callback and `recv` (about 20 s).
@@ -216,6 +220,12 @@ pub fn negotiate_rate(
 #[derive(Default)]
 struct Shared {
     error: Mutex<Option<String>>,
+    /// The stream carries the transmission: from the sender's first real
+    /// buffer, or once the receiver has found the preamble. Before that an
+    /// xrun loses nothing (ALSA's pulse plugin reports one now and then at
+    /// start-up) and is ignored; afterwards it would shift the samples.
+    live: AtomicBool,
+    xruns_ignored: AtomicU64,
     drained: AtomicBool,
     tail_queued: AtomicBool,
     underruns: AtomicU64,
@@ -224,6 +234,10 @@ struct Shared {
 
 impl Shared {
     fn set_error(&self, e: cpal::Error) {
+        if e.kind() == cpal::ErrorKind::Xrun && !self.live.load(Ordering::Acquire) {
+            self.xruns_ignored.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
         let mut g = self.error.lock().unwrap_or_else(|p| p.into_inner());
         if g.is_none() {
             *g = Some(e.to_string());
@@ -279,6 +293,43 @@ impl AudioSender {
         let name = describe(&d).0;
         let config = pick_config(&d, true, opts.rate, opts.buffer_frames)?;
         let rate = config.sample_rate;
+        // Through ALSA's pulse plugin a stream now and then fails with EIO
+        // right after it starts; nothing has been played yet, so retry.
+        let mut attempt = 0;
+        let (stream, tx, shared) = loop {
+            attempt += 1;
+            let (stream, tx, shared) = Self::start(&d, &name, config, opts)?;
+            std::thread::sleep(START_CHECK);
+            match shared.error() {
+                None => break (stream, tx, shared),
+                Some(e) if attempt >= START_ATTEMPTS => return Err(e),
+                Some(_) => drop(stream),
+            }
+        };
+        Ok(AudioSender {
+            stream,
+            tx: Some(tx),
+            shared,
+            encoder: AnalogEncoder::new(rate),
+            scale: Some(scale),
+            name,
+            rate,
+            chunk: 2 * opts.buffer_frames as usize,
+            buf: Vec::new(),
+            queued_frames: 0,
+            started: None,
+            got_header: false,
+        })
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn start(
+        d: &cpal::Device,
+        name: &str,
+        config: StreamConfig,
+        opts: &AudioOptions,
+    ) -> Result<(cpal::Stream, mpsc::Sender<Vec<f32>>, Arc<Shared>), ChannelError> {
+        let rate = config.sample_rate;
         let (tx, mut rx) = mpsc::channel::<Vec<f32>>(OUT_QUEUE);
         let shared = Arc::new(Shared::default());
         let (sh, sh_err) = (shared.clone(), shared.clone());
@@ -295,7 +346,10 @@ impl AudioSender {
                                 Ok(v) => {
                                     cur = v;
                                     pos = 0;
-                                    started = true;
+                                    if !started {
+                                        started = true;
+                                        sh.live.store(true, Ordering::Release);
+                                    }
                                     continue;
                                 }
                                 Err(mpsc::error::TryRecvError::Empty) => {
@@ -324,20 +378,7 @@ impl AudioSender {
         stream
             .play()
             .map_err(|e| audio_err(format!("starting playback on {name}: {e}")))?;
-        Ok(AudioSender {
-            stream,
-            tx: Some(tx),
-            shared,
-            encoder: AnalogEncoder::new(rate),
-            scale: Some(scale),
-            name,
-            rate,
-            chunk: 2 * opts.buffer_frames as usize,
-            buf: Vec::new(),
-            queued_frames: 0,
-            started: None,
-            got_header: false,
-        })
+        Ok((stream, tx, shared))
     }
 
     /// The output device in use.
@@ -491,6 +532,38 @@ impl AudioReceiver {
         let name = describe(&d).0;
         let config = pick_config(&d, false, opts.rate, opts.buffer_frames)?;
         let rate = config.sample_rate;
+        let mut attempt = 0;
+        let (stream, rx, shared) = loop {
+            attempt += 1;
+            let (stream, rx, shared) = Self::start(&d, &name, config, opts)?;
+            std::thread::sleep(START_CHECK);
+            match shared.error() {
+                None => break (stream, rx, shared),
+                Some(e) if attempt >= START_ATTEMPTS => return Err(e),
+                Some(_) => drop(stream),
+            }
+        };
+        Ok(AudioReceiver {
+            _stream: stream,
+            rx,
+            shared,
+            decoder: AnalogDecoder::new(rate),
+            name,
+            rate,
+            accept_timeout: recv.accept_timeout,
+            read_timeout: recv.read_timeout,
+            opened: Instant::now(),
+        })
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn start(
+        d: &cpal::Device,
+        name: &str,
+        config: StreamConfig,
+        opts: &AudioOptions,
+    ) -> Result<(cpal::Stream, mpsc::Receiver<Vec<f32>>, Arc<Shared>), ChannelError> {
+        let rate = config.sample_rate;
         let (tx, rx) = mpsc::channel::<Vec<f32>>(IN_QUEUE);
         let shared = Arc::new(Shared::default());
         let (sh, sh_err) = (shared.clone(), shared.clone());
@@ -511,17 +584,7 @@ impl AudioReceiver {
         stream
             .play()
             .map_err(|e| audio_err(format!("starting capture on {name}: {e}")))?;
-        Ok(AudioReceiver {
-            _stream: stream,
-            rx,
-            shared,
-            decoder: AnalogDecoder::new(rate),
-            name,
-            rate,
-            accept_timeout: recv.accept_timeout,
-            read_timeout: recv.read_timeout,
-            opened: Instant::now(),
-        })
+        Ok((stream, rx, shared))
     }
 
     /// The capture device in use.
@@ -569,7 +632,12 @@ impl AudioReceiver {
                 Duration::from_millis(200)
             };
             match tokio::time::timeout(wait, self.rx.recv()).await {
-                Ok(Some(chunk)) => self.decoder.push(&chunk)?,
+                Ok(Some(chunk)) => {
+                    self.decoder.push(&chunk)?;
+                    if self.decoder.found() {
+                        self.shared.live.store(true, Ordering::Release);
+                    }
+                }
                 Ok(None) => return Err(audio_err("the capture stream stopped")),
                 Err(_) if self.decoder.found() => {
                     return Err(ChannelError::Timeout {
