@@ -39,7 +39,7 @@ pub fn meter(label: &'static str) -> MeterFn {
         if tty {
             let _ = write!(e, "\r  {label} {}", l.meter_line());
             let _ = e.flush();
-        } else if i % 10 == 0 {
+        } else if i.is_multiple_of(10) {
             let _ = writeln!(e, "  {label} {}", l.meter_line());
         }
     })

@@ -74,8 +74,7 @@ pub fn parse_band(band: &str, fs: f64) -> Result<Fir> {
         .trim()
         .parse()
         .map_err(|_| anyhow::anyhow!("--postfilter `{band}`: `{hi}` is not a number"))?;
-    Ok(Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511)
-        .with_context(|| format!("--postfilter {band}"))?)
+    Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511).with_context(|| format!("--postfilter {band}"))
 }
 
 /// Most text symbols a receiver accepts (bounded before allocating).
