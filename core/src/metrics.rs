@@ -141,7 +141,10 @@ mod tests {
         assert!((m.seg_snr_db() - seg_snr_db(&r, &y)).abs() < 1e-9);
         assert!((m.correlation() - correlation(&r, &y)).abs() < 1e-9);
         // and the correlation matches the two-pass textbook formula
-        let (ma, mb) = (r.iter().sum::<f64>() / 5000.0, y.iter().sum::<f64>() / 5000.0);
+        let (ma, mb) = (
+            r.iter().sum::<f64>() / 5000.0,
+            y.iter().sum::<f64>() / 5000.0,
+        );
         let cov: f64 = r.iter().zip(&y).map(|(a, b)| (a - ma) * (b - mb)).sum();
         let va: f64 = r.iter().map(|a| (a - ma) * (a - ma)).sum();
         let vb: f64 = y.iter().map(|b| (b - mb) * (b - mb)).sum();
