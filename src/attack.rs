@@ -28,7 +28,7 @@ use chaomask_channel::transport::FileReceiver;
 use chaomask_channel::{Endpoint, Frame, Header, MessageKind, WireFormat};
 use chaomask_core::Params;
 use chaomask_core::filter::Fir;
-use chaomask_core::link::{MaskState, Quant, Receiver, SlaveMap};
+use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
 use chaomask_core::metrics::{bit_errors, correlation, seg_snr_db, snr_db};
 use chaomask_core::text;
 use clap::Args;
@@ -53,15 +53,19 @@ pub struct AttackArgs {
     /// the fitted parameters (the attacks never see it).
     #[command(flatten)]
     pub model: ModelArgs,
-    /// Controller gain of the legitimate and the fitted-key receivers.
-    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
-    pub beta: f64,
+    /// Controller gain of the legitimate and the fitted-key receivers:
+    /// `auto` (as `rx --beta auto`: designed for the discrete receiver map,
+    /// from each receiver's own key) or a number.
+    #[arg(long, default_value = "auto", allow_hyphen_values = true)]
+    pub beta: String,
     /// Seed for the receivers' initial state (as `rx --seed`).
     #[arg(long, default_value_t = 2)]
     pub seed: u64,
     /// Integration attack: high-pass cut-off (Hz) that removes the
     /// quadrature's slow drift; 0 keeps only the constant from the lead-in.
-    #[arg(long, default_value_t = 0.0)]
+    /// (With the chaos near 1 kHz the drift, not the speech, owns the band
+    /// below 20 Hz: 28.2 dB with 20 Hz against 10.0 dB without.)
+    #[arg(long, default_value_t = 20.0)]
     pub detrend_hz: f64,
     /// Spectral attack: keep the masked signal above the first frequency
     /// past the chaos's peak where the chaos predicted from the sync signal
@@ -370,9 +374,9 @@ pub fn no_attack(t: &Transmission) -> Vec<f64> {
 }
 
 /// A receiver with `params` (the right key, or a fitted one).
-pub fn receive(t: &Transmission, params: Params, beta: f64, y0: [f64; 3]) -> Result<Vec<f64>> {
+pub fn receive(t: &Transmission, params: Params, beta: Coupling, y0: [f64; 3]) -> Result<Vec<f64>> {
     let mut rx = Receiver {
-        slave: SlaveMap::new(params, beta, t.header.dt, Quant::None, y0),
+        slave: SlaveMap::with_coupling(params, beta, t.header.dt, Quant::None, y0),
         mask: t.mask()?,
     };
     let pairs = t.pairs();
@@ -640,9 +644,16 @@ pub fn fit_params(x2: &[f64], h: f64, max_samples: usize) -> Result<Fit> {
 
 /// RMS of a receiver's own synchronisation error `y2 − x2` (observable
 /// without the key) over the second half of the first `n` sync samples.
-pub fn sync_error(sync: &[f64], dt: f64, params: Params, beta: f64, y0: [f64; 3], n: usize) -> f64 {
+pub fn sync_error(
+    sync: &[f64],
+    dt: f64,
+    params: Params,
+    beta: Coupling,
+    y0: [f64; 3],
+    n: usize,
+) -> f64 {
     let n = n.min(sync.len());
-    let mut slave = SlaveMap::new(params, beta, dt, Quant::None, y0);
+    let mut slave = SlaveMap::with_coupling(params, beta, dt, Quant::None, y0);
     let (mut acc, mut cnt) = (0.0, 0usize);
     for (k, &x2) in sync[..n].iter().enumerate() {
         if k >= n / 2 {
@@ -741,7 +752,7 @@ pub fn polish(
     sync: &[f64],
     dt: f64,
     start: Params,
-    beta: f64,
+    beta: Coupling,
     y0: [f64; 3],
     n: usize,
 ) -> (Params, f64) {
@@ -810,7 +821,7 @@ pub struct AttackReport {
     pub msg_gain: f64,
     pub reference: Option<String>,
     pub legitimate_key: String,
-    pub beta: f64,
+    pub coupling: String,
     pub seed: u64,
     pub spectral_cut_hz: f64,
     pub spectral_margin_db: f64,
@@ -930,9 +941,6 @@ pub fn run(args: &AttackArgs) -> Result<()> {
             "--from {other}: the attack reads a transmission file (file:PATH.wav); record one with `chaomask tx --to file:PATH.wav`"
         ),
     };
-    if !args.beta.is_finite() {
-        bail!("--beta = {} is not a finite number", args.beta);
-    }
     if !(args.detrend_hz.is_finite() && args.detrend_hz >= 0.0) {
         bail!("--detrend-hz = {} must be 0 or positive", args.detrend_hz);
     }
@@ -984,7 +992,13 @@ pub fn run(args: &AttackArgs) -> Result<()> {
 
     let mut rows = Vec::new();
     let t0 = Instant::now();
-    let est = receive(&t, model.params, args.beta, y0)?;
+    let beta = chaomask_rx::resolve_coupling(
+        &args.beta,
+        chaomask_core::link::DESIGN_SIGMA,
+        &model.params,
+        h.dt,
+    )?;
+    let est = receive(&t, model.params, beta, y0)?;
     let mut row = sc.score(
         &format!("legitimate receiver ({})", model.source),
         "legitimate",
@@ -1048,7 +1062,15 @@ pub fn run(args: &AttackArgs) -> Result<()> {
     let t0 = Instant::now();
     let fit_report = match fit_params(&t.sync, h.dt, FIT_SAMPLES) {
         Ok(f) => {
-            let est = receive(&t, f.params, args.beta, y0)?;
+            // The eavesdropper designs its gain from its own fitted key.
+            let fbeta = chaomask_rx::resolve_coupling(
+                &args.beta,
+                chaomask_core::link::DESIGN_SIGMA,
+                &f.params,
+                h.dt,
+            )
+            .unwrap_or(beta);
+            let est = receive(&t, f.params, fbeta, y0)?;
             let mut row = sc.score("parameter fit + receiver", "fitted-key", &est, t0)?;
             let err = max_abs_error(&f.params, &model.params);
             row.notes.push(format!(
@@ -1058,9 +1080,9 @@ pub fn run(args: &AttackArgs) -> Result<()> {
             rows.push(row);
             let t1 = Instant::now();
             let n = polish_samples(&h, t.sync.len());
-            let e_fit = sync_error(&t.sync, h.dt, f.params, args.beta, y0, n);
-            let (pp, e_pol) = polish(&t.sync, h.dt, f.params, args.beta, y0, n);
-            let est = receive(&t, pp, args.beta, y0)?;
+            let e_fit = sync_error(&t.sync, h.dt, f.params, fbeta, y0, n);
+            let (pp, e_pol) = polish(&t.sync, h.dt, f.params, fbeta, y0, n);
+            let est = receive(&t, pp, fbeta, y0)?;
             let mut row = sc.score(
                 "parameter fit, polished + receiver",
                 "polished-key",
@@ -1083,7 +1105,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
                 max_abs_error_polished: perr,
                 sync_error_fitted: e_fit,
                 sync_error_polished: e_pol,
-                sync_error_legitimate: sync_error(&t.sync, h.dt, model.params, args.beta, y0, n),
+                sync_error_legitimate: sync_error(&t.sync, h.dt, model.params, beta, y0, n),
             })
         }
         Err(e) => {
@@ -1112,7 +1134,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
         msg_gain: h.msg_gain,
         reference: args.reference.as_ref().map(|p| p.display().to_string()),
         legitimate_key: model.source.clone(),
-        beta: args.beta,
+        coupling: beta.to_string(),
         seed: args.seed,
         spectral_cut_hz: cut,
         spectral_margin_db: args.spectral_margin_db,
@@ -1268,7 +1290,14 @@ mod tests {
         let err = max_abs_error(&fit.params, &truth);
         assert!(err < 2e-2, "fitted {:?}, error {err:e}", fit.params);
         let y0 = [0.3, -0.2, 0.1];
-        let (pol, e) = polish(&x2, h, fit.params, -10.0, y0, 30_000);
+        let (pol, e) = polish(
+            &x2,
+            h,
+            fit.params,
+            Coupling::Held { beta: -10.0 },
+            y0,
+            30_000,
+        );
         let perr = max_abs_error(&pol, &truth);
         assert!(
             perr < 1e-3 && perr < err,

@@ -195,6 +195,13 @@ fn f(v: &serde_json::Value, k: &str) -> String {
     }
 }
 
+fn f4(v: &serde_json::Value, k: &str) -> String {
+    v.get(k)
+        .and_then(|x| x.as_f64())
+        .map(|x| format!("{x:.4}"))
+        .unwrap_or_else(|| "-".into())
+}
+
 pub fn run(a: &DemoArgs) -> Result<()> {
     let exe = std::env::current_exe().context("finding this program")?;
     let speech = a
@@ -326,7 +333,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             f(j, "snr_db"),
             f(j, "seg_snr_db"),
             f(j, "correlation"),
-            f(j, "sync_time_s"),
+            f4(j, "sync_time_s"),
             be,
             f(j, "realtime_factor")
         );

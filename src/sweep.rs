@@ -13,8 +13,8 @@ use anyhow::{Context, Result, bail};
 use chaomask_channel::{ImpairContext, ImpairSpec, Impairments};
 use chaomask_core::filter::Fir;
 use chaomask_core::link::{
-    AttractorStats, MaskState, MasterMap, Quant, Receiver, SlaveMap, Transmitter, dt_for_carrier,
-    lead_in_samples, link_conditional_lyapunov, peak_frequency,
+    AttractorStats, Coupling, MaskState, MasterMap, Quant, Receiver, SlaveMap, Transmitter,
+    dt_for_carrier, lead_in_samples, peak_frequency,
 };
 use chaomask_core::lyapunov::settle;
 use chaomask_core::metrics::{seg_snr_db, snr_db};
@@ -236,7 +236,8 @@ fn parse_axis(s: &str) -> Result<Axis> {
 struct Point {
     snr_masked: f64,
     snr_sync: f64,
-    beta: f64,
+    /// `None`: the gain designed for the point's time scale.
+    beta: Option<f64>,
     level_db: f64,
     mask: MaskState,
     bits: Option<u8>,
@@ -249,7 +250,7 @@ fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
     let mut p = Point {
         snr_masked: f64::INFINITY,
         snr_sync: f64::INFINITY,
-        beta: -10.0,
+        beta: None,
         level_db: -30.0,
         mask: MaskState::X1,
         bits: None,
@@ -275,7 +276,7 @@ fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
                 p.snr_masked = v.num();
                 p.snr_sync = v.num();
             }
-            "beta" => p.beta = v.num(),
+            "beta" => p.beta = Some(v.num()),
             "level_db" => p.level_db = v.num(),
             "mask" => p.mask = MaskState::parse(&v.text()).expect("validated"),
             "bits" => p.bits = Some(v.num() as u8),
@@ -300,6 +301,8 @@ fn run_seed(base: u64, point: usize, rep: u32) -> u64 {
 struct Scale {
     nu: f64,
     dt: f64,
+    /// The receiver coupling designed for this dt (used unless beta is swept).
+    coupling: Coupling,
     stats: AttractorStats,
     lead_in: u64,
 }
@@ -307,15 +310,19 @@ struct Scale {
 fn scale(p: &Params, carrier: f64, fs: f64, nu: f64) -> Result<Scale> {
     let dt = dt_for_carrier(nu, carrier, fs)?;
     let x0 = [0.1, 0.0, 0.0];
-    let (stats, cle) = rayon::join(
+    let (stats, design) = rayon::join(
         || AttractorStats::measure(p, dt, x0, 100.0, 2000.0),
-        || link_conditional_lyapunov(p, -10.0, dt, x0, 500.0),
+        || chaomask_core::link::design_coupling(p, dt, chaomask_core::link::DESIGN_SIGMA),
     );
-    let (stats, cle) = (stats?, cle?);
-    let lead_in = lead_in_samples(cle, dt, 10.0)?;
+    let (stats, (coupling, cle)) = (stats?, design?);
+    let lead_in = lead_in_samples(cle, dt, 10.0)?.max({
+        let b = chaomask_core::link::lock_samples(p, coupling, dt)?;
+        b + b / 2
+    });
     Ok(Scale {
         nu,
         dt,
+        coupling,
         stats,
         lead_in,
     })
@@ -363,7 +370,15 @@ fn run_one(
         *key
     };
     let mut rx = Receiver {
-        slave: SlaveMap::new(rx_key, pt.beta, sc.dt, Quant::None, y0),
+        slave: SlaveMap::with_coupling(
+            rx_key,
+            pt.beta
+                .map(|beta| Coupling::Held { beta })
+                .unwrap_or(sc.coupling),
+            sc.dt,
+            Quant::None,
+            y0,
+        ),
         mask: pt.mask,
     };
     let mut spec = String::new();
@@ -716,9 +731,11 @@ fn header_comments(
             "base seed {}, {} seeds per point; run seed = splitmix64(base, point, rep)",
             a.seed, a.seeds
         ),
-        format!("chaos peak {nu:.6} cycles per time unit; wire f32; lead-in designed for beta -10"),
         format!(
-            "defaults: snr inf, beta -10, level_db -30, mask x1, no quantisation, no mismatch, carrier 1000 Hz; extra impairments: {}",
+            "chaos peak {nu:.6} cycles per time unit; wire f32; receiver coupling and lead-in designed on the discrete map (link::design_coupling, sigma 2) unless beta (held u = beta e2) is swept"
+        ),
+        format!(
+            "defaults: snr inf, beta designed, level_db -30, mask x1, no quantisation, no mismatch, carrier 1000 Hz; extra impairments: {}",
             extra
                 .map(|e| e.to_string())
                 .unwrap_or_else(|| "none".into())
@@ -1090,7 +1107,7 @@ mod tests {
             parse_axis("mask=x1,x3").unwrap(),
         ];
         let (p, l) = point(&axes, 3);
-        assert_eq!(p.beta, -2.0);
+        assert_eq!(p.beta, Some(-2.0));
         assert_eq!(p.mask, MaskState::X3);
         assert_eq!(l, vec!["-2", "x3"]);
     }

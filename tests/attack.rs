@@ -54,21 +54,41 @@ fn integration_attack_recovers_speech_masked_under_x1() {
     assert_eq!(num(&v, "masked_state"), 1.0);
     assert!(num(row(&v, "legitimate"), "snr_db") > 100.0, "{v}");
     assert!(num(row(&v, "no attack"), "snr_db") < 0.0, "{v}");
-    // The eavesdropper without the key: well above 10 dB (measured 111).
-    assert!(num(row(&v, "integration"), "snr_db") > 60.0, "{v}");
-    assert!(num(row(&v, "spectral"), "snr_db") > 5.0, "{v}");
-    assert!(
-        num(row(&v, "parameter fit, polished"), "snr_db") > 50.0,
-        "{v}"
-    );
-    let fit = &v["fit"];
-    assert!(num(fit, "max_abs_error_polished") < 1e-2, "{fit}");
+    // The eavesdropper without the key, chaos peak at 1 kHz: integrating
+    // the public x2 recovers the speech (measured 28.2 dB, correlation
+    // 0.9993); the chaos overlaps the speech band, so a high-pass does not
+    // (measured -24.6 dB).
+    assert!(num(row(&v, "integration"), "snr_db") > 20.0, "{v}");
+    assert!(num(row(&v, "integration"), "correlation") > 0.99, "{v}");
+    assert!(num(row(&v, "spectral"), "snr_db") < 5.0, "{v}");
     assert!(
         row(&v, "integration")["output"]
             .as_str()
             .unwrap()
             .ends_with("integration.wav")
     );
+}
+
+#[test]
+fn parameter_fit_recovers_the_key_at_a_lower_carrier() {
+    // At 300 Hz (53 samples per chaos period) the fitted and polished key
+    // receives as well as the real one (measured 120.75 dB against 120.94).
+    let v = attack(
+        &[
+            "--input",
+            &s(&sample("speech-16k-mono-s16.wav")),
+            "--format",
+            "f32",
+            "--carrier-hz",
+            "300",
+        ],
+        "speech-16k-mono-s16.wav",
+    );
+    assert!(
+        num(row(&v, "parameter fit, polished"), "snr_db") > 100.0,
+        "{v}"
+    );
+    assert!(num(&v["fit"], "max_abs_error_polished") < 1e-2, "{v}");
 }
 
 #[test]

@@ -142,7 +142,19 @@ fn receive(captured: &[f32]) -> Result<(AnalogDecoder, Vec<Frame>), ChannelError
 /// Runs the receiver map over the decoded frames; returns the recovered message.
 fn unmask(h: &Header, frames: &[Frame]) -> Vec<f64> {
     let mut rx = Receiver {
-        slave: SlaveMap::new(Params::PAPER, -10.0, h.dt, Quant::None, [0.3, -0.2, 0.5]),
+        slave: SlaveMap::with_coupling(
+            Params::PAPER,
+            chaomask_core::link::design_coupling(
+                &Params::PAPER,
+                h.dt,
+                chaomask_core::link::DESIGN_SIGMA,
+            )
+            .unwrap()
+            .0,
+            h.dt,
+            Quant::None,
+            [0.3, -0.2, 0.5],
+        ),
         mask: MaskState::X1,
     };
     let mut rec = Vec::new();

@@ -90,6 +90,11 @@ pub fn pcm16_value(q: i16, scale: f64, center: f64) -> f64 {
     center + q as f64 * scale / 32767.0
 }
 
+/// Longest RK4 substep of the link maps (time units): a sample of `dt`
+/// is cut into `ceil(dt / MAX_SUBSTEP)` substeps, so the map follows the
+/// oscillator whatever the carrier and sample rate.
+pub const MAX_SUBSTEP: f64 = 0.1;
+
 /// RK4 for the jerk oscillator at a fixed step, precomputed per mode.
 ///
 /// Inside one affine mode `x' = A x + d + e3 u`, one classical RK4 step is
@@ -103,7 +108,9 @@ pub fn pcm16_value(q: i16, scale: f64, center: f64) -> f64 {
 #[derive(Clone, Debug)]
 pub struct Propagator {
     p: Params,
+    /// RK4 substep (time units) and substeps per sample.
     h: f64,
+    n: u32,
     /// [neg, pos] mode: T(hA), h S(hA) d, h S(hA) e3.
     t: [[[f64; 3]; 3]; 2],
     c: [[f64; 3]; 2],
@@ -111,8 +118,11 @@ pub struct Propagator {
 }
 
 impl Propagator {
-    pub fn new(p: Params, h: f64) -> Propagator {
+    /// One sample of `dt` time units, as `ceil(dt / MAX_SUBSTEP)` RK4 substeps.
+    pub fn new(p: Params, dt: f64) -> Propagator {
         use nalgebra::{Matrix3, Vector3};
+        let n = ((dt / MAX_SUBSTEP).ceil() as u32).max(1);
+        let h = dt / n as f64;
         let mut t = [[[0.0; 3]; 3]; 2];
         let mut c = [[0.0; 3]; 2];
         let mut r = [[0.0; 3]; 2];
@@ -137,20 +147,34 @@ impl Propagator {
                 r[m][a] = rm[a];
             }
         }
-        Propagator { p, h, t, c, r }
+        Propagator { p, h, n, t, c, r }
     }
 
+    /// The RK4 substep (time units).
     pub fn h(&self) -> f64 {
         self.h
+    }
+
+    /// RK4 substeps per sample.
+    pub fn substeps(&self) -> u32 {
+        self.n
     }
 
     pub fn params(&self) -> &Params {
         &self.p
     }
 
-    /// One RK4 step with the input `u` held.
+    /// One sample: the substeps with the input `u` held throughout.
     #[inline(always)]
     pub fn step(&self, x: &mut [f64; 3], u: f64) {
+        for _ in 0..self.n {
+            self.substep(x, u);
+        }
+    }
+
+    /// One RK4 substep with the input `u` held.
+    #[inline(always)]
+    fn substep(&self, x: &mut [f64; 3], u: f64) {
         let h = self.h;
         let p = &self.p;
         // x1 at the four RK4 stages.
@@ -164,7 +188,7 @@ impl Propagator {
         } else if x[0] > EPS && t2 > EPS && t3 > EPS && t4 > EPS {
             1
         } else {
-            rk4_step(&Jerk { p: *p, u }, x, h);
+            self.event_substep(x, u, h);
             return;
         };
         let (t, c, r) = (&self.t[m], &self.c[m], &self.r[m]);
@@ -172,6 +196,117 @@ impl Propagator {
         for i in 0..3 {
             x[i] = t[i][0] * v[0] + t[i][1] * v[1] + t[i][2] * v[2] + c[i] + r[i] * u;
         }
+    }
+}
+
+impl Propagator {
+    /// RK4 of one mode's affine field (0: x1 < 0, 1: x1 >= 0) for a step
+    /// `tau`, whatever side the stages fall on: the mode's RK4 polynomial.
+    #[inline]
+    fn rk4_mode(&self, x: &[f64; 3], u: f64, tau: f64, m: usize) -> [f64; 3] {
+        let p = &self.p;
+        let (a, d) = if m == 0 {
+            (p.a_neg, p.u_neg)
+        } else {
+            (p.a_pos, p.u_pos)
+        };
+        let f = |s: &[f64; 3]| [s[1], s[2], a * s[0] + d + p.b * s[1] + p.c * s[2] + u];
+        let add = |s: &[f64; 3], k: &[f64; 3], w: f64| {
+            [s[0] + w * k[0], s[1] + w * k[1], s[2] + w * k[2]]
+        };
+        let k1 = f(x);
+        let k2 = f(&add(x, &k1, 0.5 * tau));
+        let k3 = f(&add(x, &k2, 0.5 * tau));
+        let k4 = f(&add(x, &k3, tau));
+        let w = tau / 6.0;
+        [
+            x[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+            x[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+            x[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        ]
+    }
+
+    /// A substep whose RK4 stages straddle x1 = 0. Plain RK4 would evaluate
+    /// f on both sides of its jump inside one step, which makes the map
+    /// discontinuous: two states 1e-7 apart could land 1e-2 apart, and a
+    /// locked receiver would lose lock now and then. Instead, follow the
+    /// current mode's RK4 polynomial, locate where its x1 reaches 0
+    /// (regula falsi), and finish the substep in the other mode. The map is
+    /// then continuous in the state, and equals the fast path's
+    /// single-mode RK4 whenever x1 does not change sign.
+    fn event_substep(&self, x: &mut [f64; 3], u: f64, h: f64) {
+        let mut m = if x[0] < 0.0 || (x[0] == 0.0 && x[1] < 0.0) {
+            0
+        } else {
+            1
+        };
+        let mut left = h;
+        // Near a grazing contact x1 can cross and come back within one
+        // substep: follow up to four crossings.
+        for _ in 0..4 {
+            match self.first_crossing(x, u, left, m) {
+                None => {
+                    *x = self.rk4_mode(x, u, left, m);
+                    return;
+                }
+                Some(tau) => {
+                    *x = self.rk4_mode(x, u, tau, m);
+                    left -= tau;
+                    m = 1 - m;
+                    if left <= 0.0 {
+                        return;
+                    }
+                }
+            }
+        }
+        *x = self.rk4_mode(x, u, left, m);
+    }
+
+    /// Where mode `m`'s RK4 polynomial first takes x1 to the other side
+    /// within `(0, h]` (sampled at quarter steps, then Illinois regula
+    /// falsi), or `None`.
+    fn first_crossing(&self, x: &[f64; 3], u: f64, h: f64, m: usize) -> Option<f64> {
+        let inside = |v: f64| if m == 0 { v < 0.0 } else { v >= 0.0 };
+        let g = |tau: f64| self.rk4_mode(x, u, tau, m)[0];
+        let (mut lo, mut glo) = (0.0, x[0]);
+        let mut found = None;
+        for k in 1..=4 {
+            let tau = h * k as f64 / 4.0;
+            let gt = g(tau);
+            if !inside(gt) {
+                found = Some((tau, gt));
+                break;
+            }
+            (lo, glo) = (tau, gt);
+        }
+        let (mut hi, mut ghi) = found?;
+        let mut side = 0;
+        for _ in 0..40 {
+            if hi - lo <= 1e-15 * h.max(1e-300) {
+                break;
+            }
+            let tau = (lo * ghi - hi * glo) / (ghi - glo);
+            let tau = if tau > lo && tau < hi {
+                tau
+            } else {
+                0.5 * (lo + hi)
+            };
+            let gt = g(tau);
+            if inside(gt) {
+                (lo, glo) = (tau, gt);
+                if side == -1 {
+                    ghi *= 0.5;
+                }
+                side = -1;
+            } else {
+                (hi, ghi) = (tau, gt);
+                if side == 1 {
+                    glo *= 0.5;
+                }
+                side = 1;
+            }
+        }
+        Some(hi)
     }
 }
 
@@ -201,33 +336,151 @@ impl MasterMap {
     }
 }
 
+/// How the receiver's error `e2 = y2 - x2` (the only one it can see)
+/// corrects its oscillator at each sample.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub enum Coupling {
+    /// The paper's controller sampled and held: `u = beta e2` on x3' for
+    /// the whole sample. Faithful for small dt; diverges once |beta| dt is
+    /// large (at dt = 0.4, beta = -10 does).
+    Held { beta: f64 },
+    /// Designed on the discrete map: after the free step, `y -= l e2`
+    /// (feedback from the same single error state, injected into all three
+    /// states); see [`design_coupling`].
+    Injection { l: [f64; 3] },
+}
+
+impl std::fmt::Display for Coupling {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Coupling::Held { beta } => write!(f, "held u = {beta} e2"),
+            Coupling::Injection { l } => {
+                write!(
+                    f,
+                    "designed injection y -= [{:.5}, {:.5}, {:.5}] e2",
+                    l[0], l[1], l[2]
+                )
+            }
+        }
+    }
+}
+
 /// The receiver's oscillator, driven by the received x2 alone.
 #[derive(Clone, Debug)]
 pub struct SlaveMap {
     prop: Propagator,
-    beta: f64,
+    coupling: Coupling,
     q: Quant,
     pub y: [f64; 3],
 }
 
 impl SlaveMap {
+    /// The paper's sampled-and-held controller `u = beta e2`.
     pub fn new(p: Params, beta: f64, h: f64, q: Quant, y0: [f64; 3]) -> SlaveMap {
+        SlaveMap::with_coupling(p, Coupling::Held { beta }, h, q, y0)
+    }
+
+    pub fn with_coupling(
+        p: Params,
+        coupling: Coupling,
+        dt: f64,
+        q: Quant,
+        y0: [f64; 3],
+    ) -> SlaveMap {
         let mut y = y0;
         y[1] = q.apply(y[1]);
         SlaveMap {
-            prop: Propagator::new(p, h),
-            beta,
+            prop: Propagator::new(p, dt),
+            coupling,
             q,
             y,
         }
     }
-    /// Advance one sample given the master's x2 at this sample.
+
+    pub fn coupling(&self) -> Coupling {
+        self.coupling
+    }
+
+    /// Advance one sample given the master's x2 at this sample. With
+    /// `y2 == x2` the correction is exactly zero in both laws.
     #[inline(always)]
     pub fn step(&mut self, x2: f64) {
-        let u = self.beta * (self.y[1] - x2);
-        self.prop.step(&mut self.y, u);
+        let e = self.y[1] - x2;
+        match self.coupling {
+            Coupling::Held { beta } => self.prop.step(&mut self.y, beta * e),
+            Coupling::Injection { l } => {
+                self.prop.step(&mut self.y, 0.0);
+                self.y[0] -= l[0] * e;
+                self.y[1] -= l[1] * e;
+                self.y[2] -= l[2] * e;
+            }
+        }
         self.y[1] = self.q.apply(self.y[1]);
     }
+}
+
+/// Default decay rate (per time unit) of the designed receiver's error in
+/// mode A1: poles at exp(-s dt), exp(-0.9 s dt), exp(-0.8 s dt).
+pub const DESIGN_SIGMA: f64 = 2.0;
+
+/// Design the receiver's gain on the discrete map: the error of the
+/// receiver map in mode A1 (x1, y1 < 0) is `e <- (F - l C) e` with F the
+/// per-sample RK4 transition of A1 and C = [0, 1, 0] (only e2 is seen);
+/// Ackermann's formula places its eigenvalues at exp(-sigma dt),
+/// exp(-0.9 sigma dt), exp(-0.8 sigma dt). Mode A0 of the paper keeps its
+/// eigenvalue at 1 whatever the gain (e1 is unobservable there), so the
+/// exponent of the whole switching map is measured, not assumed: returns
+/// the coupling and the receiver map's conditional exponent (per time
+/// unit), an error if it is not negative.
+pub fn design_coupling(p: &Params, dt: f64, sigma: f64) -> Result<(Coupling, f64), CoreError> {
+    use nalgebra::{Matrix3, RowVector3, Vector3};
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return Err(CoreError::OutOfRange {
+            what: "design decay rate sigma".into(),
+            value: sigma,
+            why: "must be positive (per time unit)".into(),
+        });
+    }
+    let prop = Propagator::new(*p, dt);
+    let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, p.a_neg, p.b, p.c) * prop.h();
+    let i = Matrix3::identity();
+    let t = i + a + a * a / 2.0 + a * a * a / 6.0 + a * a * a * a / 24.0;
+    let mut f = i;
+    for _ in 0..prop.substeps() {
+        f = t * f;
+    }
+    let c = RowVector3::new(0.0, 1.0, 0.0);
+    let o = Matrix3::from_rows(&[c, c * f, c * f * f]);
+    let oi = o.try_inverse().ok_or_else(|| CoreError::OutOfRange {
+        what: "a_neg".into(),
+        value: p.a_neg,
+        why: "x1 is not observable from x2 in mode A1: no gain on e2 can place its poles".into(),
+    })?;
+    let z = [
+        (-sigma * dt).exp(),
+        (-0.9 * sigma * dt).exp(),
+        (-0.8 * sigma * dt).exp(),
+    ];
+    let a2 = -(z[0] + z[1] + z[2]);
+    let a1 = z[0] * z[1] + z[0] * z[2] + z[1] * z[2];
+    let a0 = -z[0] * z[1] * z[2];
+    let phi = f * f * f + f * f * a2 + f * a1 + i * a0;
+    let l = phi * oi * Vector3::new(0.0, 0.0, 1.0);
+    let coupling = Coupling::Injection {
+        l: [l[0], l[1], l[2]],
+    };
+    let dur = 400.0f64.max(2000.0 * dt);
+    let cle = link_cle(p, coupling, dt, [0.1, 0.0, 0.0], dur)?;
+    if cle.is_nan() || cle >= 0.0 {
+        return Err(CoreError::OutOfRange {
+            what: "time units per sample".into(),
+            value: dt,
+            why: format!(
+                "the designed receiver ({coupling}) does not lock at this time scale (exponent {cle:.4}): change the carrier or sample rate"
+            ),
+        });
+    }
+    Ok((coupling, cle))
 }
 
 /// One coupled master+slave step (the hot loop the benchmark measures).
@@ -391,7 +644,8 @@ pub fn peak_frequency(p: &Params, x0: [f64; 3]) -> Result<f64, CoreError> {
 }
 
 /// Time units per sample that put the chaos's spectral peak (`nu_peak`
-/// cycles per time unit) at `carrier_hz` for a sample clock `fs`.
+/// cycles per time unit) at `carrier_hz` for a sample clock `fs`: the peak
+/// in Hz is `nu_peak * dt * fs`, so `dt = carrier_hz / (nu_peak * fs)`.
 pub fn dt_for_carrier(nu_peak: f64, carrier_hz: f64, fs: f64) -> Result<f64, CoreError> {
     if !(carrier_hz.is_finite() && carrier_hz > 0.0 && carrier_hz < fs / 2.0) {
         return Err(CoreError::OutOfRange {
@@ -400,7 +654,14 @@ pub fn dt_for_carrier(nu_peak: f64, carrier_hz: f64, fs: f64) -> Result<f64, Cor
             why: format!("must lie in (0, {}) for a {fs} Hz sample clock", fs / 2.0),
         });
     }
-    Ok(nu_peak * carrier_hz / fs)
+    if !(nu_peak.is_finite() && nu_peak > 0.0) {
+        return Err(CoreError::OutOfRange {
+            what: "spectral peak (cycles per time unit)".into(),
+            value: nu_peak,
+            why: "must be positive".into(),
+        });
+    }
+    Ok(carrier_hz / (nu_peak * fs))
 }
 
 /// Largest conditional Lyapunov exponent of the *discrete* receiver map
@@ -412,11 +673,22 @@ pub fn link_conditional_lyapunov(
     x0: [f64; 3],
     duration: f64,
 ) -> Result<f64, CoreError> {
+    link_cle(p, Coupling::Held { beta }, h, x0, duration)
+}
+
+/// Largest conditional exponent of the receiver map with any coupling.
+pub fn link_cle(
+    p: &Params,
+    coupling: Coupling,
+    h: f64,
+    x0: [f64; 3],
+    duration: f64,
+) -> Result<f64, CoreError> {
     let mut x = x0;
-    crate::lyapunov::settle(p, &mut x, h, 100.0)?;
+    crate::lyapunov::settle(p, &mut x, h.min(0.05), 100.0)?;
     let d0 = 1e-7;
     let mut m = MasterMap::new(*p, h, Quant::None, x);
-    let mut s = SlaveMap::new(*p, beta, h, Quant::None, [x[0] + d0, x[1], x[2]]);
+    let mut s = SlaveMap::with_coupling(*p, coupling, h, Quant::None, [x[0] + d0, x[1], x[2]]);
     let per = ((1.0 / h).round() as usize).max(1);
     let blocks = ((duration / (per as f64 * h)).round() as usize).max(1);
     let mut sum = 0.0;
@@ -436,6 +708,64 @@ pub fn link_conditional_lyapunov(
         }
     }
     Ok(sum / (blocks as f64 * per as f64 * h))
+}
+
+/// Samples the receiver needs to lock from far away, measured: the
+/// coupled maps are run from eight receiver states spread over the
+/// attractor's box, each until the whole error |y - x| has stayed below
+/// 1e-10 for 20 time units; the slowest start counts. (A local exponent is
+/// not enough: in the paper's mode A0 the error e1 is invisible in e2, so
+/// e2 can look locked while e1 is still wrong.) An error if a start does
+/// not lock within 5000 time units.
+pub fn lock_samples(p: &Params, coupling: Coupling, dt: f64) -> Result<u64, CoreError> {
+    let mut x0 = [0.3, 0.1, -0.2];
+    crate::lyapunov::settle(p, &mut x0, dt.min(0.05), 100.0)?;
+    let stay = (20.0 / dt).ceil() as u64;
+    let max_n = (5000.0 / dt).ceil() as u64;
+    let mut worst = 0;
+    for k in 0..8 {
+        let f = k as f64 / 7.0;
+        let y0 = [
+            -1.0 + 6.0 * f,
+            2.5 - 5.0 * f,
+            -2.0 + 4.0 * ((3 * k) % 8) as f64 / 7.0,
+        ];
+        let mut m = MasterMap::new(*p, dt, Quant::None, x0);
+        let mut s = SlaveMap::with_coupling(*p, coupling, dt, Quant::None, y0);
+        let (mut since, mut locked_at) = (0u64, None);
+        for n in 0..max_n {
+            coupled_step(&mut m, &mut s);
+            let e = (0..3).map(|i| (m.x[i] - s.y[i]).abs()).fold(0.0, f64::max);
+            if !e.is_finite() {
+                break;
+            }
+            if e < 1e-10 {
+                since += 1;
+                if since == 1 {
+                    locked_at = Some(n + 1);
+                }
+                if since >= stay {
+                    break;
+                }
+            } else {
+                since = 0;
+                locked_at = None;
+            }
+        }
+        match locked_at {
+            Some(n) if since >= stay => worst = worst.max(n),
+            _ => {
+                return Err(CoreError::OutOfRange {
+                    what: "time units per sample".into(),
+                    value: dt,
+                    why: format!(
+                        "the receiver ({coupling}) does not lock from {y0:?} within 5000 time units"
+                    ),
+                });
+            }
+        }
+    }
+    Ok(worst)
 }
 
 /// Lead-in (samples) for the receiver to lock: the time for an O(10)
@@ -550,25 +880,45 @@ mod tests {
     }
 
     #[test]
-    fn propagator_is_rk4() {
-        // The per-mode matrix form agrees with the generic stepper to rounding.
+    fn propagator_is_rk4_away_from_the_switch_and_continuous_across_it() {
         let p = Params::PAPER;
         let prop = Propagator::new(p, H);
         let mut a = [0.3, 0.1, -0.2];
-        let mut fast_steps = 0;
-        for _ in 0..20_000 {
-            let mut b = a;
-            rk4_step(&Jerk { p, u: 0.7 }, &mut b, H);
+        let (mut fast, mut events) = (0, 0);
+        for _ in 0..50_000 {
             let before = a;
-            prop.step(&mut a, 0.7);
+            let mut b = a;
+            rk4_step(&Jerk { p, u: 0.0 }, &mut b, H);
+            prop.step(&mut a, 0.0);
             let d = (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
-            assert!(d < 1e-12, "step from {before:?}: {d:e}");
             if before[0].abs() > 0.1 {
-                fast_steps += 1;
+                // plain RK4 inside a mode
+                assert!(d < 1e-12, "step from {before:?}: {d:e}");
+                fast += 1;
+            } else if before[0].abs() < 0.01 {
+                events += 1;
+                // near the switch: close to the exact flow
+                let mut r = crate::stepper::Reference::new(&p);
+                let mut e = before;
+                r.advance(&mut e, H);
+                let de = (0..3).map(|i| (a[i] - e[i]).abs()).fold(0.0, f64::max);
+                assert!(de < 1e-9, "from {before:?}: {de:e} off the exact flow");
             }
-            a = b;
         }
-        assert!(fast_steps > 10_000);
+        assert!(fast > 10_000 && events > 10, "{fast} {events}");
+        // Continuity: states 1e-9 apart straddling x1 = 0 map 1e-9-ish apart.
+        let prop = Propagator::new(p, 0.406);
+        for k in 0..200 {
+            let x2 = -1.5 + 3.0 * k as f64 / 199.0;
+            for x1 in [-0.05, -0.01, -1e-6, 0.0, 1e-6, 0.01, 0.05] {
+                let mut a = [x1, x2, 0.3];
+                let mut b = [x1 + 1e-9, x2, 0.3];
+                prop.step(&mut a, 0.0);
+                prop.step(&mut b, 0.0);
+                let d = (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
+                assert!(d < 1e-6, "from x1 = {x1}, x2 = {x2}: 1e-9 became {d:e}");
+            }
+        }
     }
 
     #[test]
@@ -589,10 +939,45 @@ mod tests {
     }
 
     #[test]
+    fn discrete_design_locks_globally_where_the_held_paper_gain_diverges() {
+        let p = Params::PAPER;
+        for dt in [dt_for_carrier(0.154, 1000.0, 16000.0).unwrap(), 0.1, 0.0096] {
+            let paper = link_conditional_lyapunov(&p, -10.0, dt, [0.1, 0.0, 0.0], 400.0).unwrap();
+            if dt > 0.4 {
+                assert!(paper > 0.0, "held beta = -10 at dt {dt}: {paper}");
+            }
+            let (c, cle) = design_coupling(&p, dt, DESIGN_SIGMA).unwrap();
+            assert!(cle < -0.05, "dt {dt}: {c} gives {cle}");
+            // From far-away receiver states, not only near the lock.
+            for k in 0..6 {
+                let y0 = [
+                    -1.0 + 0.4 * k as f64,
+                    0.9 - 0.3 * k as f64,
+                    0.5 - 0.2 * k as f64,
+                ];
+                let mut m = MasterMap::new(p, dt, Quant::None, [0.3, 0.1, -0.2]);
+                let mut s = SlaveMap::with_coupling(p, c, dt, Quant::None, y0);
+                let n = (300.0 / dt) as usize;
+                for _ in 0..n {
+                    coupled_step(&mut m, &mut s);
+                }
+                let e = (0..3).map(|i| (m.x[i] - s.y[i]).abs()).fold(0.0, f64::max);
+                assert!(
+                    e < 1e-12,
+                    "dt {dt}, start {y0:?}: |e| = {e:e} after 300 time units"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn carrier_bounds() {
         assert!(dt_for_carrier(0.154, 9000.0, 16000.0).is_err());
         assert!(dt_for_carrier(0.154, -1.0, 16000.0).is_err());
+        // 1 kHz peak at 16 kHz: 0.154 cycles per time unit, so 154 time
+        // units per second, 0.406 per sample.
         let dt = dt_for_carrier(0.154, 1000.0, 16000.0).unwrap();
-        assert!((dt - 0.009625).abs() < 1e-12);
+        assert!((dt - 1000.0 / (0.154 * 16000.0)).abs() < 1e-12);
+        assert!((0.154 * dt * 16000.0 - 1000.0).abs() < 1e-9);
     }
 }

@@ -1,5 +1,6 @@
 //! chaomask-rx: the receiver. Synchronises its slave oscillator from the
-//! sync signal x2 alone (`u = beta (y2 - x2)`, sampled and held at the
+//! sync signal x2 alone (feedback from `e2 = y2 - x2`, designed for the
+//! discrete map it steps, or the paper's `u = beta e2` held; at the
 //! sample clock), recovers `m = s - y_k`, writes the message, and reports
 //! how well it came back.
 //!
@@ -21,7 +22,7 @@ use anyhow::{Context, Result, bail};
 use chaomask_channel::{Endpoint, Frame, FrameReceiver, Header, RecvOptions, WireFormat};
 use chaomask_core::Params;
 use chaomask_core::cli::ModelArgs;
-use chaomask_core::link::{MaskState, Quant, Receiver, SlaveMap};
+use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
 use clap::Parser;
 use rand::{RngExt, SeedableRng};
 
@@ -47,9 +48,17 @@ pub struct RxArgs {
     pub output: Option<PathBuf>,
     #[command(flatten)]
     pub model: ModelArgs,
-    /// Controller gain: u = beta (y2 - x2).
-    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
-    pub beta: f64,
+    /// Receiver coupling from e2 = y2 - x2. `auto` (default): a gain
+    /// designed on the discrete receiver map at the stream's time step
+    /// (pole placement, see --sigma). A number: the paper's controller
+    /// u = beta e2, sampled and held over each sample (e.g. -10; it
+    /// diverges once |beta| dt is large).
+    #[arg(long, default_value = "auto", allow_hyphen_values = true)]
+    pub beta: String,
+    /// Decay rate (per time unit) the `auto` design places the receiver's
+    /// error poles at.
+    #[arg(long, default_value_t = chaomask_core::link::DESIGN_SIGMA)]
+    pub sigma: f64,
     /// The original message (WAV or text file), for metrics.
     #[arg(long)]
     pub reference: Option<PathBuf>,
@@ -92,7 +101,10 @@ pub struct RxArgs {
 pub struct RxReport {
     pub from: String,
     pub model: String,
-    pub beta: f64,
+    /// The held gain, when `--beta` is a number.
+    pub beta: Option<f64>,
+    /// The coupling used, in words.
+    pub coupling: String,
     pub seed: u64,
     pub kind: String,
     pub masked_state: u8,
@@ -165,8 +177,17 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
     }
     let endpoint = Endpoint::parse(&args.from)?;
     check_loopback(&endpoint, args.allow_remote)?;
-    if !args.beta.is_finite() {
-        bail!("--beta = {} is not a finite number", args.beta);
+    let fixed_beta: Option<f64> = match args.beta.as_str() {
+        "auto" => None,
+        b => Some(
+            b.parse()
+                .map_err(|_| anyhow::anyhow!("--beta `{b}` is not a number or `auto`"))?,
+        ),
+    };
+    if let Some(b) = fixed_beta
+        && !b.is_finite()
+    {
+        bail!("--beta = {b} is not a finite number");
     }
     for (name, v) in [
         ("--accept-timeout-s", args.accept_timeout_s),
@@ -221,6 +242,19 @@ pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
     tmp.persist(path)
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
+}
+
+/// `--beta`: `auto` designs the coupling on the discrete receiver map at
+/// `dt` (decay rate `sigma`); a number is the paper's held `u = beta e2`.
+pub fn resolve_coupling(arg: &str, sigma: f64, params: &Params, dt: f64) -> Result<Coupling> {
+    Ok(match arg {
+        "auto" => chaomask_core::link::design_coupling(params, dt, sigma)?.0,
+        b => Coupling::Held {
+            beta: b
+                .parse()
+                .map_err(|_| anyhow::anyhow!("--beta `{b}` is not a number or `auto`"))?,
+        },
+    })
 }
 
 fn default_threshold(wire: &WireFormat) -> f64 {
@@ -328,8 +362,9 @@ async fn receive(
         rng.random_range(-1.0..1.0),
         rng.random_range(-1.0..1.0),
     ];
+    let coupling = resolve_coupling(&args.beta, args.sigma, &params, header.dt)?;
     let mut receiver = Receiver {
-        slave: SlaveMap::new(params, args.beta, header.dt, Quant::None, y0),
+        slave: SlaveMap::with_coupling(params, coupling, header.dt, Quant::None, y0),
         mask,
     };
     let post = match &args.postfilter {
@@ -453,7 +488,11 @@ async fn receive(
     Ok(RxReport {
         from: args.from.clone(),
         model,
-        beta: args.beta,
+        beta: match coupling {
+            Coupling::Held { beta } => Some(beta),
+            Coupling::Injection { .. } => None,
+        },
+        coupling: coupling.to_string(),
         seed: args.seed,
         kind: format!("{:?}", header.kind).to_lowercase(),
         masked_state: header.masked_state,
@@ -511,8 +550,8 @@ fn opt(v: Option<f64>, unit: &str) -> String {
 fn print_report(r: &RxReport) {
     println!("chaomask-rx <- {}", r.from);
     println!(
-        "  key: {}; beta = {}; slave seed {}",
-        r.model, r.beta, r.seed
+        "  key: {}; coupling: {}; slave seed {}",
+        r.model, r.coupling, r.seed
     );
     println!(
         "  {} message under x{}, {} Hz, dt {:.6}, wire {}",

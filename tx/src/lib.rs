@@ -71,9 +71,11 @@ pub struct TxArgs {
     /// Seed for the master's initial state (printed; ignored when the key has one).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// The receiver gain the lead-in is designed for.
-    #[arg(long, default_value_t = -10.0, allow_hyphen_values = true)]
-    pub design_beta: f64,
+    /// Design the lead-in for a receiver holding the paper's u = beta e2
+    /// (default: for the receiver designed on the discrete map, as
+    /// `chaomask-rx --beta auto`).
+    #[arg(long, allow_hyphen_values = true)]
+    pub design_beta: Option<f64>,
     /// Override the lead-in (seconds of pure chaos before the message).
     #[arg(long)]
     pub lead_in_s: Option<f64>,
@@ -122,6 +124,7 @@ pub struct TxReport {
     pub lead_in: u64,
     pub lead_in_s: f64,
     pub link_cle: f64,
+    pub design: String,
     pub message_samples: u64,
     pub total_samples: u64,
     pub frames: u64,
@@ -263,6 +266,7 @@ async fn stream(
         lead_in: plan.header.lead_in,
         lead_in_s: plan.header.lead_in as f64 / fs,
         link_cle: plan.link_cle,
+        design: plan.design.to_string(),
         message_samples: plan.header.message_len.unwrap_or(0),
         total_samples: sent,
         frames: seq,
@@ -288,10 +292,11 @@ fn print_report(r: &TxReport) {
         r.sample_rate, r.dt, r.nu_peak, r.carrier_hz
     );
     println!(
-        "  lead-in {} samples = {} (receiver map CLE {:.4}/unit at beta design)",
+        "  lead-in {} samples = {} (receiver map CLE {:.4}/unit with {})",
         r.lead_in,
         fmt_seconds(r.lead_in_s),
-        r.link_cle
+        r.link_cle,
+        r.design
     );
     println!(
         "  sent {} samples ({} message) in {} frames, wire {}, crc32 {:08x}",

@@ -39,6 +39,8 @@ pub struct TxPlan {
     pub x0: [f64; 3],
     pub nu_peak: f64,
     pub link_cle: f64,
+    /// The receiver coupling the lead-in was designed for.
+    pub design: chaomask_core::link::Coupling,
     pub notes: Vec<String>,
     pub stats: AttractorStats,
     /// Largest |scaled message sample| (for the sound card's headroom).
@@ -92,7 +94,9 @@ impl TxPlan {
         let mut notes = Vec::new();
         finite("--level-db", args.level_db)?;
         finite("--carrier-hz", args.carrier_hz)?;
-        finite("--design-beta", args.design_beta)?;
+        if let Some(b) = args.design_beta {
+            finite("--design-beta", b)?;
+        }
         if args.level_db > 20.0 || args.level_db < -200.0 {
             bail!("--level-db = {} is outside [-200, 20] dB", args.level_db);
         }
@@ -160,11 +164,12 @@ impl TxPlan {
         let x_start = model.initial.unwrap_or([0.1, 0.0, 0.0]);
         let nu_peak = peak_frequency(&p, x_start)?;
         let dt = dt_for_carrier(nu_peak, args.carrier_hz, fs as f64)?;
-        if dt > 0.2 {
-            bail!(
-                "--carrier-hz {} at {fs} Hz gives {dt:.3} time units per sample; above 0.2 the RK4 map no longer follows the oscillator: lower the carrier or raise --rate",
-                args.carrier_hz
-            );
+        if args.carrier_hz > fs as f64 / 6.0 {
+            notes.push(format!(
+                "carrier {} Hz is above fs/6 = {:.0} Hz: x3's band (up to 3x the peak) folds back above fs/2",
+                args.carrier_hz,
+                fs as f64 / 6.0
+            ));
         }
         let x0 = match model.initial {
             Some(x) => x,
@@ -184,7 +189,15 @@ impl TxPlan {
         let level = 10f64.powf(args.level_db / 20.0);
 
         // Lead-in from the receiver map's conditional exponent.
-        let link_cle = link_conditional_lyapunov(&p, args.design_beta, dt, x0, 500.0)?;
+        let (design, link_cle) = match args.design_beta {
+            Some(b) => (
+                chaomask_core::link::Coupling::Held { beta: b },
+                link_conditional_lyapunov(&p, b, dt, x0, 500.0)?,
+            ),
+            None => {
+                chaomask_core::link::design_coupling(&p, dt, chaomask_core::link::DESIGN_SIGMA)?
+            }
+        };
         let lead_in = match args.lead_in_s {
             Some(s) => {
                 if !(0.0..=3600.0).contains(&s) {
@@ -192,12 +205,15 @@ impl TxPlan {
                 }
                 (s * fs as f64).round() as u64
             }
-            None => lead_in_samples(link_cle, dt, LOCK_DECADES).with_context(|| {
-                format!(
-                    "the receiver gain beta = {} does not lock at this time scale",
-                    args.design_beta
-                )
-            })?,
+            // The slower of the measured global lock (x 1.5) and the local
+            // exponent's 10 decades.
+            None => lead_in_samples(link_cle, dt, LOCK_DECADES)
+                .and_then(|a| {
+                    chaomask_core::link::lock_samples(&p, design, dt).map(|b| a.max(b + b / 2))
+                })
+                .with_context(|| {
+                    format!("the receiver ({design}) does not lock at this time scale")
+                })?,
         };
 
         // Message samples, gain and lengths.
@@ -324,6 +340,7 @@ impl TxPlan {
             x0,
             nu_peak,
             link_cle,
+            design,
             notes,
             source,
             gain,
