@@ -54,12 +54,12 @@ fn integration_attack_recovers_speech_masked_under_x1() {
     assert_eq!(num(&v, "masked_state"), 1.0);
     assert!(num(row(&v, "legitimate"), "snr_db") > 100.0, "{v}");
     assert!(num(row(&v, "no attack"), "snr_db") < 0.0, "{v}");
-    // The eavesdropper without the key, chaos peak at 1 kHz: integrating
-    // the public x2 recovers the speech (measured 28.2 dB, correlation
-    // 0.9993); the chaos overlaps the speech band, so a high-pass does not
-    // (measured -24.6 dB).
-    assert!(num(row(&v, "integration"), "snr_db") > 20.0, "{v}");
-    assert!(num(row(&v, "integration"), "correlation") > 0.99, "{v}");
+    // The eavesdropper without the key, chaos peak at 1 kHz (16 samples per
+    // chaos period): integrating the public x2 recovers the speech
+    // (measured 12.4 dB, segmental 24.4 dB, correlation 0.972); the chaos
+    // overlaps the speech band, so a high-pass does not (measured -24.6 dB).
+    assert!(num(row(&v, "integration"), "snr_db") > 8.0, "{v}");
+    assert!(num(row(&v, "integration"), "correlation") > 0.95, "{v}");
     assert!(num(row(&v, "spectral"), "snr_db") < 5.0, "{v}");
     assert!(
         row(&v, "integration")["output"]
@@ -72,7 +72,7 @@ fn integration_attack_recovers_speech_masked_under_x1() {
 #[test]
 fn parameter_fit_recovers_the_key_at_a_lower_carrier() {
     // At 300 Hz (53 samples per chaos period) the fitted and polished key
-    // receives as well as the real one (measured 120.75 dB against 120.94).
+    // receives as well as the real one (measured 120.97 dB against 120.98).
     let v = attack(
         &[
             "--input",

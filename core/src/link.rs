@@ -93,7 +93,7 @@ pub fn pcm16_value(q: i16, scale: f64, center: f64) -> f64 {
 /// Longest RK4 substep of the link maps (time units): a sample of `dt`
 /// is cut into `ceil(dt / MAX_SUBSTEP)` substeps, so the map follows the
 /// oscillator whatever the carrier and sample rate.
-pub const MAX_SUBSTEP: f64 = 0.1;
+pub const MAX_SUBSTEP: f64 = 0.25;
 
 /// RK4 for the jerk oscillator at a fixed step, precomputed per mode.
 ///
@@ -115,6 +115,11 @@ pub struct Propagator {
     t: [[[f64; 3]; 3]; 2],
     c: [[f64; 3]; 2],
     r: [[f64; 3]; 2],
+    /// The whole sample in one mode: T^n, and (sum of T^j) applied to the
+    /// offset and to the input direction.
+    tt: [[[f64; 3]; 3]; 2],
+    cc: [[f64; 3]; 2],
+    rr: [[f64; 3]; 2],
 }
 
 impl Propagator {
@@ -147,7 +152,36 @@ impl Propagator {
                 r[m][a] = rm[a];
             }
         }
-        Propagator { p, h, n, t, c, r }
+        let (mut tt, mut cc, mut rr) = ([[[0.0; 3]; 3]; 2], [[0.0; 3]; 2], [[0.0; 3]; 2]);
+        for m in 0..2 {
+            let tm = Matrix3::from_fn(|i, j| t[m][i][j]);
+            let mut pow = Matrix3::identity();
+            let mut sum = Matrix3::zeros();
+            for _ in 0..n {
+                sum += pow;
+                pow = tm * pow;
+            }
+            let cv = sum * Vector3::new(c[m][0], c[m][1], c[m][2]);
+            let rv = sum * Vector3::new(r[m][0], r[m][1], r[m][2]);
+            for a in 0..3 {
+                for b in 0..3 {
+                    tt[m][a][b] = pow[(a, b)];
+                }
+                cc[m][a] = cv[a];
+                rr[m][a] = rv[a];
+            }
+        }
+        Propagator {
+            p,
+            h,
+            n,
+            t,
+            c,
+            r,
+            tt,
+            cc,
+            rr,
+        }
     }
 
     /// The RK4 substep (time units).
@@ -164,9 +198,36 @@ impl Propagator {
         &self.p
     }
 
-    /// One sample: the substeps with the input `u` held throughout.
+    /// One sample: the substeps with the input `u` held throughout. When
+    /// x1 is far enough from 0 that no RK4 stage of the sample can reach it
+    /// (a bound with a factor 2 of margin on the stage excursions), the
+    /// substeps are one precomputed matrix-vector product, the same map.
     #[inline(always)]
     pub fn step(&self, x: &mut [f64; 3], u: f64) {
+        if self.n > 1 {
+            let p = &self.p;
+            let dt = self.h * self.n as f64;
+            let (a, d) = if x[0] < 0.0 {
+                (p.a_neg, p.u_neg)
+            } else {
+                (p.a_pos, p.u_pos)
+            };
+            let g = a.abs() * (x[0].abs() + 1.0)
+                + d.abs()
+                + p.b.abs() * (x[1].abs() + 1.0)
+                + p.c.abs() * (x[2].abs() + 1.0)
+                + u.abs();
+            let reach = dt * (x[1].abs() + dt * (x[2].abs() + dt * g));
+            if x[0].abs() > 2.0 * reach + 1e-9 {
+                let m = usize::from(x[0] >= 0.0);
+                let (t, c, r) = (&self.tt[m], &self.cc[m], &self.rr[m]);
+                let v = *x;
+                for i in 0..3 {
+                    x[i] = t[i][0] * v[0] + t[i][1] * v[1] + t[i][2] * v[2] + c[i] + r[i] * u;
+                }
+                return;
+            }
+        }
         for _ in 0..self.n {
             self.substep(x, u);
         }
@@ -906,6 +967,20 @@ mod tests {
             }
         }
         assert!(fast > 10_000 && events > 10, "{fast} {events}");
+        // The whole-sample shortcut is the substep loop to rounding.
+        let prop = Propagator::new(p, 0.406);
+        assert!(prop.substeps() > 1);
+        let mut a = [0.3, 0.1, -0.2];
+        for _ in 0..20_000 {
+            let mut b = a;
+            for _ in 0..prop.substeps() {
+                prop.substep(&mut b, 0.1);
+            }
+            prop.step(&mut a, 0.1);
+            let d = (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
+            assert!(d < 1e-12, "{d:e}");
+            a = b;
+        }
         // Continuity: states 1e-9 apart straddling x1 = 0 map 1e-9-ish apart.
         let prop = Propagator::new(p, 0.406);
         for k in 0..200 {
