@@ -262,29 +262,12 @@ impl Propagator {
 
 impl Propagator {
     /// RK4 of one mode's affine field (0: x1 < 0, 1: x1 >= 0) for a step
-    /// `tau`, whatever side the stages fall on: the mode's RK4 polynomial.
+    /// `tau`, whatever side the stages fall on. For this linear field RK4
+    /// is the fourth-order Taylor polynomial `x + sum_k tau^k / k! v_k`
+    /// with `v_1 = A x + e3 (d + u)`, `v_k = A v_(k-1)`: [`ModePoly`].
     #[inline]
     fn rk4_mode(&self, x: &[f64; 3], u: f64, tau: f64, m: usize) -> [f64; 3] {
-        let p = &self.p;
-        let (a, d) = if m == 0 {
-            (p.a_neg, p.u_neg)
-        } else {
-            (p.a_pos, p.u_pos)
-        };
-        let f = |s: &[f64; 3]| [s[1], s[2], a * s[0] + d + p.b * s[1] + p.c * s[2] + u];
-        let add = |s: &[f64; 3], k: &[f64; 3], w: f64| {
-            [s[0] + w * k[0], s[1] + w * k[1], s[2] + w * k[2]]
-        };
-        let k1 = f(x);
-        let k2 = f(&add(x, &k1, 0.5 * tau));
-        let k3 = f(&add(x, &k2, 0.5 * tau));
-        let k4 = f(&add(x, &k3, tau));
-        let w = tau / 6.0;
-        [
-            x[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-            x[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-            x[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-        ]
+        ModePoly::new(&self.p, x, u, m).at(tau)
     }
 
     /// A substep whose RK4 stages straddle x1 = 0. Plain RK4 would evaluate
@@ -324,11 +307,13 @@ impl Propagator {
     }
 
     /// Where mode `m`'s RK4 polynomial first takes x1 to the other side
-    /// within `(0, h]` (sampled at quarter steps, then Illinois regula
-    /// falsi), or `None`.
+    /// within `(0, h]`, or `None`: checked at quarter steps (a grazing
+    /// dip and return inside a quarter goes unseen), then located by
+    /// Illinois regula falsi.
     fn first_crossing(&self, x: &[f64; 3], u: f64, h: f64, m: usize) -> Option<f64> {
         let inside = |v: f64| if m == 0 { v < 0.0 } else { v >= 0.0 };
-        let g = |tau: f64| self.rk4_mode(x, u, tau, m)[0];
+        let poly = ModePoly::new(&self.p, x, u, m);
+        let g = |tau: f64| poly.x1_at(tau);
         let (mut lo, mut glo) = (0.0, x[0]);
         let mut found = None;
         for k in 1..=4 {
@@ -342,8 +327,8 @@ impl Propagator {
         }
         let (mut hi, mut ghi) = found?;
         let mut side = 0;
-        for _ in 0..40 {
-            if hi - lo <= 1e-15 * h.max(1e-300) {
+        for _ in 0..60 {
+            if hi - lo <= 1e-15 * h {
                 break;
             }
             let tau = (lo * ghi - hi * glo) / (ghi - glo);
@@ -353,6 +338,10 @@ impl Propagator {
                 0.5 * (lo + hi)
             };
             let gt = g(tau);
+            if gt.abs() <= 1e-15 {
+                // On the surface to rounding: done (the next mode starts here).
+                return Some(tau);
+            }
             if inside(gt) {
                 (lo, glo) = (tau, gt);
                 if side == -1 {
@@ -368,6 +357,51 @@ impl Propagator {
             }
         }
         Some(hi)
+    }
+}
+
+/// One mode's RK4 step as a polynomial in the step length (see
+/// [`Propagator::rk4_mode`]): x1 at any `tau` costs four multiply-adds,
+/// which makes locating a crossing cheap.
+struct ModePoly {
+    x: [f64; 3],
+    v: [[f64; 3]; 4],
+}
+
+impl ModePoly {
+    #[inline]
+    fn new(p: &Params, x: &[f64; 3], u: f64, m: usize) -> ModePoly {
+        let (a, d) = if m == 0 {
+            (p.a_neg, p.u_neg)
+        } else {
+            (p.a_pos, p.u_pos)
+        };
+        let av = |w: &[f64; 3]| [w[1], w[2], a * w[0] + p.b * w[1] + p.c * w[2]];
+        let v1 = [x[1], x[2], a * x[0] + d + p.b * x[1] + p.c * x[2] + u];
+        let v2 = av(&v1);
+        let v3 = av(&v2);
+        let v4 = av(&v3);
+        ModePoly {
+            x: *x,
+            v: [v1, v2, v3, v4],
+        }
+    }
+
+    #[inline]
+    fn comp(&self, i: usize, tau: f64) -> f64 {
+        let v = &self.v;
+        self.x[i]
+            + tau * (v[0][i] + tau / 2.0 * (v[1][i] + tau / 3.0 * (v[2][i] + tau / 4.0 * v[3][i])))
+    }
+
+    #[inline]
+    fn x1_at(&self, tau: f64) -> f64 {
+        self.comp(0, tau)
+    }
+
+    #[inline]
+    fn at(&self, tau: f64) -> [f64; 3] {
+        [self.comp(0, tau), self.comp(1, tau), self.comp(2, tau)]
     }
 }
 
