@@ -205,21 +205,12 @@ impl Propagator {
     #[inline(always)]
     pub fn step(&self, x: &mut [f64; 3], u: f64) {
         if self.n > 1 {
-            let p = &self.p;
             let dt = self.h * self.n as f64;
-            let (a, d) = if x[0] < 0.0 {
-                (p.a_neg, p.u_neg)
-            } else {
-                (p.a_pos, p.u_pos)
-            };
-            let g = a.abs() * (x[0].abs() + 1.0)
-                + d.abs()
-                + p.b.abs() * (x[1].abs() + 1.0)
-                + p.c.abs() * (x[2].abs() + 1.0)
-                + u.abs();
-            let reach = dt * (x[1].abs() + dt * (x[2].abs() + dt * g));
-            if x[0].abs() > 2.0 * reach + 1e-9 {
-                let m = usize::from(x[0] >= 0.0);
+            let m = usize::from(!(x[0] < 0.0 || (x[0] == 0.0 && x[1] < 0.0)));
+            // How far x1 can move in one sample, from the mode's Taylor
+            // coefficients (50 % margin for the substeps' composition).
+            let reach = ModePoly::new(&self.p, x, u, m).reach(dt);
+            if x[0].abs() > 1.5 * reach + 1e-12 {
                 let (t, c, r) = (&self.tt[m], &self.cc[m], &self.rr[m]);
                 let v = *x;
                 for i in 0..3 {
@@ -288,13 +279,14 @@ impl Propagator {
         // Near a grazing contact x1 can cross and come back within one
         // substep: follow up to four crossings.
         for _ in 0..4 {
-            match self.first_crossing(x, u, left, m) {
+            let poly = ModePoly::new(&self.p, x, u, m);
+            match Self::first_crossing(&poly, x[0], left, m) {
                 None => {
-                    *x = self.rk4_mode(x, u, left, m);
+                    *x = poly.at(left);
                     return;
                 }
                 Some(tau) => {
-                    *x = self.rk4_mode(x, u, tau, m);
+                    *x = poly.at(tau);
                     left -= tau;
                     m = 1 - m;
                     if left <= 0.0 {
@@ -310,11 +302,14 @@ impl Propagator {
     /// within `(0, h]`, or `None`: checked at quarter steps (a grazing
     /// dip and return inside a quarter goes unseen), then located by
     /// Illinois regula falsi.
-    fn first_crossing(&self, x: &[f64; 3], u: f64, h: f64, m: usize) -> Option<f64> {
+    fn first_crossing(poly: &ModePoly, x1: f64, h: f64, m: usize) -> Option<f64> {
         let inside = |v: f64| if m == 0 { v < 0.0 } else { v >= 0.0 };
-        let poly = ModePoly::new(&self.p, x, u, m);
+        if x1.abs() > poly.reach(h) && inside(x1) {
+            // The polynomial cannot reach x1 = 0 within h.
+            return None;
+        }
         let g = |tau: f64| poly.x1_at(tau);
-        let (mut lo, mut glo) = (0.0, x[0]);
+        let (mut lo, mut glo) = (0.0, x1);
         let mut found = None;
         for k in 1..=4 {
             let tau = h * k as f64 / 4.0;
@@ -397,6 +392,14 @@ impl ModePoly {
     #[inline]
     fn x1_at(&self, tau: f64) -> f64 {
         self.comp(0, tau)
+    }
+
+    /// The most x1 can move along the polynomial within `tau`.
+    #[inline]
+    fn reach(&self, tau: f64) -> f64 {
+        let v = &self.v;
+        tau * (v[0][0].abs()
+            + tau / 2.0 * (v[1][0].abs() + tau / 3.0 * (v[2][0].abs() + tau / 4.0 * v[3][0].abs())))
     }
 
     #[inline]

@@ -289,26 +289,30 @@ struct LockTracker {
 
 impl LockTracker {
     fn push(&mut self, first: u64, e2: &[f64]) {
-        for (i, &e) in e2.iter().enumerate() {
-            let n = first + i as u64;
-            if n < self.lead_in {
-                if e >= self.thr {
-                    self.last_unlocked_lead = Some(n);
-                }
-                if n + 1 == self.lead_in {
-                    self.locked_at_message = Some(e < self.thr);
-                }
-            } else {
-                self.e2_sum2 += e * e;
-                self.e2_n += 1;
-                self.e2_max = self.e2_max.max(e);
+        // The lead-in part (lock time), then the message part (residual),
+        // as two plain loops: this runs for every sample.
+        let n_lead = (self.lead_in.saturating_sub(first) as usize).min(e2.len());
+        for (i, &e) in e2[..n_lead].iter().enumerate() {
+            if e >= self.thr {
+                self.last_unlocked_lead = Some(first + i as u64);
             }
-            if let Some(g) = self.gap_start
-                && e < self.thr
-            {
-                self.resyncs.push(n - g);
-                self.gap_start = None;
-            }
+        }
+        if n_lead > 0 && first + n_lead as u64 == self.lead_in {
+            self.locked_at_message = Some(e2[n_lead - 1] < self.thr);
+        }
+        let (mut s2, mut mx) = (0.0f64, self.e2_max);
+        for &e in &e2[n_lead..] {
+            s2 += e * e;
+            mx = mx.max(e);
+        }
+        self.e2_sum2 += s2;
+        self.e2_n += (e2.len() - n_lead) as u64;
+        self.e2_max = mx;
+        if let Some(g) = self.gap_start
+            && let Some(i) = e2.iter().position(|&e| e < self.thr)
+        {
+            self.resyncs.push(first + i as u64 - g);
+            self.gap_start = None;
         }
     }
     fn gap(&mut self, resume_at: u64) {

@@ -228,7 +228,8 @@ impl Sink {
 impl AudioSink {
     fn push(&mut self, part: &[f64]) -> Result<()> {
         self.scratch.clear();
-        self.scratch.extend(part.iter().map(|v| v / self.gain));
+        let inv = 1.0 / self.gain;
+        self.scratch.extend(part.iter().map(|v| v * inv));
         if let Some(f) = &mut self.post {
             self.filtered.clear();
             f.push(&self.scratch, &mut self.filtered);
