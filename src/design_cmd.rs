@@ -26,6 +26,10 @@ pub struct DesignArgs {
     /// Largest loop gain K on the root loci.
     #[arg(long, default_value_t = 30.0)]
     pub k_max: f64,
+    /// Also design the receiver for the discrete map at this time step
+    /// (time units per sample, e.g. 0.406 for a 1 kHz chaos peak at 16 kHz).
+    #[arg(long)]
+    pub dt: Option<f64>,
     /// Output folder for the root-locus CSV and plots.
     #[arg(long, default_value = "out/design")]
     pub out: std::path::PathBuf,
@@ -55,7 +59,23 @@ struct DesignReport {
     /// Loop gain K at which the beta loop of A1 crosses the imaginary axis.
     beta_loop_k_crossing_a1: Option<f64>,
     claims: Vec<Claim>,
+    discrete: Option<DiscreteReport>,
     files: Vec<String>,
+}
+
+/// The receiver as the transmitter and receiver actually run it.
+#[derive(Serialize)]
+struct DiscreteReport {
+    dt: f64,
+    substeps: u32,
+    /// The paper's gain, sampled and held.
+    held_beta: f64,
+    held_cle: f64,
+    held_spectra: [[f64; 3]; 2],
+    designed: String,
+    designed_cle: f64,
+    designed_spectra: [[f64; 3]; 2],
+    lock_samples: Option<u64>,
 }
 
 fn fmt_c(z: &C64) -> String {
@@ -224,7 +244,30 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         },
     ];
 
+    let discrete = match a.dt {
+        None => None,
+        Some(dt) => {
+            if !(dt.is_finite() && dt > 0.0 && dt < 10.0) {
+                anyhow::bail!("--dt = {dt} must be in (0, 10) time units per sample");
+            }
+            use chaomask_core::link;
+            let (c, cle) = link::design_coupling(&p, dt, link::DESIGN_SIGMA)?;
+            let held = link::Coupling::Held { beta: gains.beta };
+            Some(DiscreteReport {
+                dt,
+                substeps: link::Propagator::new(p, dt).substeps(),
+                held_beta: gains.beta,
+                held_cle: link::link_cle(&p, held, dt, [0.1, 0.0, 0.0], 400.0f64.max(2000.0 * dt))?,
+                held_spectra: link::discrete_error_spectra(&p, held, dt),
+                designed: c.to_string(),
+                designed_cle: cle,
+                designed_spectra: link::discrete_error_spectra(&p, c, dt),
+                lock_samples: link::lock_samples(&p, c, dt).ok(),
+            })
+        }
+    };
     let report = DesignReport {
+        discrete,
         model: model.describe(),
         params: p,
         time_unit_s: model.rc,
@@ -300,6 +343,34 @@ fn print_table(r: &DesignReport) {
         println!("- {}", c.claim);
         println!("    paper:    {}", c.paper);
         println!("    computed: {}", c.computed);
+    }
+    if let Some(dr) = &r.discrete {
+        println!();
+        println!(
+            "the receiver on the discrete map at dt = {} ({} RK4 substeps a sample); per-sample error eigenvalue moduli [A0], [A1]:",
+            dr.dt, dr.substeps
+        );
+        let f = |s: &[[f64; 3]; 2]| {
+            s.iter()
+                .map(|m| format!("[{:.3}, {:.3}, {:.3}]", m[0], m[1], m[2]))
+                .collect::<Vec<_>>()
+                .join(" ")
+        };
+        println!(
+            "  paper's u = {} e2 held over the sample: {}  conditional exponent {:.4}/unit",
+            dr.held_beta,
+            f(&dr.held_spectra),
+            dr.held_cle
+        );
+        println!(
+            "  {}: {}  conditional exponent {:.4}/unit, locks from far in {} samples",
+            dr.designed,
+            f(&dr.designed_spectra),
+            dr.designed_cle,
+            dr.lock_samples
+                .map(|n| n.to_string())
+                .unwrap_or_else(|| "(did not lock)".into())
+        );
     }
     println!();
     println!("files:");

@@ -164,3 +164,28 @@ fn bad_input_gives_one_line_errors_naming_the_value() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("not chaotic"), "{}", stderr(&o));
 }
+
+#[test]
+fn design_on_the_discrete_map_shows_the_held_paper_gain_diverging() {
+    let dir = tempfile::tempdir().unwrap();
+    let j = json(&run(&[
+        "design",
+        "--dt",
+        "0.406",
+        "--json",
+        "--out",
+        &s(dir.path()),
+    ]));
+    let d = &j["discrete"];
+    // Held u = -10 e2 over a 0.406 sample: an A1 eigenvalue outside the unit circle.
+    assert!(d["held_spectra"][1][0].as_f64().unwrap() > 1.0, "{d}");
+    assert!(d["held_cle"].as_f64().unwrap() > 0.0, "{d}");
+    // The designed gain contracts in A1 and locks; A0 keeps its unit eigenvalue.
+    assert!(d["designed_spectra"][1][0].as_f64().unwrap() < 0.9, "{d}");
+    assert!(
+        (d["designed_spectra"][0][0].as_f64().unwrap() - 1.0).abs() < 1e-6,
+        "{d}"
+    );
+    assert!(d["designed_cle"].as_f64().unwrap() < -0.1, "{d}");
+    assert!(d["lock_samples"].as_u64().unwrap() < 2000, "{d}");
+}

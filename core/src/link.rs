@@ -808,6 +808,37 @@ pub fn link_cle(
     Ok(sum / (blocks as f64 * per as f64 * h))
 }
 
+/// Moduli of the eigenvalues of the receiver's linearised per-sample error
+/// map in each mode, `[A0, A1]` (A0: x >= 0 slope, A1: x < 0), sorted
+/// largest first: `F_m - l C` for the designed injection, `F_m + beta G_m C`
+/// for the held law (G_m the held input's per-sample response). Inside 1
+/// is contraction in that mode; the switching map can still differ.
+pub fn discrete_error_spectra(p: &Params, coupling: Coupling, dt: f64) -> [[f64; 3]; 2] {
+    use nalgebra::{Matrix3, RowVector3, Vector3};
+    let prop = Propagator::new(*p, dt);
+    let mut out = [[0.0; 3]; 2];
+    for (k, slope) in [p.a_pos, p.a_neg].into_iter().enumerate() {
+        let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, slope, p.b, p.c) * prop.h();
+        let i = Matrix3::identity();
+        let t = i + a + a * a / 2.0 + a * a * a / 6.0 + a * a * a * a / 24.0;
+        let s = (i + a / 2.0 + a * a / 6.0 + a * a * a / 24.0) * prop.h();
+        let (mut f, mut g) = (i, Vector3::zeros());
+        for _ in 0..prop.substeps() {
+            g = t * g + s * Vector3::new(0.0, 0.0, 1.0);
+            f = t * f;
+        }
+        let c = RowVector3::new(0.0, 1.0, 0.0);
+        let m = match coupling {
+            Coupling::Held { beta } => f + g * c * beta,
+            Coupling::Injection { l } => f - Vector3::new(l[0], l[1], l[2]) * c,
+        };
+        let mut e: Vec<f64> = m.complex_eigenvalues().iter().map(|z| z.norm()).collect();
+        e.sort_by(|x, y| y.total_cmp(x));
+        out[k] = [e[0], e[1], e[2]];
+    }
+    out
+}
+
 /// Samples the receiver needs to lock from far away, measured: the
 /// coupled maps are run from eight receiver states spread over the
 /// attractor's box, each until the whole error |y - x| has stayed below
