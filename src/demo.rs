@@ -44,7 +44,6 @@ pub fn sample(name: &str) -> PathBuf {
 
 struct Run {
     rx_json: serde_json::Value,
-    rx_text: String,
     tx_text: String,
 }
 
@@ -87,8 +86,29 @@ fn wait_bounded(
     ))
 }
 
+/// Start `chaomask ROLE ARGS` with piped output.
+fn spawn(exe: &Path, role: &str, args: &[String], extra: &[&str]) -> Result<Child> {
+    Command::new(exe)
+        .arg(role)
+        .args(args)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .with_context(|| format!("starting the {role} process"))
+}
+
+/// Wait for a process; its stdout on success, its stderr as the error.
+fn finish(child: Child, what: &str, deadline: Instant) -> Result<String> {
+    let (st, out, err) = wait_bounded(child, what, deadline)?;
+    if !st.success() {
+        bail!("{what} failed: {}", err.trim());
+    }
+    Ok(out)
+}
+
 /// Start rx on `from` (tcp://127.0.0.1:0 or a file), then tx to where rx
-/// listens, and collect both reports.
+/// listens (or, for a file, tx first), and collect both reports.
 fn transmit(
     exe: &Path,
     rx_args: &[String],
@@ -98,83 +118,48 @@ fn transmit(
 ) -> Result<Run> {
     let deadline = Instant::now() + timeout;
     let is_net = from.starts_with("tcp://") || from.starts_with("udp://");
-    if !is_net {
+    let (tx_text, rx_out) = if !is_net {
         // File channel: tx writes the transmission, then rx reads it.
-        let tx = Command::new(exe)
-            .arg("tx")
-            .args(tx_args)
-            .args(["--to", from])
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .context("starting the transmitter")?;
-        let (st, tx_text, tx_err) = wait_bounded(tx, "the transmitter", deadline)?;
-        if !st.success() {
-            bail!("the transmitter failed: {}", tx_err.trim());
-        }
-        let rx = Command::new(exe)
-            .arg("rx")
-            .args(["--from", from, "--json"])
-            .args(rx_args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .context("starting the receiver")?;
-        let (st, rx_out, rx_err) = wait_bounded(rx, "the receiver", deadline)?;
-        if !st.success() {
-            bail!("the receiver failed: {}", rx_err.trim());
-        }
-        return Ok(Run {
-            rx_json: serde_json::from_str(&rx_out).context("reading the receiver's JSON report")?,
-            rx_text: rx_err,
-            tx_text,
-        });
-    }
-    let mut rx = Command::new(exe)
-        .arg("rx")
-        .args(["--from", from, "--json", "--accept-timeout-s", "30"])
-        .args(rx_args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .context("starting the receiver")?;
-    // The first stdout line says where it listens.
-    let mut out = BufReader::new(rx.stdout.take().expect("piped"));
-    let mut line = String::new();
-    out.read_line(&mut line)?;
-    let addr = line
-        .trim()
-        .strip_prefix("chaomask-rx: listening on ")
-        .map(str::to_string);
-    let Some(addr) = addr else {
-        let _ = rx.kill();
-        let mut err = String::new();
-        if let Some(mut e) = rx.stderr.take() {
-            let _ = e.read_to_string(&mut err);
-        }
-        bail!("the receiver did not start: {}", err.trim());
+        let tx = spawn(exe, "tx", tx_args, &["--to", from])?;
+        let tx_text = finish(tx, "the transmitter", deadline)?;
+        let rx = spawn(exe, "rx", rx_args, &["--from", from, "--json"])?;
+        (tx_text, finish(rx, "the receiver", deadline)?)
+    } else {
+        let mut rx = spawn(
+            exe,
+            "rx",
+            rx_args,
+            &["--from", from, "--json", "--accept-timeout-s", "30"],
+        )?;
+        // The first stdout line says where it listens.
+        let mut out = BufReader::new(rx.stdout.take().expect("piped"));
+        let mut line = String::new();
+        out.read_line(&mut line)?;
+        let Some(addr) = line
+            .trim()
+            .strip_prefix("chaomask-rx: listening on ")
+            .map(str::to_string)
+        else {
+            let _ = rx.kill();
+            let mut err = String::new();
+            if let Some(mut e) = rx.stderr.take() {
+                let _ = e.read_to_string(&mut err);
+            }
+            bail!("the receiver did not start: {}", err.trim());
+        };
+        let tx = spawn(exe, "tx", tx_args, &["--to", &addr])?;
+        let tx_text = match finish(tx, "the transmitter", deadline) {
+            Ok(t) => t,
+            Err(e) => {
+                let _ = rx.kill();
+                return Err(e);
+            }
+        };
+        rx.stdout = Some(out.into_inner());
+        (tx_text, finish(rx, "the receiver", deadline)?)
     };
-    let tx = Command::new(exe)
-        .arg("tx")
-        .args(tx_args)
-        .args(["--to", &addr])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .context("starting the transmitter")?;
-    let (st, tx_text, tx_err) = wait_bounded(tx, "the transmitter", deadline)?;
-    if !st.success() {
-        let _ = rx.kill();
-        bail!("the transmitter failed: {}", tx_err.trim());
-    }
-    rx.stdout = Some(out.into_inner());
-    let (st, rx_out, rx_err) = wait_bounded(rx, "the receiver", deadline)?;
-    if !st.success() {
-        bail!("the receiver failed: {}", rx_err.trim());
-    }
     Ok(Run {
         rx_json: serde_json::from_str(&rx_out).context("reading the receiver's JSON report")?,
-        rx_text: rx_err,
         tx_text,
     })
 }
@@ -250,70 +235,64 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         "message: {} (masked under x1 at -30 dB, chaos peak at 1 kHz)",
         speech.display()
     );
+    let tcp = "tcp://127.0.0.1:0".to_string();
+    let file = format!("file:{}", s(&tx_file));
+    let v = |a: &[&str]| a.iter().map(|x| x.to_string()).collect::<Vec<String>>();
+    // (row, receiver flags, transmitter flags, channel)
+    let runs: Vec<(&str, Vec<String>, Vec<String>, &str)> = vec![
+        (
+            "speech, TCP loopback, f32 wire",
+            v(&[
+                "--output",
+                &s(&rec),
+                "--reference",
+                &s(&speech),
+                "--force",
+                "--metrics-json",
+                &s(&out.file("metrics-tcp.json")),
+            ]),
+            v(&["--input", &s(&speech)]),
+            &tcp,
+        ),
+        (
+            "speech, 16-bit transmission WAV",
+            v(&[
+                "--output",
+                &s(&rec_file),
+                "--reference",
+                &s(&speech),
+                "--force",
+            ]),
+            v(&["--input", &s(&speech)]),
+            &file,
+        ),
+        (
+            "text, TCP loopback",
+            v(&[
+                "--output",
+                &s(&rec_text),
+                "--reference",
+                &s(&text),
+                "--force",
+            ]),
+            v(&["--text-file", &s(&text)]),
+            &tcp,
+        ),
+        (
+            "speech, receiver key with c off by +1%",
+            v(&["--key", &s(&wrong_key), "--reference", &s(&speech)]),
+            v(&["--input", &s(&speech)]),
+            &tcp,
+        ),
+    ];
     let mut rows = Vec::new();
-
-    let r = transmit(
-        &exe,
-        &[
-            "--output".into(),
-            s(&rec),
-            "--reference".into(),
-            s(&speech),
-            "--force".into(),
-            "--metrics-json".into(),
-            s(&out.file("metrics-tcp.json")),
-        ],
-        &["--input".into(), s(&speech)],
-        "tcp://127.0.0.1:0",
-        timeout,
-    )?;
-    print!("{}", r.tx_text);
-    rows.push(("speech, TCP loopback, f32 wire", r.rx_json));
-
-    let r = transmit(
-        &exe,
-        &[
-            "--output".into(),
-            s(&rec_file),
-            "--reference".into(),
-            s(&speech),
-            "--force".into(),
-        ],
-        &["--input".into(), s(&speech)],
-        &format!("file:{}", s(&tx_file)),
-        timeout,
-    )?;
-    rows.push(("speech, 16-bit transmission WAV", r.rx_json));
-
-    let r = transmit(
-        &exe,
-        &[
-            "--output".into(),
-            s(&rec_text),
-            "--reference".into(),
-            s(&text),
-            "--force".into(),
-        ],
-        &["--text-file".into(), s(&text)],
-        "tcp://127.0.0.1:0",
-        timeout,
-    )?;
-    rows.push(("text, TCP loopback", r.rx_json));
-
-    let r = transmit(
-        &exe,
-        &[
-            "--key".into(),
-            s(&wrong_key),
-            "--reference".into(),
-            s(&speech),
-        ],
-        &["--input".into(), s(&speech)],
-        "tcp://127.0.0.1:0",
-        timeout,
-    )?;
-    let _ = r.rx_text;
-    rows.push(("speech, receiver key with c off by +1%", r.rx_json));
+    for (i, (name, rx_args, tx_args, channel)) in runs.iter().enumerate() {
+        let r = transmit(&exe, rx_args, tx_args, channel, timeout)?;
+        if i == 0 {
+            print!("{}", r.tx_text);
+        }
+        rows.push((*name, r.rx_json));
+    }
 
     println!();
     println!(

@@ -716,25 +716,11 @@ impl Crc {
     }
 }
 
-/// Quantises `x` to 16-bit PCM: `clamp(round((x - center) / scale * 32767))`.
-///
-/// The transmitter applies this inside its oscillator loop when the wire is
-/// `Pcm16`, so it must stay bit-for-bit reproducible: plain f64 arithmetic,
-/// round half away from zero, NaN maps to 0.
-#[inline]
-pub fn pcm16_quantize(x: f64, scale: f64, center: f64) -> i16 {
-    let q = ((x - center) / scale * 32767.0).round();
-    // `as` saturates and maps NaN to 0; the explicit clamp keeps the
-    // negative end symmetric (-32767, never -32768).
-    q.clamp(-32767.0, 32767.0) as i16
-}
-
-/// The value the receiver reconstructs from PCM code `q`:
-/// `center + q * scale / 32767`.
-#[inline]
-pub fn pcm16_value(q: i16, scale: f64, center: f64) -> f64 {
-    center + q as f64 * scale / 32767.0
-}
+// The 16-bit grid is the one `chaomask-core` defines (its `Quant::Pcm16`
+// uses it inside the oscillator loop), so both sides share one definition:
+// `clamp(round((x - center) / scale * 32767))` to ±32767, NaN to 0, and
+// back as `center + q * scale / 32767`.
+pub use chaomask_core::link::{pcm16_quantize, pcm16_value};
 
 #[cfg(test)]
 mod tests {

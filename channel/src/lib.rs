@@ -69,5 +69,5 @@ pub use message::{
 };
 pub use transport::{
     AudioDeviceInfo, AudioOptions, FrameReceiver, FrameSender, MeterFn, RecvOptions, SendOptions,
-    UdpStats, list_audio_devices, negotiate_audio_rate,
+    UdpStats, format_audio_devices, list_audio_devices, negotiate_audio_rate, stderr_meter,
 };

@@ -794,15 +794,9 @@ pub fn link_cle(
         for _ in 0..per {
             coupled_step(&mut m, &mut s);
         }
-        let d = [s.y[0] - m.x[0], s.y[1] - m.x[1], s.y[2] - m.x[2]];
-        let dn = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
-        if !dn.is_finite() {
-            return Ok(f64::INFINITY);
-        }
-        let dn = dn.max(1e-300);
-        sum += (dn / d0).ln();
-        for ((y, x), di) in s.y.iter_mut().zip(m.x).zip(d) {
-            *y = x + di * d0 / dn;
+        match crate::lyapunov::renormalize(&m.x, &mut s.y, d0) {
+            Some(l) => sum += l,
+            None => return Ok(f64::INFINITY),
         }
     }
     Ok(sum / (blocks as f64 * per as f64 * h))

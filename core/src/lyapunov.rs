@@ -41,6 +41,26 @@ fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 
+/// One Benettin renormalisation: `ln(|y - x| / d0)`, with `y` pulled back
+/// to distance `d0` from `x` along the same direction; `None` when the
+/// separation is not finite.
+pub(crate) fn renormalize(x: &[f64], y: &mut [f64], d0: f64) -> Option<f64> {
+    let dn = x
+        .iter()
+        .zip(y.iter())
+        .map(|(a, b)| (b - a) * (b - a))
+        .sum::<f64>()
+        .sqrt();
+    if !dn.is_finite() {
+        return None;
+    }
+    let dn = dn.max(1e-300);
+    for (yi, xi) in y.iter_mut().zip(x) {
+        *yi = xi + (*yi - xi) * d0 / dn;
+    }
+    Some((dn / d0).ln())
+}
+
 /// Run the free master for `t` time units, failing on divergence.
 pub fn settle(p: &Params, x: &mut [f64; 3], h: f64, t: f64) -> Result<(), CoreError> {
     let sys = Jerk::free(*p);
@@ -81,11 +101,9 @@ pub fn master_lyapunov(p: &Params, x0: [f64; 3], cfg: &LyapunovConfig) -> Result
                 norm: r,
             });
         }
-        let d = [y[0] - x[0], y[1] - x[1], y[2] - x[2]];
-        let dn = norm(&d).max(1e-300);
-        sum += (dn / cfg.d0).ln();
-        for i in 0..3 {
-            y[i] = x[i] + d[i] * cfg.d0 / dn;
+        match renormalize(&x, &mut y, cfg.d0) {
+            Some(l) => sum += l,
+            None => return Ok(f64::INFINITY),
         }
     }
     Ok(sum / (blocks as f64 * per as f64 * cfg.h))
@@ -115,15 +133,10 @@ pub fn conditional_lyapunov(
         for _ in 0..per {
             rk4_step(&sys, &mut s, cfg.h);
         }
-        let d = [s[3] - s[0], s[4] - s[1], s[5] - s[2]];
-        let dn = norm(&d);
-        if !dn.is_finite() {
-            return Ok(f64::INFINITY);
-        }
-        let dn = dn.max(1e-300);
-        sum += (dn / cfg.d0).ln();
-        for i in 0..3 {
-            s[3 + i] = s[i] + d[i] * cfg.d0 / dn;
+        let (x, y) = s.split_at_mut(3);
+        match renormalize(x, y, cfg.d0) {
+            Some(l) => sum += l,
+            None => return Ok(f64::INFINITY),
         }
     }
     Ok(sum / (blocks as f64 * per as f64 * cfg.h))

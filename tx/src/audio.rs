@@ -2,12 +2,9 @@
 //! simulation rate (the message is resampled to it, the chaos never is),
 //! the signals' scale into `[-1, 1]`, the level meter and `--list-devices`.
 
-use std::io::{IsTerminal, Write};
-use std::sync::Arc;
-
 use anyhow::{Context, Result};
 use chaomask_channel::analog::AnalogScale;
-use chaomask_channel::{AudioOptions, Endpoint, Levels, MeterFn};
+use chaomask_channel::{AudioOptions, Endpoint};
 
 use crate::{TxArgs, TxPlan};
 
@@ -41,50 +38,16 @@ pub fn options(args: &TxArgs, plan: &TxPlan) -> AudioOptions {
     AudioOptions {
         rate: plan.header.sample_rate.into(),
         scale: Some(scale(plan)),
-        meter: (!args.quiet && !args.json).then(|| meter("out")),
+        meter: (!args.quiet && !args.json).then(|| chaomask_channel::stderr_meter("out")),
         ..AudioOptions::default()
     }
 }
 
-/// A level meter on stderr: a live line on a terminal, a line a second otherwise.
-pub fn meter(label: &'static str) -> MeterFn {
-    let tty = std::io::stderr().is_terminal();
-    let n = std::sync::atomic::AtomicU64::new(0);
-    Arc::new(move |l: &Levels| {
-        let i = n.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let mut e = std::io::stderr().lock();
-        if tty {
-            let _ = write!(e, "\r  {label} {}", l.meter_line());
-            let _ = e.flush();
-        } else if i.is_multiple_of(10) {
-            let _ = writeln!(e, "  {label} {}", l.meter_line());
-        }
-    })
-}
-
 /// `--list-devices`.
 pub fn print_devices() -> Result<()> {
-    let devs = chaomask_channel::list_audio_devices()?;
-    if devs.is_empty() {
-        println!("no audio devices");
-    }
-    for d in devs {
-        let mark = match (d.default_input, d.default_output) {
-            (true, true) => " (default input and output)",
-            (true, false) => " (default input)",
-            (false, true) => " (default output)",
-            _ => "",
-        };
-        println!("audio:{}{mark}", d.id);
-        if d.name != d.id {
-            println!("    {}", d.name);
-        }
-        if let Some(c) = d.input {
-            println!("    input:  {c}");
-        }
-        if let Some(c) = d.output {
-            println!("    output: {c}");
-        }
-    }
+    print!(
+        "{}",
+        chaomask_channel::format_audio_devices(&chaomask_channel::list_audio_devices()?)
+    );
     Ok(())
 }

@@ -118,6 +118,53 @@ pub fn list_audio_devices() -> Result<Vec<AudioDeviceInfo>, ChannelError> {
     }
 }
 
+/// `--list-devices` as text: one `audio:ID` line per device (the id to
+/// pass), its name when it differs, and its default input/output configs.
+pub fn format_audio_devices(devs: &[AudioDeviceInfo]) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    if devs.is_empty() {
+        s.push_str("no audio devices\n");
+    }
+    for d in devs {
+        let mark = match (d.default_input, d.default_output) {
+            (true, true) => " (default input and output)",
+            (true, false) => " (default input)",
+            (false, true) => " (default output)",
+            _ => "",
+        };
+        let _ = writeln!(s, "audio:{}{mark}", d.id);
+        if d.name != d.id {
+            let _ = writeln!(s, "    {}", d.name);
+        }
+        if let Some(c) = &d.input {
+            let _ = writeln!(s, "    input:  {c}");
+        }
+        if let Some(c) = &d.output {
+            let _ = writeln!(s, "    output: {c}");
+        }
+    }
+    s
+}
+
+/// A level meter on stderr, labelled `label`: a live line on a terminal,
+/// one line a second (every tenth 0.1 s block) otherwise.
+pub fn stderr_meter(label: &'static str) -> MeterFn {
+    use std::io::{IsTerminal, Write};
+    let tty = std::io::stderr().is_terminal();
+    let n = std::sync::atomic::AtomicU64::new(0);
+    Arc::new(move |l: &Levels| {
+        let i = n.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let mut e = std::io::stderr().lock();
+        if tty {
+            let _ = write!(e, "\r  {label} {}", l.meter_line());
+            let _ = e.flush();
+        } else if i.is_multiple_of(10) {
+            let _ = writeln!(e, "  {label} {}", l.meter_line());
+        }
+    })
+}
+
 /// The rate a device would run at for `want` (see [`AudioOptions::rate`]),
 /// without opening a stream. `output`: playback, else capture.
 pub fn negotiate_audio_rate(
