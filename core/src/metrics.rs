@@ -10,10 +10,18 @@ pub fn snr_db(reference: &[f64], recovered: &[f64]) -> f64 {
 pub const SEG_FRAME: usize = 256;
 /// Per-frame SNRs are clamped to this range (dB) before averaging.
 pub const SEG_CLAMP: (f64, f64) = (-10.0, 150.0);
+/// Resolution of the frame-energy histogram behind [`seg_snr_db`].
+pub const SEG_BINS_PER_DECADE: f64 = 100.0;
+/// Frame energies (sum of squares over a frame) the histogram spans, as
+/// powers of ten; energies outside fall into the end bins.
+const SEG_DECADES: (f64, f64) = (-60.0, 20.0);
 
 /// Mean of per-frame SNRs over frames of [`SEG_FRAME`] samples, each clamped
 /// to [`SEG_CLAMP`]; frames whose reference energy is below 1e-6 of the mean
-/// frame energy (silence) are skipped.
+/// frame energy (silence) are skipped. The silence test is decided on frame
+/// energies binned at [`SEG_BINS_PER_DECADE`] per decade (so memory does not
+/// grow with the length): a frame within 0.1 dB of the threshold may fall
+/// either side.
 pub fn seg_snr_db(reference: &[f64], recovered: &[f64]) -> f64 {
     StreamMetrics::of(reference, recovered).seg_snr_db()
 }
@@ -55,7 +63,12 @@ pub struct StreamMetrics {
     sry: f64,
     syy: f64,
     frame: (f64, f64, usize),
-    frames: Vec<(f64, f64)>,
+    /// Whole frames seen and the sum of their reference energies.
+    frames: u64,
+    frame_energy: f64,
+    /// Per energy bin: (sum of clamped frame SNRs, frames) of frames with
+    /// non-zero reference energy. Empty until the first frame ends.
+    bins: Vec<(f64, u64)>,
 }
 
 impl StreamMetrics {
@@ -79,10 +92,23 @@ impl StreamMetrics {
             self.frame.1 += (r - y) * (r - y);
             self.frame.2 += 1;
             if self.frame.2 == SEG_FRAME {
-                // Two numbers per 256 samples: 1 h of 48 kHz audio is 10 MB.
-                self.frames.push((self.frame.0, self.frame.1));
-                self.frame = (0.0, 0.0, 0);
+                self.end_frame();
             }
+        }
+    }
+
+    fn end_frame(&mut self) {
+        let (s, e, _) = std::mem::take(&mut self.frame);
+        self.frames += 1;
+        self.frame_energy += s;
+        if s > 0.0 {
+            if self.bins.is_empty() {
+                self.bins = vec![(0.0, 0); seg_bin_count()];
+            }
+            let db = (10.0 * (s / e).log10()).clamp(SEG_CLAMP.0, SEG_CLAMP.1);
+            let bin = &mut self.bins[seg_bin(s)];
+            bin.0 += db;
+            bin.1 += 1;
         }
     }
     pub fn samples(&self) -> u64 {
@@ -95,20 +121,19 @@ impl StreamMetrics {
         10.0 * (self.s / self.e).log10()
     }
     pub fn seg_snr_db(&self) -> f64 {
-        if self.frames.is_empty() {
+        if self.frames == 0 || self.bins.is_empty() {
             return f64::NAN;
         }
-        let mean_s = self.frames.iter().map(|f| f.0).sum::<f64>() / self.frames.len() as f64;
-        let vals: Vec<f64> = self
-            .frames
+        let mean_s = self.frame_energy / self.frames as f64;
+        // Frames in the threshold's bin and above count as speech.
+        let first = seg_bin(1e-6 * mean_s);
+        let (sum, n) = self.bins[first..]
             .iter()
-            .filter(|f| f.0 > 1e-6 * mean_s && f.0 > 0.0)
-            .map(|&(s, e)| (10.0 * (s / e).log10()).clamp(SEG_CLAMP.0, SEG_CLAMP.1))
-            .collect();
-        if vals.is_empty() {
+            .fold((0.0, 0u64), |(s, n), b| (s + b.0, n + b.1));
+        if n == 0 {
             return f64::NAN;
         }
-        vals.iter().sum::<f64>() / vals.len() as f64
+        sum / n as f64
     }
     pub fn correlation(&self) -> f64 {
         let n = self.n as f64;
@@ -119,6 +144,20 @@ impl StreamMetrics {
         let vr = self.s - self.sr * self.sr / n;
         let vy = self.syy - self.sy * self.sy / n;
         cov / (vr * vy).sqrt()
+    }
+}
+
+fn seg_bin_count() -> usize {
+    ((SEG_DECADES.1 - SEG_DECADES.0) * SEG_BINS_PER_DECADE) as usize
+}
+
+fn seg_bin(energy: f64) -> usize {
+    let k = ((energy.log10() - SEG_DECADES.0) * SEG_BINS_PER_DECADE).floor();
+    // NaN and -inf (energy 0) land in bin 0, like any tiny energy.
+    if k.is_nan() || k < 0.0 {
+        0
+    } else {
+        (k as usize).min(seg_bin_count() - 1)
     }
 }
 
@@ -153,6 +192,55 @@ mod tests {
     }
 
     use super::*;
+
+    /// Segmental SNR with every frame kept in memory and the exact
+    /// threshold: what the histogram must reproduce.
+    fn seg_snr_exact(r: &[f64], y: &[f64]) -> f64 {
+        let frames: Vec<(f64, f64)> = r
+            .chunks_exact(SEG_FRAME)
+            .zip(y.chunks_exact(SEG_FRAME))
+            .map(|(a, b)| {
+                let s: f64 = a.iter().map(|v| v * v).sum();
+                let e: f64 = a.iter().zip(b).map(|(p, q)| (p - q) * (p - q)).sum();
+                (s, e)
+            })
+            .collect();
+        let mean = frames.iter().map(|f| f.0).sum::<f64>() / frames.len() as f64;
+        let vals: Vec<f64> = frames
+            .iter()
+            .filter(|f| f.0 > 1e-6 * mean)
+            .map(|&(s, e)| (10.0 * (s / e).log10()).clamp(SEG_CLAMP.0, SEG_CLAMP.1))
+            .collect();
+        vals.iter().sum::<f64>() / vals.len() as f64
+    }
+
+    #[test]
+    fn segmental_snr_skips_silence_in_constant_memory() {
+        // Bursts at 1.0 and 0.3 amplitude, near-silence (1e-5: far below
+        // the threshold) and exact silence, each with its own error level.
+        let mut r = Vec::new();
+        let mut y = Vec::new();
+        for i in 0..200_000usize {
+            let part = (i / 3000) % 4;
+            let amp = [1.0, 1e-5, 0.3, 0.0][part];
+            let err = [1e-3, 1e-6, 1e-2, 1e-4][part];
+            let v = amp * (i as f64 * 0.05).sin();
+            r.push(v);
+            y.push(v + err * (i as f64 * 0.71).cos());
+        }
+        let exact = seg_snr_exact(&r, &y);
+        let m = StreamMetrics::of(&r, &y);
+        assert!(
+            (m.seg_snr_db() - exact).abs() < 1e-9,
+            "{} vs {exact}",
+            m.seg_snr_db()
+        );
+        // the silent parts are skipped: the mean lies between the two
+        // loud parts' SNRs (60 and 29.5 dB), not pulled towards 0
+        assert!(exact > 40.0 && exact < 50.0, "{exact}");
+        // memory is the fixed histogram, whatever the length
+        assert_eq!(m.bins.len(), seg_bin_count());
+    }
 
     #[test]
     fn snr_of_known_noise() {

@@ -342,7 +342,6 @@ async fn receive(
         out.flush()?;
     }
     audio::announce(&rxch)?;
-    let t0 = Instant::now();
     let header: Header = match rxch.recv().await? {
         Some(Frame::Header(h)) => h,
         Some(other) => bail!(
@@ -351,6 +350,9 @@ async fn receive(
         ),
         None => bail!("the stream ended before its header"),
     };
+    // Timed from the header on: waiting for the sender to connect is not
+    // the receiver's work.
+    let t0 = Instant::now();
     let mask = MaskState::from_number(header.masked_state).ok_or_else(|| {
         anyhow::anyhow!(
             "header names masked state {} (expected 1 or 3)",
@@ -620,7 +622,7 @@ fn print_report(r: &RxReport) {
         println!("  note: {n}");
     }
     println!(
-        "  {:.3} s wall, {:.1}x real time",
+        "  {:.3} s wall from the header to the end, {:.1}x real time",
         r.elapsed_s, r.realtime_factor
     );
 }
