@@ -266,7 +266,7 @@ impl Propagator {
     /// discontinuous: two states 1e-7 apart could land 1e-2 apart, and a
     /// locked receiver would lose lock now and then. Instead, follow the
     /// current mode's RK4 polynomial, locate where its x1 reaches 0
-    /// (regula falsi), and finish the substep in the other mode. The map is
+    /// (safeguarded Newton), and finish the substep in the other mode. The map is
     /// then continuous in the state, and equals the fast path's
     /// single-mode RK4 whenever x1 does not change sign.
     fn event_substep(&self, x: &mut [f64; 3], u: f64, h: f64) {
@@ -301,7 +301,7 @@ impl Propagator {
     /// Where mode `m`'s RK4 polynomial first takes x1 to the other side
     /// within `(0, h]`, or `None`: checked at quarter steps (a grazing
     /// dip and return inside a quarter goes unseen), then located by
-    /// Illinois regula falsi.
+    /// Newton's method on the polynomial, safeguarded by the bracket.
     fn first_crossing(poly: &ModePoly, x1: f64, h: f64, m: usize) -> Option<f64> {
         let inside = |v: f64| if m == 0 { v < 0.0 } else { v >= 0.0 };
         if x1.abs() > poly.reach(h) && inside(x1) {
@@ -320,36 +320,38 @@ impl Propagator {
             }
             (lo, glo) = (tau, gt);
         }
-        let (mut hi, mut ghi) = found?;
-        let mut side = 0;
+        let (mut hi, ghi) = found?;
+        // Newton on the polynomial from the secant point, kept inside the
+        // bracket (bisection when a step would leave it): quadratic once
+        // close, and the bracket bounds it from the start.
+        let mut tau = (lo * ghi - hi * glo) / (ghi - glo);
+        if !(tau > lo && tau < hi) {
+            tau = 0.5 * (lo + hi);
+        }
         for _ in 0..60 {
-            if hi - lo <= 1e-15 * h {
-                break;
-            }
-            let tau = (lo * ghi - hi * glo) / (ghi - glo);
-            let tau = if tau > lo && tau < hi {
-                tau
-            } else {
-                0.5 * (lo + hi)
-            };
             let gt = g(tau);
             if gt.abs() <= 1e-15 {
                 // On the surface to rounding: done (the next mode starts here).
                 return Some(tau);
             }
             if inside(gt) {
-                (lo, glo) = (tau, gt);
-                if side == -1 {
-                    ghi *= 0.5;
-                }
-                side = -1;
+                lo = tau;
             } else {
-                (hi, ghi) = (tau, gt);
-                if side == 1 {
-                    glo *= 0.5;
-                }
-                side = 1;
+                hi = tau;
             }
+            if hi - lo <= 1e-15 * h {
+                break;
+            }
+            let next = tau - gt / poly.dx1_at(tau);
+            if (next - tau).abs() <= 1e-15 * h && next > lo && next < hi {
+                // Converged to rounding without |x1| reaching 1e-15.
+                return Some(next);
+            }
+            tau = if next > lo && next < hi {
+                next
+            } else {
+                0.5 * (lo + hi)
+            };
         }
         Some(hi)
     }
@@ -392,6 +394,13 @@ impl ModePoly {
     #[inline]
     fn x1_at(&self, tau: f64) -> f64 {
         self.comp(0, tau)
+    }
+
+    /// d(x1)/d(tau) along the polynomial.
+    #[inline]
+    fn dx1_at(&self, tau: f64) -> f64 {
+        let v = &self.v;
+        v[0][0] + tau * (v[1][0] + tau / 2.0 * (v[2][0] + tau / 3.0 * v[3][0]))
     }
 
     /// The most x1 can move along the polynomial within `tau`.
