@@ -2,7 +2,8 @@
 //! and the transmitter as two real processes (this same binary, `rx` and
 //! `tx` subcommands) over loopback TCP on an OS-chosen port, with the
 //! bundled speech sample; then the same over a 16-bit transmission file,
-//! a text message, and a receiver holding a slightly wrong key.
+//! a text message, a receiver holding a slightly wrong key, and the same two
+//! receivers with the message 80 dB under the chaos on an f64 wire.
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -238,6 +239,17 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let tcp = "tcp://127.0.0.1:0".to_string();
     let file = format!("file:{}", s(&tx_file));
     let v = |a: &[&str]| a.iter().map(|x| x.to_string()).collect::<Vec<String>>();
+    let low_level = |input: &str| {
+        [
+            "--input",
+            input,
+            "--level-db",
+            "-80",
+            "--format",
+            "f64",
+        ]
+        .map(String::from)
+    };
     // (row, receiver flags, transmitter flags, channel)
     let runs: Vec<(&str, Vec<String>, Vec<String>, &str)> = vec![
         (
@@ -282,6 +294,21 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             "speech, receiver key with c off by +1%",
             v(&["--key", &s(&wrong_key), "--reference", &s(&speech)]),
             v(&["--input", &s(&speech)]),
+            &tcp,
+        ),
+        // The key error's residue is fixed (-65.6 dB of x1 at c + 1 %): a
+        // message far below it is lost to a wrong key, and an f64 wire keeps
+        // the right key's floor far below the message.
+        (
+            "speech at -80 dB, f64 wire, right key",
+            v(&["--reference", &s(&speech)]),
+            low_level(&s(&speech)).to_vec(),
+            &tcp,
+        ),
+        (
+            "speech at -80 dB, f64 wire, c off by +1%",
+            v(&["--key", &s(&wrong_key), "--reference", &s(&speech)]),
+            low_level(&s(&speech)).to_vec(),
             &tcp,
         ),
     ];

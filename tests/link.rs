@@ -119,10 +119,9 @@ fn text_over_tcp_has_no_bit_errors() {
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&text).unwrap());
 }
 
-#[test]
-fn a_wrong_key_does_much_worse_than_the_right_one() {
-    let dir = tempfile::tempdir().unwrap();
-    let key = dir.path().join("wrong.toml");
+/// A key file holding the paper preset with `c` off by +1 %.
+fn write_wrong_key(dir: &std::path::Path) -> std::path::PathBuf {
+    let key = dir.join("wrong.toml");
     let mut p = chaomask_core::Params::PAPER;
     p.c *= 1.01;
     std::fs::write(
@@ -134,6 +133,13 @@ fn a_wrong_key_does_much_worse_than_the_right_one() {
         .to_toml_string(),
     )
     .unwrap();
+    key
+}
+
+#[test]
+fn a_wrong_key_does_much_worse_than_the_right_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let key = write_wrong_key(dir.path());
     let speech = sample("speech-16k-mono-s16.wav");
     let j = send(
         "tcp",
@@ -141,8 +147,30 @@ fn a_wrong_key_does_much_worse_than_the_right_one() {
         &["--input", &s(&speech)],
     );
     let wrong = num(&j, "snr_db");
-    // Measured here: about 38 dB, against 121 dB with the right key.
+    // Measured here: 35.6 dB, against 120 dB with the right key: at the
+    // default -30 dB masking a 1 % key error still recovers the speech.
     assert!(wrong < 50.0, "wrong key still gives {wrong} dB");
+}
+
+#[test]
+fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
+    // The mismatch error is fixed by the key error (-65.6 dB of x1 at
+    // c + 1 %), so a message 80 dB under x1 is buried under it, while the
+    // right key's floor on an f64 wire is rounding (~-330 dB of x1).
+    let dir = tempfile::tempdir().unwrap();
+    let key = write_wrong_key(dir.path());
+    let speech = sample("speech-16k-mono-s16.wav");
+    let tx = ["--input", &s(&speech), "--level-db", "-80", "--format", "f64"];
+    let right = send("tcp", &["--reference", &s(&speech)], &tx);
+    let wrong = send("tcp", &["--key", &s(&key), "--reference", &s(&speech)], &tx);
+    // Measured here: 246.5 dB against -14.4 dB (correlation 0.19).
+    let (r, w) = (num(&right, "snr_db"), num(&wrong, "snr_db"));
+    assert!(r >= 100.0, "right key {r} dB");
+    assert!(w < 0.0, "a 1 % wrong key still gives {w} dB");
+    let c = num(&wrong, "correlation");
+    assert!(c.abs() < 0.3, "correlation {c} with a wrong key");
+    // and the wrong receiver never counts as locked
+    assert!(wrong["sync_time_s"].is_null(), "{wrong}");
 }
 
 #[test]

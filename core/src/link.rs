@@ -984,7 +984,7 @@ mod tests {
     }
 
     #[test]
-    fn wrong_key_does_not_recover() {
+    fn a_one_percent_wrong_key_loses_most_of_the_snr() {
         let p = Params::PAPER;
         let q = p.perturbed("c", 0.01).unwrap();
         let mut tx = Transmitter {
