@@ -239,17 +239,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let tcp = "tcp://127.0.0.1:0".to_string();
     let file = format!("file:{}", s(&tx_file));
     let v = |a: &[&str]| a.iter().map(|x| x.to_string()).collect::<Vec<String>>();
-    let low_level = |input: &str| {
-        [
-            "--input",
-            input,
-            "--level-db",
-            "-80",
-            "--format",
-            "f64",
-        ]
-        .map(String::from)
-    };
+    let low_level =
+        |input: &str| ["--input", input, "--level-db", "-80", "--format", "f64"].map(String::from);
     // (row, receiver flags, transmitter flags, channel)
     let runs: Vec<(&str, Vec<String>, Vec<String>, &str)> = vec![
         (

@@ -60,7 +60,8 @@ pub struct SweepRun {
     /// A grid axis, NAME=VALUES, repeatable. Names: snr_masked, snr_sync,
     /// snr_both (dB, `inf` allowed), beta, level_db, mask (x1,x3), bits,
     /// mismatch (relative error of the receiver's parameter), mismatch_param
-    /// (a,b,c,u0,u1; default c), carrier_hz. VALUES: FROM:TO:STEP or a,b,c.
+    /// (a,b,c,u0,u1; default c), carrier_hz, wire (f32,f64: the network
+    /// wire's sample format; default f32). VALUES: FROM:TO:STEP or a,b,c.
     #[arg(long = "axis", value_name = "NAME=VALUES")]
     pub axes: Vec<String>,
     /// Seeds (replicates) per grid point.
@@ -97,7 +98,7 @@ pub struct SweepRun {
 }
 
 /// Axis names in the order the CSV lists them.
-const AXES: [&str; 10] = [
+const AXES: [&str; 11] = [
     "snr_masked",
     "snr_sync",
     "snr_both",
@@ -108,6 +109,7 @@ const AXES: [&str; 10] = [
     "mismatch",
     "mismatch_param",
     "carrier_hz",
+    "wire",
 ];
 
 #[derive(Clone, Debug, PartialEq)]
@@ -153,7 +155,7 @@ fn parse_axis(s: &str) -> Result<Axis> {
             )
         })?;
     let bad = |why: String| anyhow::anyhow!("bad axis `{s}`: {why}");
-    let words = matches!(name, "mask" | "mismatch_param");
+    let words = matches!(name, "mask" | "mismatch_param" | "wire");
     let values: Vec<Value> = if words {
         vals.split(',')
             .map(|w| w.trim().to_string())
@@ -211,6 +213,9 @@ fn parse_axis(s: &str) -> Result<Axis> {
             ("mask", Value::Word(w)) if MaskState::parse(w).is_none() => {
                 return Err(bad(format!("mask `{w}` is not x1 or x3")));
             }
+            ("wire", Value::Word(w)) if w != "f32" && w != "f64" => {
+                return Err(bad(format!("wire `{w}` is not f32 or f64")));
+            }
             ("mismatch_param", Value::Word(w)) if Params::PAPER.perturbed(w, 0.0).is_err() => {
                 return Err(bad(format!(
                     "parameter `{w}` is not one of a, a_pos, b, c, u0, u1"
@@ -244,6 +249,8 @@ struct Point {
     mismatch: f64,
     mismatch_param: String,
     carrier_hz: f64,
+    /// The pairs cross an f64 wire (else f32).
+    wire_f64: bool,
 }
 
 fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
@@ -257,6 +264,7 @@ fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
         mismatch: 0.0,
         mismatch_param: "c".into(),
         carrier_hz: 1000.0,
+        wire_f64: false,
     };
     let mut rest = idx;
     let mut labels = Vec::new();
@@ -283,6 +291,7 @@ fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
             "mismatch" => p.mismatch = v.num(),
             "mismatch_param" => p.mismatch_param = v.text(),
             "carrier_hz" => p.carrier_hz = v.num(),
+            "wire" => p.wire_f64 = v.text() == "f64",
             _ => unreachable!("validated axis"),
         }
     }
@@ -432,9 +441,11 @@ fn run_one(
             *v = if j >= lead { msg[j - lead] * gain } else { 0.0 };
         }
         tx.process_into(&m[..n], &mut pairs[..n]);
-        for p in pairs[..n].iter_mut() {
-            // the f32 wire of the network transports
-            *p = [p[0] as f32 as f64, p[1] as f32 as f64];
+        if !pt.wire_f64 {
+            // the network transports' default f32 wire
+            for p in pairs[..n].iter_mut() {
+                *p = [p[0] as f32 as f64, p[1] as f32 as f64];
+            }
         }
         if let Some(i) = imp.as_mut() {
             i.process(&mut pairs[..n]);
@@ -732,10 +743,10 @@ fn header_comments(
             a.seed, a.seeds
         ),
         format!(
-            "chaos peak {nu:.6} cycles per time unit; wire f32; receiver coupling and lead-in designed on the discrete map (link::design_coupling, sigma 2) unless beta (held u = beta e2) is swept"
+            "chaos peak {nu:.6} cycles per time unit; receiver coupling and lead-in designed on the discrete map (link::design_coupling, sigma 2) unless beta (held u = beta e2) is swept"
         ),
         format!(
-            "defaults: snr inf, beta designed, level_db -30, mask x1, no quantisation, no mismatch, carrier 1000 Hz; extra impairments: {}",
+            "defaults: snr inf, beta designed, level_db -30, mask x1, no quantisation, no mismatch, carrier 1000 Hz, wire f32; extra impairments: {}",
             extra
                 .map(|e| e.to_string())
                 .unwrap_or_else(|| "none".into())

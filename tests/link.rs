@@ -160,7 +160,14 @@ fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
     let dir = tempfile::tempdir().unwrap();
     let key = write_wrong_key(dir.path());
     let speech = sample("speech-16k-mono-s16.wav");
-    let tx = ["--input", &s(&speech), "--level-db", "-80", "--format", "f64"];
+    let tx = [
+        "--input",
+        &s(&speech),
+        "--level-db",
+        "-80",
+        "--format",
+        "f64",
+    ];
     let right = send("tcp", &["--reference", &s(&speech)], &tx);
     let wrong = send("tcp", &["--key", &s(&key), "--reference", &s(&speech)], &tx);
     // Measured here: 246.5 dB against -14.4 dB (correlation 0.19).

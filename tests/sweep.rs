@@ -37,6 +37,49 @@ fn masked_channel_noise_follows_the_theory_line() {
 }
 
 #[test]
+fn an_f64_wire_keeps_the_right_key_far_above_a_wrong_keys_residue() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "sweep",
+        "--axis",
+        "wire=f32,f64",
+        "--axis",
+        "mismatch=0,0.01",
+        "--axis",
+        "level_db=-80",
+        "--seeds",
+        "1",
+        "--duration-s",
+        "2",
+        "--json",
+        "--out",
+        &s(dir.path()),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let pts = j["points"].as_array().unwrap();
+    assert_eq!(pts.len(), 4);
+    // last axis fastest: (f32, 0), (f32, 0.01), (f64, 0), (f64, 0.01)
+    let snr: Vec<f64> = pts
+        .iter()
+        .map(|p| p["snr_mean_db"].as_f64().unwrap())
+        .collect();
+    // Measured here: 70.0, -14.3, 246.5, -14.3 dB.
+    assert!(snr[0] > 60.0 && snr[0] < 80.0, "f32 right key {}", snr[0]);
+    assert!(snr[2] > 200.0, "f64 right key {}", snr[2]);
+    // the wrong key's residue is the key's, not the wire's
+    assert!(snr[1] < 0.0 && snr[3] < 0.0, "{snr:?}");
+    assert!((snr[1] - snr[3]).abs() < 0.5, "{snr:?}");
+    let bad = run(&["sweep", "--axis", "wire=f16", "--out", &s(dir.path())]);
+    assert!(!bad.status.success());
+    assert!(
+        stderr(&bad).contains("wire `f16` is not f32 or f64"),
+        "{}",
+        stderr(&bad)
+    );
+}
+
+#[test]
 fn merged_shards_equal_the_single_run() {
     let dir = tempfile::tempdir().unwrap();
     let args = [
