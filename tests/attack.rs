@@ -3,16 +3,13 @@
 
 mod common;
 
-use common::{num, run, s, sample, stderr};
+use common::{num, run, s, sample, stderr, tx_to_file};
 
 fn attack(tx_args: &[&str], reference: &str) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("t.wav");
+    tx_to_file(&file, tx_args);
     let to = format!("file:{}", s(&file));
-    let mut a = vec!["tx", "--to", to.as_str(), "--quiet"];
-    a.extend_from_slice(tx_args);
-    let tx = run(&a);
-    assert!(tx.status.success(), "tx failed: {}", stderr(&tx));
     let out = dir.path().join("out");
     let r = sample(reference);
     let o = run(&[

@@ -38,29 +38,12 @@ fn sixteen_bit_transmission_file_recovers_above_50_db() {
     let dir = tempfile::tempdir().unwrap();
     let tx_file = dir.path().join("transmission.wav");
     let speech = sample("speech-16k-mono-s16.wav");
-    let tx = run(&[
-        "tx",
-        "--input",
-        &s(&speech),
-        "--to",
-        &format!("file:{}", s(&tx_file)),
-        "--quiet",
-    ]);
-    assert!(tx.status.success(), "{}", stderr(&tx));
+    tx_to_file(&tx_file, &["--input", &s(&speech)]);
     // The transmission is an ordinary stereo 16-bit WAV.
     let w = hound::WavReader::open(&tx_file).unwrap();
     assert_eq!(w.spec().channels, 2);
     assert_eq!(w.spec().bits_per_sample, 16);
-    let rx = run(&[
-        "rx",
-        "--from",
-        &format!("file:{}", s(&tx_file)),
-        "--reference",
-        &s(&speech),
-        "--json",
-    ]);
-    assert!(rx.status.success(), "{}", stderr(&rx));
-    let j: serde_json::Value = serde_json::from_slice(&rx.stdout).unwrap();
+    let j = rx_from_file(&tx_file, &["--reference", &s(&speech)]);
     let snr = num(&j, "snr_db");
     assert!(snr >= 50.0, "SNR {snr} dB");
     // Refuses to overwrite the transmission without --force.
@@ -80,26 +63,8 @@ fn f32_transmission_file_recovers_like_the_network() {
     let dir = tempfile::tempdir().unwrap();
     let tx_file = dir.path().join("t32.wav");
     let speech = sample("tone-chord-16k-mono-s16.wav");
-    let tx = run(&[
-        "tx",
-        "--input",
-        &s(&speech),
-        "--to",
-        &format!("file:{}", s(&tx_file)),
-        "--format",
-        "f32",
-        "--quiet",
-    ]);
-    assert!(tx.status.success(), "{}", stderr(&tx));
-    let rx = run(&[
-        "rx",
-        "--from",
-        &format!("file:{}", s(&tx_file)),
-        "--reference",
-        &s(&speech),
-        "--json",
-    ]);
-    let j: serde_json::Value = serde_json::from_slice(&rx.stdout).unwrap();
+    tx_to_file(&tx_file, &["--input", &s(&speech), "--format", "f32"]);
+    let j = rx_from_file(&tx_file, &["--reference", &s(&speech)]);
     assert!(num(&j, "snr_db") >= 100.0, "{j}");
 }
 
@@ -326,29 +291,22 @@ fn receiver_post_filter_gains_on_a_noisy_masked_channel() {
     let dir = tempfile::tempdir().unwrap();
     let t = dir.path().join("noisy.wav");
     let speech = sample("speech-16k-mono-s16.wav");
-    let o = run(&[
-        "tx",
-        "--input",
-        &s(&speech),
-        "--to",
-        &format!("file:{}", s(&t)),
-        "--format",
-        "f32",
-        "--impair",
-        "awgn:masked=35dB",
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    tx_to_file(
+        &t,
+        &[
+            "--input",
+            &s(&speech),
+            "--format",
+            "f32",
+            "--impair",
+            "awgn:masked=35dB",
+        ],
+    );
     let snr = |extra: &[&str]| {
-        let from = format!("file:{}", s(&t));
-        let mut a = vec!["rx", "--from", &from];
         let r = s(&speech);
-        a.extend(["--reference", &r, "--json"]);
+        let mut a = vec!["--reference", &r];
         a.extend_from_slice(extra);
-        let o = run(&a);
-        assert!(o.status.success(), "{}", stderr(&o));
-        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-        num(&j, "snr_db")
+        num(&rx_from_file(&t, &a), "snr_db")
     };
     let (plain, filtered) = (snr(&[]), snr(&["--postfilter"]));
     // 35 dB channel SNR at -30 dB masking: about 5 dB; the 100-4000 Hz
@@ -369,24 +327,8 @@ fn text_over_udp_and_over_a_transmission_file_has_no_bit_errors() {
     assert_eq!(num(&j, "frames_lost"), 0.0, "{j}");
     let dir = tempfile::tempdir().unwrap();
     let t = dir.path().join("text.wav");
-    let o = run(&[
-        "tx",
-        "--text-file",
-        &s(&text),
-        "--to",
-        &format!("file:{}", s(&t)),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let o = run(&[
-        "rx",
-        "--from",
-        &format!("file:{}", s(&t)),
-        "--reference",
-        &s(&text),
-        "--json",
-    ]);
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    tx_to_file(&t, &["--text-file", &s(&text)]);
+    let j = rx_from_file(&t, &["--reference", &s(&text)]);
     assert_eq!(num(&j, "bit_errors"), 0.0, "{j}");
     assert_eq!(j["text_crc_ok"], serde_json::Value::Bool(true));
 }
@@ -400,32 +342,20 @@ fn a_different_simulation_rate_resamples_both_ways() {
     let t = dir.path().join("t48.wav");
     let out = dir.path().join("r16.wav");
     let speech = sample("speech-16k-mono-s16.wav");
-    let o = run(&[
-        "tx",
-        "--input",
-        &s(&speech),
-        "--to",
-        &format!("file:{}", s(&t)),
-        "--format",
-        "f32",
-        "--rate",
-        "48000",
-        "--carrier-hz",
-        "3000",
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let o = run(&[
-        "rx",
-        "--from",
-        &format!("file:{}", s(&t)),
-        "--reference",
-        &s(&speech),
-        "--output",
-        &s(&out),
-        "--json",
-    ]);
-    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    tx_to_file(
+        &t,
+        &[
+            "--input",
+            &s(&speech),
+            "--format",
+            "f32",
+            "--rate",
+            "48000",
+            "--carrier-hz",
+            "3000",
+        ],
+    );
+    let j = rx_from_file(&t, &["--reference", &s(&speech), "--output", &s(&out)]);
     assert_eq!(num(&j, "sample_rate"), 48000.0);
     assert!(num(&j, "snr_db") > 45.0, "{j}");
     let a = hound::WavReader::open(&speech).unwrap();

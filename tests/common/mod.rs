@@ -147,3 +147,23 @@ pub fn num(v: &serde_json::Value, k: &str) -> f64 {
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
+
+/// `chaomask tx --to file:PATH --quiet ARGS`, asserting it succeeds.
+pub fn tx_to_file(path: &Path, args: &[&str]) {
+    let to = format!("file:{}", s(path));
+    let mut a = vec!["tx", "--to", &to, "--quiet"];
+    a.extend_from_slice(args);
+    let o = run(&a);
+    assert!(o.status.success(), "tx failed: {}", stderr(&o));
+}
+
+/// `chaomask rx --from file:PATH --json ARGS`, asserting it succeeds; its
+/// JSON report.
+pub fn rx_from_file(path: &Path, args: &[&str]) -> serde_json::Value {
+    let from = format!("file:{}", s(path));
+    let mut a = vec!["rx", "--from", &from, "--json"];
+    a.extend_from_slice(args);
+    let o = run(&a);
+    assert!(o.status.success(), "rx failed: {}", stderr(&o));
+    serde_json::from_slice(&o.stdout).expect("rx JSON")
+}
