@@ -49,6 +49,7 @@ pub mod error;
 pub mod frame;
 pub mod impair;
 pub mod message;
+mod riff;
 pub mod transport;
 
 pub use analog::{AnalogDecoder, AnalogEncoder, AnalogScale, LevelMeter, Levels};

@@ -46,6 +46,7 @@ use rubato::{Fft, FixedSync, Indexing, Resampler as _};
 use tempfile::NamedTempFile;
 
 use crate::error::ChannelError;
+use crate::riff::{self, Chunks};
 
 /// Most frames a message may have (per channel).
 pub const MAX_MESSAGE_FRAMES: u64 = 1 << 32;
@@ -66,8 +67,6 @@ const READ_CHUNK_FRAMES: usize = 8192;
 const WRITE_CHUNK_FRAMES: usize = 16384;
 /// Input frames the [`Resampler`] hands rubato at a time (at least).
 const CHUNK_FRAMES: usize = 1024;
-/// Chunks walked before `data`; real files have a handful.
-const MAX_CHUNKS: usize = 1024;
 /// Largest `fmt ` chunk accepted (WAVE_FORMAT_EXTENSIBLE is 40 bytes).
 const MAX_FMT_LEN: u32 = 64;
 
@@ -185,9 +184,7 @@ impl MessageReader {
             path: path.to_path_buf(),
             source,
         };
-        let file = File::open(path).map_err(file_err)?;
-        let file_len = file.metadata().map_err(file_err)?.len();
-        let mut input = BufReader::with_capacity(64 * 1024, file);
+        let (mut input, file_len) = riff::open(path).map_err(file_err)?;
         let layout = match parse_until_data(&mut input, file_len) {
             Ok(Ok(layout)) => layout,
             Ok(Err(Problem::Bad(why))) => {
@@ -315,50 +312,23 @@ fn parse_until_data<R: Read + Seek>(
     r: &mut R,
     file_len: u64,
 ) -> io::Result<Result<Layout, Problem>> {
-    if file_len < 12 {
-        return bad(format!(
-            "{file_len} bytes is too short for a WAV file (empty or truncated)"
-        ));
-    }
-    let mut riff = [0u8; 12];
-    r.read_exact(&mut riff)?;
-    match (&riff[..4], &riff[8..]) {
-        (b"RIFF", b"WAVE") => {}
-        (b"RIFX", _) => return bad("big-endian RIFX WAV is not supported".into()),
-        (b"RF64", _) => {
-            return bad("RF64 (64-bit WAV) is not supported; messages must be under 4 GiB".into());
-        }
-        _ => {
-            return bad(format!(
-                "not a WAV file (starts with {:?}, expected \"RIFF....WAVE\")",
-                String::from_utf8_lossy(&riff).escape_debug().to_string()
-            ));
-        }
-    }
-    let mut pos = 12u64;
+    let mut chunks = Chunks::new(r, file_len);
     let mut fmt: Option<(WavInfo, Encoding, u16)> = None;
-    for _ in 0..MAX_CHUNKS {
-        if pos + 8 > file_len {
-            return bad(format!(
-                "no data chunk before the end of the file at byte {file_len}"
-            ));
-        }
-        let mut ch = [0u8; 8];
-        r.read_exact(&mut ch)?;
-        pos += 8;
-        let id = String::from_utf8_lossy(&ch[..4]).escape_debug().to_string();
-        let len = u32::from_le_bytes([ch[4], ch[5], ch[6], ch[7]]);
-        let padded = u64::from(len) + u64::from(len % 2);
-        let available = file_len - pos;
-        match &ch[..4] {
+    loop {
+        let chunk = match chunks.next_chunk()? {
+            Ok(chunk) => chunk,
+            Err(why) => return bad(why),
+        };
+        let len = chunk.len;
+        match &chunk.id {
             b"data" => {
                 let Some((mut info, encoding, block_align)) = fmt else {
                     return bad("data chunk before the fmt chunk".into());
                 };
-                if u64::from(len) > available {
+                if u64::from(len) > chunk.available {
                     return Ok(Err(Problem::Truncated {
                         declared: len.into(),
-                        available,
+                        available: chunk.available,
                     }));
                 }
                 // A trailing partial frame is ignored, as players do.
@@ -376,39 +346,24 @@ fn parse_until_data<R: Read + Seek>(
                 }
                 return Ok(Ok(Layout { info, encoding }));
             }
-            _ if u64::from(len) > available => {
-                return bad(format!(
-                    "chunk \"{id}\" declares {len} bytes but the file ends {available} bytes later"
-                ));
-            }
             b"fmt " => {
                 if !(16..=MAX_FMT_LEN).contains(&len) {
                     return bad(format!(
                         "fmt chunk of {len} bytes (expected 16..={MAX_FMT_LEN})"
                     ));
                 }
-                let mut b = [0u8; MAX_FMT_LEN as usize];
-                r.read_exact(&mut b[..len as usize])?;
-                if padded > u64::from(len) && available > u64::from(len) {
-                    r.seek(SeekFrom::Current(1))?;
-                }
-                match parse_fmt(&b[..len as usize]) {
+                let body = match chunks.read_body(MAX_FMT_LEN as usize)? {
+                    Ok(body) => body,
+                    Err(why) => return bad(why),
+                };
+                match parse_fmt(&body) {
                     Ok(f) => fmt = Some(f),
                     Err(why) => return bad(why),
                 }
             }
-            _ => {
-                // The pad byte of a final odd chunk may be missing; don't
-                // seek past the end.
-                let skip = padded.min(available);
-                r.seek(SeekFrom::Current(skip as i64))?;
-            }
+            _ => {}
         }
-        pos += padded;
     }
-    bad(format!(
-        "more than {MAX_CHUNKS} chunks before the data chunk"
-    ))
 }
 
 /// The `fmt ` chunk to (info without frames, encoding, block align).

@@ -203,7 +203,11 @@ fn broken_and_foreign_files_are_rejected() {
     let err = open_bytes(d, "empty.wav", b"");
     assert!(matches!(err, ChannelError::BadWav { .. }), "{err}");
     let err = open_bytes(d, "text.wav", b"this is not a wav file at all, no");
-    assert!(err.to_string().contains("not a RIFF/WAVE file"), "{err}");
+    assert!(
+        err.to_string().contains("not a WAV file")
+            && err.to_string().contains("expected \"RIFF....WAVE\""),
+        "{err}"
+    );
     let err = open_bytes(d, "short.wav", &good[..20]);
     assert!(matches!(err, ChannelError::BadWav { .. }), "{err}");
     let err = open_bytes(d, "trunc.wav", &good[..good.len() - 10]);

@@ -40,6 +40,7 @@ use crate::frame::{
     Crc, Data, End, Frame, Header, MAX_FRAME_BYTES, PREFIX_LEN, SampleKind, WireFormat,
     pcm16_quantize, pcm16_value,
 };
+use crate::riff::{self, Chunks};
 
 /// Pairs per Data frame yielded by the reader.
 pub const FILE_FRAME_PAIRS: usize = 4096;
@@ -289,9 +290,7 @@ impl FileReceiver {
             path: path.to_path_buf(),
             source,
         };
-        let file = File::open(path).map_err(file_err)?;
-        let file_len = file.metadata().map_err(file_err)?.len();
-        let mut input = BufReader::with_capacity(64 * 1024, file);
+        let (mut input, file_len) = riff::open(path).map_err(file_err)?;
         let layout = match parse_until_data(&mut input, file_len) {
             Ok(Ok(l)) => l,
             Ok(Err(why)) => {
@@ -449,30 +448,16 @@ fn parse_until_data<R: Read + Seek>(
     r: &mut R,
     file_len: u64,
 ) -> io::Result<Result<Layout, String>> {
-    let mut riff = [0u8; 12];
-    if file_len < 12 {
-        return Ok(Err(format!(
-            "{file_len} bytes is too short for a WAV file (truncated or empty)"
-        )));
-    }
-    r.read_exact(&mut riff)?;
-    if &riff[..4] != b"RIFF" || &riff[8..] != b"WAVE" {
-        return Ok(Err("not a RIFF/WAVE file".into()));
-    }
-    let mut pos = 12u64;
+    let mut chunks = Chunks::new(r, file_len);
     let mut fmt: Option<Fmt> = None;
     let mut header: Option<Header> = None;
     loop {
-        if pos + 8 > file_len {
-            return Ok(Err("no data chunk before the end of the file".into()));
-        }
-        let mut ch = [0u8; 8];
-        r.read_exact(&mut ch)?;
-        pos += 8;
-        let id = [ch[0], ch[1], ch[2], ch[3]];
-        let len = u32::from_le_bytes([ch[4], ch[5], ch[6], ch[7]]);
-        let padded = u64::from(len) + u64::from(len % 2);
-        match &id {
+        let chunk = match chunks.next_chunk()? {
+            Ok(chunk) => chunk,
+            Err(why) => return Ok(Err(why)),
+        };
+        let len = chunk.len;
+        match &chunk.id {
             b"data" => {
                 let Some(fmt) = fmt else {
                     return Ok(Err("data chunk before the fmt chunk".into()));
@@ -487,23 +472,18 @@ fn parse_until_data<R: Read + Seek>(
                 }
                 return Ok(Ok(Layout {
                     header,
-                    data_start: pos,
+                    data_start: file_len - chunk.available,
                     data_len: len,
                 }));
-            }
-            _ if pos + padded > file_len => {
-                return Ok(Err(format!(
-                    "chunk {:?} declares {len} bytes but the file ends after {} more",
-                    String::from_utf8_lossy(&id),
-                    file_len - pos
-                )));
             }
             b"fmt " => {
                 if !(16..=64).contains(&len) {
                     return Ok(Err(format!("fmt chunk of {len} bytes (expected 16..=64)")));
                 }
-                let mut b = vec![0u8; padded as usize];
-                r.read_exact(&mut b)?;
+                let b = match chunks.read_body(64)? {
+                    Ok(b) => b,
+                    Err(why) => return Ok(Err(why)),
+                };
                 fmt = Some(Fmt {
                     tag: u16::from_le_bytes([b[0], b[1]]),
                     channels: u16::from_le_bytes([b[2], b[3]]),
@@ -518,9 +498,11 @@ fn parse_until_data<R: Read + Seek>(
                         "cmsk chunk of {len} bytes exceeds the {max}-byte frame limit"
                     )));
                 }
-                let mut b = vec![0u8; padded as usize];
-                r.read_exact(&mut b)?;
-                let mut bytes = BytesMut::from(&b[..len as usize]);
+                let b = match chunks.read_body(max)? {
+                    Ok(b) => b,
+                    Err(why) => return Ok(Err(why)),
+                };
+                let mut bytes = BytesMut::from(&b[..]);
                 match Frame::decode(&mut bytes) {
                     Ok(Some(Frame::Header(h))) if bytes.is_empty() => header = Some(h),
                     Ok(Some(_)) => {
@@ -532,11 +514,8 @@ fn parse_until_data<R: Read + Seek>(
                     Err(e) => return Ok(Err(format!("cmsk chunk: {e}"))),
                 }
             }
-            _ => {
-                r.seek(SeekFrom::Current(padded as i64))?;
-            }
+            _ => {}
         }
-        pos += padded;
     }
 }
 
