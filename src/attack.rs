@@ -29,7 +29,7 @@ use chaomask_channel::{Endpoint, Frame, Header, MessageKind, WireFormat};
 use chaomask_core::Params;
 use chaomask_core::filter::Fir;
 use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
-use chaomask_core::metrics::{bit_errors, correlation, seg_snr_db, snr_db};
+use chaomask_core::metrics::{Scores, StreamMetrics, bit_errors, correlation, snr_db};
 use chaomask_core::text;
 use clap::Args;
 use rand::{RngExt, SeedableRng};
@@ -776,12 +776,8 @@ pub fn polish(
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Row {
     pub attack: String,
-    pub snr_db: Option<f64>,
-    pub seg_snr_db: Option<f64>,
-    pub correlation: Option<f64>,
-    pub bit_errors: Option<u64>,
-    pub bits: Option<u64>,
-    pub text_crc_ok: Option<bool>,
+    #[serde(flatten)]
+    pub scores: Scores,
     pub output: Option<String>,
     pub elapsed_s: f64,
     pub notes: Vec<String>,
@@ -878,9 +874,7 @@ impl Scorer<'_> {
             MessageKind::Audio => {
                 let y = to_original(self.t, est)?;
                 if let Reference::Audio(r) = &self.reference {
-                    row.snr_db = opt_f(Some(snr_db(r, &y)));
-                    row.seg_snr_db = opt_f(Some(seg_snr_db(r, &y)));
-                    row.correlation = opt_f(Some(correlation(r, &y)));
+                    row.scores = StreamMetrics::of(r, &y).scores();
                 }
                 let path = self.out.file(&format!("{file}.wav"));
                 let rate = self.t.header.orig_sample_rate.max(1);
@@ -894,20 +888,21 @@ impl Scorer<'_> {
                 if let Reference::Text(r) = &self.reference {
                     let want = text::frame_bytes(r)?;
                     let ideal = text::modulate(r, sl, 1.0)?;
-                    row.snr_db = opt_f(Some(snr_db(&ideal, est)));
-                    row.correlation = opt_f(Some(correlation(&ideal, est)));
+                    row.scores.snr_db = opt_f(Some(snr_db(&ideal, est)));
+                    row.scores.correlation = opt_f(Some(correlation(&ideal, est)));
                     let got = text::demodulate_bits(est, sl);
-                    row.bits = Some(want.len() as u64 * 8);
-                    row.bit_errors = Some(bit_errors(&got[..got.len().min(want.len())], &want));
+                    row.scores.bits = Some(want.len() as u64 * 8);
+                    row.scores.bit_errors =
+                        Some(bit_errors(&got[..got.len().min(want.len())], &want));
                 }
                 match text::demodulate(est, sl) {
                     Ok(d) => {
-                        row.text_crc_ok = Some(d.crc_ok);
+                        row.scores.text_crc_ok = Some(d.crc_ok);
                         let p = self.out.write(&format!("{file}.txt"), &d.payload)?;
                         row.output = Some(p.display().to_string());
                     }
                     Err(e) => {
-                        row.text_crc_ok = Some(false);
+                        row.scores.text_crc_ok = Some(false);
                         row.notes.push(format!("not decodable: {e}"));
                     }
                 }
@@ -1174,16 +1169,16 @@ fn print_report(r: &AttackReport, out: &Path) {
         "attack", "SNR dB", "segSNR", "corr", "bit errors"
     );
     for row in &r.rows {
-        let bits = match (row.bit_errors, row.bits) {
+        let bits = match (row.scores.bit_errors, row.scores.bits) {
             (Some(e), Some(b)) => format!("{e}/{b}"),
             _ => "-".into(),
         };
         println!(
             "{:<44} {:>9} {:>9} {:>8} {:>13}  {}",
             row.attack,
-            cell(row.snr_db, 2),
-            cell(row.seg_snr_db, 2),
-            cell(row.correlation, 4),
+            cell(row.scores.snr_db, 2),
+            cell(row.scores.seg_snr_db, 2),
+            cell(row.scores.correlation, 4),
             bits,
             row.notes.join("; ")
         );

@@ -51,6 +51,20 @@ pub fn bit_errors(a: &[u8], b: &[u8]) -> u64 {
         .sum()
 }
 
+/// What a recovery scored against its reference: the fields a receiver's
+/// and an attack's reports share (stable JSON keys). `None`: not measured
+/// (no reference, the other message kind, or an undefined value such as the
+/// SNR of a silent reference).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Scores {
+    pub snr_db: Option<f64>,
+    pub seg_snr_db: Option<f64>,
+    pub correlation: Option<f64>,
+    pub bit_errors: Option<u64>,
+    pub bits: Option<u64>,
+    pub text_crc_ok: Option<bool>,
+}
+
 /// The same metrics accumulated sample by sample, so a receiver can score a
 /// long recovery against a streamed reference in constant memory.
 #[derive(Clone, Debug, Default)]
@@ -113,6 +127,16 @@ impl StreamMetrics {
     }
     pub fn samples(&self) -> u64 {
         self.n
+    }
+    /// The audio scores (SNR, segmental SNR, correlation); NaN as `None`.
+    pub fn scores(&self) -> Scores {
+        let defined = |v: f64| Some(v).filter(|v| !v.is_nan());
+        Scores {
+            snr_db: defined(self.snr_db()),
+            seg_snr_db: defined(self.seg_snr_db()),
+            correlation: defined(self.correlation()),
+            ..Scores::default()
+        }
     }
     pub fn snr_db(&self) -> f64 {
         if self.s == 0.0 {

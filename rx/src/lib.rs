@@ -23,6 +23,7 @@ use chaomask_channel::{Endpoint, Frame, FrameReceiver, Header, RecvOptions, Wire
 use chaomask_core::Params;
 use chaomask_core::cli::ModelArgs;
 use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
+use chaomask_core::metrics::Scores;
 use clap::Parser;
 use rand::{RngExt, SeedableRng};
 
@@ -128,12 +129,8 @@ pub struct RxReport {
     pub residual_e2_rms: f64,
     pub residual_e2_max: f64,
     pub crc_ok: Option<bool>,
-    pub snr_db: Option<f64>,
-    pub seg_snr_db: Option<f64>,
-    pub correlation: Option<f64>,
-    pub bit_errors: Option<u64>,
-    pub bits: Option<u64>,
-    pub text_crc_ok: Option<bool>,
+    #[serde(flatten)]
+    pub scores: Scores,
     pub output: Option<String>,
     pub elapsed_s: f64,
     pub realtime_factor: f64,
@@ -527,12 +524,7 @@ async fn receive(
         },
         residual_e2_max: lock.e2_max,
         crc_ok: crc.ok,
-        snr_db: finished.snr_db,
-        seg_snr_db: finished.seg_snr_db,
-        correlation: finished.correlation,
-        bit_errors: finished.bit_errors,
-        bits: finished.bits,
-        text_crc_ok: finished.text_crc_ok,
+        scores: finished.scores,
         output: finished.output,
         elapsed_s: elapsed,
         realtime_factor: expected as f64 / fs / elapsed.max(1e-9),
@@ -592,27 +584,28 @@ fn print_report(r: &RxReport) {
     if let Some(ok) = r.crc_ok {
         println!("  stream CRC: {}", if ok { "ok" } else { "MISMATCH" });
     }
-    if r.snr_db.is_some() {
+    if r.scores.snr_db.is_some() {
         println!(
             "  recovered SNR {} , segmental SNR {}, correlation {}",
-            opt(r.snr_db, " dB"),
-            opt(r.seg_snr_db, " dB"),
-            r.correlation
+            opt(r.scores.snr_db, " dB"),
+            opt(r.scores.seg_snr_db, " dB"),
+            r.scores
+                .correlation
                 .map(|c| format!("{c:.6}"))
                 .unwrap_or_else(|| "-".into())
         );
     }
-    if let Some(b) = r.bits {
+    if let Some(b) = r.scores.bits {
         println!(
             "  text: {} bit errors out of {b}; CRC {}",
-            r.bit_errors.unwrap_or(0),
-            match r.text_crc_ok {
+            r.scores.bit_errors.unwrap_or(0),
+            match r.scores.text_crc_ok {
                 Some(true) => "passed",
                 Some(false) => "FAILED",
                 None => "-",
             }
         );
-    } else if let Some(ok) = r.text_crc_ok {
+    } else if let Some(ok) = r.scores.text_crc_ok {
         println!("  text CRC {}", if ok { "passed" } else { "FAILED" });
     }
     if let Some(o) = &r.output {

@@ -10,18 +10,13 @@ use anyhow::{Context, Result, bail};
 use chaomask_channel::message::{MessageReader, MessageWriter, Resampler};
 use chaomask_channel::{Header, MessageKind};
 use chaomask_core::filter::{Fir, FirStream};
-use chaomask_core::metrics::{StreamMetrics, bit_errors};
+use chaomask_core::metrics::{Scores, StreamMetrics, bit_errors};
 use chaomask_core::text;
 
 /// What the sink measured once finished.
 #[derive(Default)]
 pub struct Finished {
-    pub snr_db: Option<f64>,
-    pub seg_snr_db: Option<f64>,
-    pub correlation: Option<f64>,
-    pub bit_errors: Option<u64>,
-    pub bits: Option<u64>,
-    pub text_crc_ok: Option<bool>,
+    pub scores: Scores,
     pub output: Option<String>,
     pub notes: Vec<String>,
 }
@@ -305,15 +300,13 @@ impl AudioSink {
         if let Some(w) = self.writer.take() {
             w.finish()?;
         }
-        let has_ref = self.reference.is_some();
-        let m = &self.metrics;
         Ok(Finished {
-            snr_db: has_ref.then(|| m.snr_db()),
-            seg_snr_db: has_ref.then(|| m.seg_snr_db()),
-            correlation: has_ref.then(|| m.correlation()),
+            scores: match self.reference {
+                Some(_) => self.metrics.scores(),
+                None => Scores::default(),
+            },
             output: self.output,
             notes,
-            ..Finished::default()
         })
     }
 }
@@ -323,11 +316,11 @@ impl TextSink {
         let mut f = Finished::default();
         match text::demodulate(&self.symbols, self.symbol_len) {
             Ok(d) => {
-                f.text_crc_ok = Some(d.crc_ok);
+                f.scores.text_crc_ok = Some(d.crc_ok);
                 if let Some(r) = &self.reference {
                     let want = text::frame_bytes(r)?;
-                    f.bits = Some(want.len() as u64 * 8);
-                    f.bit_errors = Some(bit_errors(&d.raw, &want));
+                    f.scores.bits = Some(want.len() as u64 * 8);
+                    f.scores.bit_errors = Some(bit_errors(&d.raw, &want));
                 }
                 if let Some(p) = &self.output {
                     if p.exists() && !self.force {
@@ -342,13 +335,14 @@ impl TextSink {
                 }
             }
             Err(e) => {
-                f.text_crc_ok = Some(false);
+                f.scores.text_crc_ok = Some(false);
                 f.notes.push(format!("text could not be decoded: {e}"));
                 if let Some(r) = &self.reference {
                     let want = text::frame_bytes(r)?;
                     let got = text::demodulate_bits(&self.symbols, self.symbol_len);
-                    f.bits = Some(want.len() as u64 * 8);
-                    f.bit_errors = Some(bit_errors(&got[..got.len().min(want.len())], &want));
+                    f.scores.bits = Some(want.len() as u64 * 8);
+                    f.scores.bit_errors =
+                        Some(bit_errors(&got[..got.len().min(want.len())], &want));
                 }
             }
         }
