@@ -94,19 +94,14 @@ pub fn write_atomic(
     dest: &Path,
     fill: impl FnOnce(&mut std::fs::File) -> Result<()>,
 ) -> Result<()> {
-    let dir = dest
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".chaomask-")
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .with_context(|| format!("creating a temporary file in {}", dir.display()))?;
+    // The output folder decides what may be replaced; the file is
+    // replaced whole.
+    let mut tmp = chaomask_channel::atomic::part_file(dest, true)?;
     fill(tmp.as_file_mut())?;
-    tmp.as_file_mut().sync_all().ok();
-    tmp.persist(dest)
-        .with_context(|| format!("renaming into {}", dest.display()))?;
+    tmp.as_file_mut()
+        .sync_all()
+        .with_context(|| format!("writing {}", dest.display()))?;
+    chaomask_channel::atomic::persist(tmp, dest, true)?;
     Ok(())
 }
 

@@ -43,6 +43,7 @@
 //! ```
 
 pub mod analog;
+pub mod atomic;
 pub mod codec;
 pub mod endpoint;
 pub mod error;

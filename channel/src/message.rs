@@ -499,28 +499,11 @@ impl MessageWriter {
                 why: format!("sample rate {sample_rate} Hz (expected 1..={MAX_SAMPLE_RATE})"),
             });
         }
-        if !force && path.exists() {
-            return Err(ChannelError::FileExists {
-                path: path.to_path_buf(),
-            });
-        }
         let file_err = |source| ChannelError::File {
             path: path.to_path_buf(),
             source,
         };
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!(".{name}."))
-            .suffix(".part")
-            .tempfile_in(dir)
-            .map_err(file_err)?;
+        let tmp = crate::atomic::part_file(path, force)?;
         let (header, data_len_at, fact_at) = header_bytes(encoding, sample_rate);
         let mut out = BufWriter::with_capacity(256 * 1024, tmp);
         out.write_all(&header).map_err(file_err)?;
@@ -605,21 +588,8 @@ impl MessageWriter {
             Ok(tmp)
         };
         let tmp = patch().map_err(file_err)?;
-        let persisted = if force {
-            tmp.persist(&path)
-        } else {
-            tmp.persist_noclobber(&path)
-        };
-        match persisted {
-            Ok(_) => Ok(frames),
-            Err(e) if e.error.kind() == io::ErrorKind::AlreadyExists => {
-                Err(ChannelError::FileExists { path })
-            }
-            Err(e) => Err(ChannelError::File {
-                path,
-                source: e.error,
-            }),
-        }
+        crate::atomic::persist(tmp, &path, force)?;
+        Ok(frames)
     }
 }
 

@@ -212,7 +212,7 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
     let report = rt.block_on(receive(args, &endpoint, model.params, model.describe()))?;
     if let Some(path) = &args.metrics_json {
         let json = serde_json::to_vec_pretty(&report)?;
-        write_atomic(path, &json)?;
+        chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
     }
     if !args.quiet {
         if args.json {
@@ -222,23 +222,6 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         }
     }
     Ok(report)
-}
-
-/// Write a small file through a temporary next to it.
-pub fn write_atomic(path: &std::path::Path, bytes: &[u8]) -> Result<()> {
-    let dir = path
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(std::path::Path::new("."));
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".chaomask-")
-        .suffix(".tmp")
-        .tempfile_in(dir)
-        .with_context(|| format!("creating a temporary file in {}", dir.display()))?;
-    tmp.write_all(bytes)?;
-    tmp.persist(path)
-        .with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
 }
 
 /// `--beta`: `auto` designs the coupling on the discrete receiver map at

@@ -326,7 +326,7 @@ impl TextSink {
                     if p.exists() && !self.force {
                         bail!("{} exists; pass --force to replace it", p.display());
                     }
-                    crate::write_atomic(p, &d.payload)?;
+                    chaomask_channel::atomic::write_atomic(p, &d.payload, self.force)?;
                     f.output = Some(p.display().to_string());
                 }
                 if !d.crc_ok {

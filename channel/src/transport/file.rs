@@ -69,27 +69,7 @@ impl FileSender {
     /// Prepares to write `path`. Fails now if the file exists and `force`
     /// is false (checked again, race-free, on `finish`).
     pub fn create(path: &Path, force: bool) -> Result<FileSender, ChannelError> {
-        if !force && path.exists() {
-            return Err(ChannelError::FileExists {
-                path: path.to_path_buf(),
-            });
-        }
-        let dir = match path.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        let tmp = tempfile::Builder::new()
-            .prefix(&format!(".{name}."))
-            .suffix(".part")
-            .tempfile_in(dir)
-            .map_err(|source| ChannelError::File {
-                path: path.to_path_buf(),
-                source,
-            })?;
+        let tmp = crate::atomic::part_file(path, force)?;
         Ok(FileSender {
             path: path.to_path_buf(),
             force,
@@ -125,21 +105,7 @@ impl FileSender {
         }
         let out = self.out.take().expect("open until finish");
         let tmp = self.patch(out).map_err(|e| self.file_err(e))?;
-        let persisted = if self.force {
-            tmp.persist(&self.path)
-        } else {
-            tmp.persist_noclobber(&self.path)
-        };
-        match persisted {
-            Ok(_) => Ok(()),
-            Err(e) if e.error.kind() == io::ErrorKind::AlreadyExists => {
-                Err(ChannelError::FileExists { path: self.path })
-            }
-            Err(e) => Err(ChannelError::File {
-                path: self.path,
-                source: e.error,
-            }),
-        }
+        crate::atomic::persist(tmp, &self.path, self.force)
     }
 
     fn file_err(&self, source: io::Error) -> ChannelError {
