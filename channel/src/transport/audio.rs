@@ -249,6 +249,29 @@ impl Shared {
     }
 }
 
+/// A started stream, its queue end and its shared state.
+type Started<Q> = (cpal::Stream, Q, Arc<Shared>);
+
+/// Starts a stream with `start`, and starts it again (up to
+/// [`START_ATTEMPTS`] times) if it reports an error within [`START_CHECK`]:
+/// through ALSA's pulse plugin a stream now and then fails with EIO right
+/// after it starts, before anything was played or captured.
+fn start_checked<Q>(
+    mut start: impl FnMut() -> Result<Started<Q>, ChannelError>,
+) -> Result<Started<Q>, ChannelError> {
+    let mut attempt = 0;
+    loop {
+        attempt += 1;
+        let (stream, q, shared) = start()?;
+        std::thread::sleep(START_CHECK);
+        match shared.error() {
+            None => return Ok((stream, q, shared)),
+            Some(e) if attempt >= START_ATTEMPTS => return Err(e),
+            Some(_) => drop(stream),
+        }
+    }
+}
+
 fn metered(meter: Option<MeterFn>, fs: u32) -> impl FnMut(&[f32]) + Send {
     let mut lm = LevelMeter::new(fs);
     move |data: &[f32]| {
@@ -293,19 +316,7 @@ impl AudioSender {
         let name = describe(&d).0;
         let config = pick_config(&d, true, opts.rate, opts.buffer_frames)?;
         let rate = config.sample_rate;
-        // Through ALSA's pulse plugin a stream now and then fails with EIO
-        // right after it starts; nothing has been played yet, so retry.
-        let mut attempt = 0;
-        let (stream, tx, shared) = loop {
-            attempt += 1;
-            let (stream, tx, shared) = Self::start(&d, &name, config, opts)?;
-            std::thread::sleep(START_CHECK);
-            match shared.error() {
-                None => break (stream, tx, shared),
-                Some(e) if attempt >= START_ATTEMPTS => return Err(e),
-                Some(_) => drop(stream),
-            }
-        };
+        let (stream, tx, shared) = start_checked(|| Self::start(&d, &name, config, opts))?;
         Ok(AudioSender {
             stream,
             tx: Some(tx),
@@ -328,7 +339,7 @@ impl AudioSender {
         name: &str,
         config: StreamConfig,
         opts: &AudioOptions,
-    ) -> Result<(cpal::Stream, mpsc::Sender<Vec<f32>>, Arc<Shared>), ChannelError> {
+    ) -> Result<Started<mpsc::Sender<Vec<f32>>>, ChannelError> {
         let rate = config.sample_rate;
         let (tx, mut rx) = mpsc::channel::<Vec<f32>>(OUT_QUEUE);
         let shared = Arc::new(Shared::default());
@@ -532,17 +543,7 @@ impl AudioReceiver {
         let name = describe(&d).0;
         let config = pick_config(&d, false, opts.rate, opts.buffer_frames)?;
         let rate = config.sample_rate;
-        let mut attempt = 0;
-        let (stream, rx, shared) = loop {
-            attempt += 1;
-            let (stream, rx, shared) = Self::start(&d, &name, config, opts)?;
-            std::thread::sleep(START_CHECK);
-            match shared.error() {
-                None => break (stream, rx, shared),
-                Some(e) if attempt >= START_ATTEMPTS => return Err(e),
-                Some(_) => drop(stream),
-            }
-        };
+        let (stream, rx, shared) = start_checked(|| Self::start(&d, &name, config, opts))?;
         Ok(AudioReceiver {
             _stream: stream,
             rx,
@@ -562,7 +563,7 @@ impl AudioReceiver {
         name: &str,
         config: StreamConfig,
         opts: &AudioOptions,
-    ) -> Result<(cpal::Stream, mpsc::Receiver<Vec<f32>>, Arc<Shared>), ChannelError> {
+    ) -> Result<Started<mpsc::Receiver<Vec<f32>>>, ChannelError> {
         let rate = config.sample_rate;
         let (tx, rx) = mpsc::channel::<Vec<f32>>(IN_QUEUE);
         let shared = Arc::new(Shared::default());
