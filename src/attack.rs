@@ -15,6 +15,10 @@
 //! - [`fit_params`] + a receiver with the fitted key: the six parameters
 //!   least-squared from the sync signal alone, the unknown integration
 //!   constant found by where f must switch (x1 = 0).
+//! - [`multi_start`] (`--fit-starts N`): keys drawn from a box of plausible
+//!   circuit values, polished on the receiver's own sync error, until that
+//!   error is at the wire's floor; finds the key where the least squares
+//!   start is too far off (the default 1 kHz carrier at 16 kHz).
 //!
 //! Beside them: the legitimate receiver with the right key, and "no
 //! attack" (s / gain itself) for scale.
@@ -72,6 +76,18 @@ pub struct AttackArgs {
     /// is this many dB under the masked signal's power.
     #[arg(long, default_value_t = 10.0)]
     pub spectral_margin_db: f64,
+    /// Multi-start key search: draw up to this many keys from a box of
+    /// plausible circuit values, in batches of 10, polish each batch's best
+    /// `--fit-keep` on the receiver's own sync error, and stop once that
+    /// error is at the wire's floor (0: off).
+    #[arg(long, default_value_t = 0)]
+    pub fit_starts: usize,
+    /// Multi-start: how many of the best draws are polished.
+    #[arg(long, default_value_t = 8)]
+    pub fit_keep: usize,
+    /// Multi-start: seed of the key draws.
+    #[arg(long, default_value_t = 1)]
+    pub fit_seed: u64,
     /// Output folder for the recovered messages.
     #[arg(long, default_value = "out/attack")]
     pub out: PathBuf,
@@ -756,10 +772,23 @@ pub fn polish(
     y0: [f64; 3],
     n: usize,
 ) -> (Params, f64) {
+    polish_scales(sync, dt, start, beta, y0, n, &[1e-2, 1e-3, 1e-4, 1e-5])
+}
+
+/// [`polish`] with the given sequence of relative simplex sizes.
+fn polish_scales(
+    sync: &[f64],
+    dt: f64,
+    start: Params,
+    beta: Coupling,
+    y0: [f64; 3],
+    n: usize,
+    scales: &[f64],
+) -> (Params, f64) {
     let cost = |v: &[f64; 6]| sync_error(sync, dt, from_vec6(v), beta, y0, n);
     let mut x = to_vec6(&start);
     let mut f = cost(&x);
-    for scale in [1e-2, 1e-3, 1e-4, 1e-5] {
+    for &scale in scales {
         let step: [f64; 6] = std::array::from_fn(|j| scale * x[j].abs().max(0.1));
         let (xn, fx) = nelder_mead(cost, x, step, 400);
         if fx < f {
@@ -768,6 +797,175 @@ pub fn polish(
         }
     }
     (from_vec6(&x), f)
+}
+
+/// The box the multi-start draws keys from: what an eavesdropper who knows
+/// the circuit family (not the values) would call plausible, per
+/// parameter `[a_neg, u_neg, a_pos, u_pos, b, c]`.
+pub const KEY_BOX: [(f64, f64); 6] = [
+    (-10.0, 0.0),
+    (-2.0, 2.0),
+    (-2.0, 2.0),
+    (-2.0, 2.0),
+    (-3.0, 0.0),
+    (-2.0, 0.0),
+];
+
+/// Most extra polish rounds [`multi_start`] gives its winner.
+const REFINE_ROUNDS: usize = 12;
+
+/// Simplex sizes of those rounds: the first two large enough to leave the
+/// local minimum next to the key (u_neg ≈ −1.56 instead of 0.7, sync error
+/// 1.4e−2) where the plain polish stops.
+const REFINE_SCALES: [f64; 6] = [0.3, 0.1, 1e-2, 1e-3, 1e-4, 1e-5];
+
+/// [`sync_error`] with a gain designed from `p` itself (`None` if none locks).
+fn sync_error_designed(sync: &[f64], dt: f64, p: Params, y0: [f64; 3], n: usize) -> Option<f64> {
+    let (c, _) =
+        chaomask_core::link::design_coupling(&p, dt, chaomask_core::link::DESIGN_SIGMA).ok()?;
+    Some(sync_error(sync, dt, p, c, y0, n))
+}
+
+/// Keys [`multi_start`] draws per batch.
+pub const BATCH: usize = 10;
+
+/// [`multi_start`] stops once the sync error is this fraction of the sync
+/// signal's RMS: the true key's error is the wire's floor (6e−8 of 1.5 on
+/// f32, 7e−5 on 16-bit), the nearest wrong minimum found sits at 1e−2.
+pub const FOUND_REL: f64 = 1e-3;
+
+/// What [`multi_start`] did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct MultiStart {
+    pub seed: u64,
+    /// Most keys it would draw (`--fit-starts`).
+    pub max_starts: usize,
+    /// Keys drawn before it stopped.
+    pub starts: usize,
+    pub batches: usize,
+    /// Draws whose receiver gain could not be designed (no lock, unbounded).
+    pub undesignable: usize,
+    /// Draws polished (per batch, the `keep` lowest sync errors).
+    pub polished: usize,
+    /// Whether the sync error fell to [`FOUND_REL`] of the sync RMS.
+    pub found: bool,
+    /// RMS of the receiver's sync error with the key found.
+    pub sync_error: f64,
+    pub params: Params,
+    pub elapsed_s: f64,
+}
+
+/// The best key of one batch of draws: each with a gain designed from
+/// itself, the `keep` lowest sync errors polished, the best polished again
+/// with larger simplices while that helps. Returns (key, sync error,
+/// undesignable, polished).
+fn batch_best(
+    sync: &[f64],
+    dt: f64,
+    y0: [f64; 3],
+    n: usize,
+    draws: &[[f64; 6]],
+    keep: usize,
+) -> (Params, f64, usize, usize) {
+    use rayon::prelude::*;
+    let scored: Vec<Option<([f64; 6], Coupling, f64)>> = draws
+        .par_iter()
+        .map(|v| {
+            let p = from_vec6(v);
+            let (c, _) =
+                chaomask_core::link::design_coupling(&p, dt, chaomask_core::link::DESIGN_SIGMA)
+                    .ok()?;
+            Some((*v, c, sync_error(sync, dt, p, c, y0, n)))
+        })
+        .collect();
+    let undesignable = scored.iter().filter(|s| s.is_none()).count();
+    let mut ok: Vec<([f64; 6], Coupling, f64)> = scored.into_iter().flatten().collect();
+    ok.sort_by(|a, b| a.2.total_cmp(&b.2));
+    ok.truncate(keep);
+    let pol: Vec<(Params, f64)> = ok
+        .par_iter()
+        .map(|(v, c, _)| {
+            let (p, e) = polish(sync, dt, from_vec6(v), *c, y0, n);
+            // Judge every candidate with a gain designed from itself.
+            (p, sync_error_designed(sync, dt, p, y0, n).unwrap_or(e))
+        })
+        .collect();
+    let (mut params, mut err) = pol
+        .into_iter()
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap_or((from_vec6(&[0.0; 6]), f64::INFINITY));
+    for _ in 0..REFINE_ROUNDS {
+        if !err.is_finite() {
+            break;
+        }
+        let Ok((c, _)) =
+            chaomask_core::link::design_coupling(&params, dt, chaomask_core::link::DESIGN_SIGMA)
+        else {
+            break;
+        };
+        let (p, _) = polish_scales(sync, dt, params, c, y0, n, &REFINE_SCALES);
+        let e = sync_error_designed(sync, dt, p, y0, n).unwrap_or(f64::INFINITY);
+        if e >= err {
+            break;
+        }
+        let gain = err / e;
+        (params, err) = (p, e);
+        if gain < 1.5 {
+            break;
+        }
+    }
+    (params, err, undesignable, ok.len())
+}
+
+/// Multi-start key search from the sync signal alone: keys drawn uniformly
+/// from [`KEY_BOX`] (seeded) in batches of [`BATCH`], each batch reduced to
+/// its best key by [`batch_best`], until the receiver's sync error falls to
+/// [`FOUND_REL`] of the sync RMS over the same samples (the eavesdropper
+/// can see that: it is the wire's floor) or `max_starts` keys are drawn.
+pub fn multi_start(
+    sync: &[f64],
+    dt: f64,
+    y0: [f64; 3],
+    n: usize,
+    max_starts: usize,
+    keep: usize,
+    seed: u64,
+) -> MultiStart {
+    let t0 = Instant::now();
+    let n = n.min(sync.len());
+    let half = &sync[n / 2..n];
+    let rms = (half.iter().map(|v| v * v).sum::<f64>() / half.len().max(1) as f64).sqrt();
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut ms = MultiStart {
+        seed,
+        max_starts,
+        starts: 0,
+        batches: 0,
+        undesignable: 0,
+        polished: 0,
+        found: false,
+        sync_error: f64::INFINITY,
+        params: from_vec6(&[0.0; 6]),
+        elapsed_s: 0.0,
+    };
+    while ms.starts < max_starts && !ms.found {
+        let b = BATCH.min(max_starts - ms.starts);
+        let draws: Vec<[f64; 6]> = (0..b)
+            .map(|_| std::array::from_fn(|j| rng.random_range(KEY_BOX[j].0..KEY_BOX[j].1)))
+            .collect();
+        let (p, e, und, pol) = batch_best(sync, dt, y0, n, &draws, keep);
+        ms.starts += b;
+        ms.batches += 1;
+        ms.undesignable += und;
+        ms.polished += pol;
+        if e < ms.sync_error {
+            ms.params = p;
+            ms.sync_error = e;
+        }
+        ms.found = ms.sync_error <= FOUND_REL * rms;
+    }
+    ms.elapsed_s = t0.elapsed().as_secs_f64();
+    ms
 }
 
 // ---------------------------------------------------------------- command
@@ -823,6 +1021,7 @@ pub struct AttackReport {
     pub spectral_margin_db: f64,
     pub detrend_hz: f64,
     pub fit: Option<FitReport>,
+    pub multi_start: Option<MultiStart>,
     pub rows: Vec<Row>,
 }
 
@@ -1113,6 +1312,50 @@ pub fn run(args: &AttackArgs) -> Result<()> {
         }
     };
 
+    let multi = if args.fit_starts > 0 {
+        let t0 = Instant::now();
+        let n = polish_samples(&h, t.sync.len());
+        let ms = multi_start(
+            &t.sync,
+            h.dt,
+            y0,
+            n,
+            args.fit_starts,
+            args.fit_keep.max(1),
+            args.fit_seed,
+        );
+        let mbeta = chaomask_rx::resolve_coupling(
+            &args.beta,
+            chaomask_core::link::DESIGN_SIGMA,
+            &ms.params,
+            h.dt,
+        )
+        .unwrap_or(beta);
+        let est = receive(&t, ms.params, mbeta, y0)?;
+        let mut row = sc.score(
+            "multi-start key search + receiver",
+            "multi-start-key",
+            &est,
+            t0,
+        )?;
+        row.notes.push(format!(
+            "{} of at most {} keys drawn (seed {}, {} batches, {} without a lockable gain, {} polished), {}: sync error {:.1e} rms over {n} samples; largest parameter error {:.1e}",
+            ms.starts,
+            ms.max_starts,
+            ms.seed,
+            ms.batches,
+            ms.undesignable,
+            ms.polished,
+            if ms.found { "found" } else { "not found" },
+            ms.sync_error,
+            max_abs_error(&ms.params, &model.params)
+        ));
+        rows.push(row);
+        Some(ms)
+    } else {
+        None
+    };
+
     let report = AttackReport {
         from: args.from.clone(),
         kind: match h.kind {
@@ -1135,6 +1378,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
         spectral_margin_db: args.spectral_margin_db,
         detrend_hz: args.detrend_hz,
         fit: fit_report,
+        multi_start: multi,
         rows,
     };
     sc.out
@@ -1209,6 +1453,23 @@ fn print_report(r: &AttackReport, out: &Path) {
                 names[j], a[j], p[j], b[j]
             );
         }
+    }
+    if let Some(m) = &r.multi_start {
+        let v = to_vec6(&m.params);
+        println!(
+            "  multi-start key (seed {}, {} draws, {:.2} s, {}): a_neg {:.8} u_neg {:.8} a_pos {:.8} u_pos {:.8} b {:.8} c {:.8}; sync error rms {:.2e}",
+            m.seed,
+            m.starts,
+            m.elapsed_s,
+            if m.found { "found" } else { "not found" },
+            v[0],
+            v[1],
+            v[2],
+            v[3],
+            v[4],
+            v[5],
+            m.sync_error
+        );
     }
     println!("  recovered messages in {}", out.display());
 }

@@ -6,22 +6,29 @@ mod common;
 use common::{num, run, s, sample, stderr, tx_to_file};
 
 fn attack(tx_args: &[&str], reference: &str) -> serde_json::Value {
+    attack_with(tx_args, reference, &[])
+}
+
+fn attack_with(tx_args: &[&str], reference: &str, attack_args: &[&str]) -> serde_json::Value {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("t.wav");
     tx_to_file(&file, tx_args);
     let to = format!("file:{}", s(&file));
     let out = dir.path().join("out");
     let r = sample(reference);
-    let o = run(&[
+    let (r, out) = (s(&r), s(&out));
+    let mut args = vec![
         "attack",
         "--from",
         &to,
         "--reference",
-        &s(&r),
+        &r,
         "--out",
-        &s(&out),
+        &out,
         "--json",
-    ]);
+    ];
+    args.extend_from_slice(attack_args);
+    let o = run(&args);
     assert!(o.status.success(), "attack failed: {}", stderr(&o));
     serde_json::from_slice(&o.stdout).expect("attack JSON")
 }
@@ -86,6 +93,46 @@ fn parameter_fit_recovers_the_key_at_a_lower_carrier() {
         "{v}"
     );
     assert!(num(&v["fit"], "max_abs_error_polished") < 1e-2, "{v}");
+}
+
+#[test]
+fn multi_start_search_recovers_the_key_at_the_default_carrier() {
+    // At the default 1 kHz carrier (16 samples per chaos period) the least
+    // squares start is far off and its polish fails. Keys drawn from a box
+    // of plausible circuit values (seed 1), in batches of 10, polished on
+    // the receiver's own sync error, find the key: seed 1 stops after its
+    // first batch (measured: largest parameter error 1.0e-7, sync error
+    // 6.0e-8 rms, 120.02 dB against the real receiver's 120.03).
+    let v = attack_with(
+        &[
+            "--input",
+            &s(&sample("speech-16k-mono-s16.wav")),
+            "--format",
+            "f32",
+        ],
+        "speech-16k-mono-s16.wav",
+        &["--fit-starts", "200", "--fit-seed", "1"],
+    );
+    let m = &v["multi_start"];
+    assert_eq!(num(m, "seed"), 1.0, "{v}");
+    assert_eq!(m["found"], serde_json::Value::Bool(true), "{v}");
+    assert!(num(m, "starts") <= 200.0, "{v}");
+    let (truth, got) = (&v["fit"]["legitimate"], &m["params"]);
+    for k in ["a_neg", "u_neg", "a_pos", "u_pos", "b", "c"] {
+        let err = (num(got, k) - num(truth, k)).abs();
+        assert!(err < 1e-4, "{k}: error {err:e} in {v}");
+    }
+    let legit = num(row(&v, "legitimate"), "snr_db");
+    let found = num(row(&v, "multi-start"), "snr_db");
+    assert!(
+        found > 100.0 && found > legit - 1.0,
+        "{found} vs {legit}: {v}"
+    );
+    // Without the search the same file defeats the fit (the README's "fails").
+    assert!(
+        num(row(&v, "parameter fit, polished"), "snr_db") < 0.0,
+        "{v}"
+    );
 }
 
 #[test]
