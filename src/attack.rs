@@ -1186,12 +1186,11 @@ pub fn run(args: &AttackArgs) -> Result<()> {
 
     let mut rows = Vec::new();
     let t0 = Instant::now();
-    let beta = chaomask_rx::resolve_coupling(
-        &args.beta,
-        chaomask_core::link::DESIGN_SIGMA,
-        &model.params,
-        h.dt,
-    )?;
+    // Each receiver's gain is designed from its own key (as `rx --beta`).
+    let gain = |p: &Params| {
+        chaomask_rx::resolve_coupling(&args.beta, chaomask_core::link::DESIGN_SIGMA, p, h.dt)
+    };
+    let beta = gain(&model.params)?;
     let est = receive(&t, model.params, beta, y0)?;
     let mut row = sc.score(
         &format!("legitimate receiver ({})", model.source),
@@ -1257,13 +1256,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
     let fit_report = match fit_params(&t.sync, h.dt, FIT_SAMPLES) {
         Ok(f) => {
             // The eavesdropper designs its gain from its own fitted key.
-            let fbeta = chaomask_rx::resolve_coupling(
-                &args.beta,
-                chaomask_core::link::DESIGN_SIGMA,
-                &f.params,
-                h.dt,
-            )
-            .unwrap_or(beta);
+            let fbeta = gain(&f.params).unwrap_or(beta);
             let est = receive(&t, f.params, fbeta, y0)?;
             let mut row = sc.score("parameter fit + receiver", "fitted-key", &est, t0)?;
             let err = max_abs_error(&f.params, &model.params);
@@ -1324,13 +1317,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
             args.fit_keep.max(1),
             args.fit_seed,
         );
-        let mbeta = chaomask_rx::resolve_coupling(
-            &args.beta,
-            chaomask_core::link::DESIGN_SIGMA,
-            &ms.params,
-            h.dt,
-        )
-        .unwrap_or(beta);
+        let mbeta = gain(&ms.params).unwrap_or(beta);
         let est = receive(&t, ms.params, mbeta, y0)?;
         let mut row = sc.score(
             "multi-start key search + receiver",
