@@ -23,6 +23,7 @@ pub mod cli;
 pub mod design;
 pub mod error;
 pub mod filter;
+pub mod flow;
 pub mod link;
 pub mod lyapunov;
 pub mod metrics;
