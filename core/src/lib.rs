@@ -27,6 +27,7 @@ pub mod flow;
 pub mod link;
 pub mod lyapunov;
 pub mod metrics;
+pub mod orbit;
 pub mod params;
 pub mod stepper;
 pub mod sync;

@@ -204,6 +204,19 @@ impl Propagator {
     /// substeps are one precomputed matrix-vector product, the same map.
     #[inline(always)]
     pub fn step(&self, x: &mut [f64; 3], u: f64) {
+        self.step_observed(x, u, &mut |_, _, _| {});
+    }
+
+    /// [`Propagator::step`], calling `on(state, upward, tau)` at every
+    /// located crossing of x1 = 0 (`tau`: time into the sample). The same
+    /// map: the crossings are the ones the substeps locate anyway.
+    #[inline(always)]
+    pub fn step_observed(
+        &self,
+        x: &mut [f64; 3],
+        u: f64,
+        on: &mut impl FnMut(&[f64; 3], bool, f64),
+    ) {
         if self.n > 1 {
             let dt = self.h * self.n as f64;
             let m = usize::from(!(x[0] < 0.0 || (x[0] == 0.0 && x[1] < 0.0)));
@@ -219,14 +232,20 @@ impl Propagator {
                 return;
             }
         }
-        for _ in 0..self.n {
-            self.substep(x, u);
+        for j in 0..self.n {
+            self.substep(x, u, j as f64 * self.h, on);
         }
     }
 
     /// One RK4 substep with the input `u` held.
     #[inline(always)]
-    fn substep(&self, x: &mut [f64; 3], u: f64) {
+    fn substep(
+        &self,
+        x: &mut [f64; 3],
+        u: f64,
+        t0: f64,
+        on: &mut impl FnMut(&[f64; 3], bool, f64),
+    ) {
         let h = self.h;
         let p = &self.p;
         // x1 at the four RK4 stages.
@@ -240,7 +259,7 @@ impl Propagator {
         } else if x[0] > EPS && t2 > EPS && t3 > EPS && t4 > EPS {
             1
         } else {
-            self.event_substep(x, u, h);
+            self.event_substep(x, u, h, t0, on);
             return;
         };
         let (t, c, r) = (&self.t[m], &self.c[m], &self.r[m]);
@@ -269,7 +288,14 @@ impl Propagator {
     /// (safeguarded Newton), and finish the substep in the other mode. The map is
     /// then continuous in the state, and equals the fast path's
     /// single-mode RK4 whenever x1 does not change sign.
-    fn event_substep(&self, x: &mut [f64; 3], u: f64, h: f64) {
+    fn event_substep(
+        &self,
+        x: &mut [f64; 3],
+        u: f64,
+        h: f64,
+        t0: f64,
+        on: &mut impl FnMut(&[f64; 3], bool, f64),
+    ) {
         let mut m = if x[0] < 0.0 || (x[0] == 0.0 && x[1] < 0.0) {
             0
         } else {
@@ -288,6 +314,7 @@ impl Propagator {
                 Some(tau) => {
                     *x = poly.at(tau);
                     left -= tau;
+                    on(x, m == 0, t0 + h - left);
                     m = 1 - m;
                     if left <= 0.0 {
                         return;
@@ -1045,7 +1072,7 @@ mod tests {
         for _ in 0..20_000 {
             let mut b = a;
             for _ in 0..prop.substeps() {
-                prop.substep(&mut b, 0.1);
+                prop.substep(&mut b, 0.1, 0.0, &mut |_, _, _| {});
             }
             prop.step(&mut a, 0.1);
             let d = (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
