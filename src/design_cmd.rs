@@ -97,7 +97,7 @@ pub fn run(a: &DesignArgs) -> Result<()> {
     if a.k_max <= 0.0 {
         anyhow::bail!("--k-max = {} must be positive", a.k_max);
     }
-    model.check_chaotic(true)?;
+    model.check_chaotic(false)?;
     let p = model.params;
     let gains = match &a.gains {
         Some(s) => parse_gains(s)?,

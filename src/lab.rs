@@ -115,7 +115,7 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
     let m = a.model.resolve()?;
     finite("--duration", a.duration)?;
     check_h(a.h)?;
-    let l = m.check_chaotic(true)?;
+    let l = m.check_chaotic(false)?;
     let mut x = m.initial.unwrap_or([0.1, 0.0, 0.0]);
     settle(&m.params, &mut x, a.h, 200.0)?;
     let sys = Jerk::free(m.params);
@@ -151,7 +151,7 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
     }
     .save(&out, "phase")?;
     println!("phase portrait: {}", m.describe());
-    println!("largest Lyapunov exponent of the master: {l:.4} per time unit");
+    println!("the master's orbit (exact flow with saltation): {}", l.summary());
     println!("files: {} and phase.svg/.png beside it", csv.display());
     Ok(())
 }

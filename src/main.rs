@@ -3,6 +3,7 @@
 //! libraries, map errors to one line on stderr and a non-zero exit.
 
 mod attack;
+mod chaos_cmd;
 mod demo;
 mod design_cmd;
 mod lab;
@@ -31,6 +32,15 @@ enum Cmd {
     /// Simulate the master (phase portrait) or master + slave (sync).
     #[command(subcommand)]
     Simulate(lab::SimulateCmd),
+    /// Classify a key's orbit: equilibrium, periodic (period, Floquet
+    /// multipliers), quasi-periodic, chaotic (spectrum, Kaplan–Yorke) or
+    /// unbounded, from seeded starts; also the transmitter's map.
+    Orbit(chaos_cmd::OrbitArgs),
+    /// Bifurcation diagram: Poincaré points and the largest exponent
+    /// against one parameter (CSV, SVG, PNG).
+    Bifurcation(chaos_cmd::BifurcationArgs),
+    /// Heat map of the largest Lyapunov exponent over two parameters.
+    LyapunovMap(chaos_cmd::LyapunovMapArgs),
     /// Conditional Lyapunov exponent against a controller gain.
     Scan(lab::ScanArgs),
     /// Receiver and transmitter as two processes over loopback: speech, a
@@ -53,6 +63,9 @@ fn main() {
         Cmd::Design(a) => design_cmd::run(a),
         Cmd::Simulate(lab::SimulateCmd::Phase(a)) => lab::phase(a),
         Cmd::Simulate(lab::SimulateCmd::Sync(a)) => lab::sync(a),
+        Cmd::Orbit(a) => chaos_cmd::orbit(a),
+        Cmd::Bifurcation(a) => chaos_cmd::bifurcation(a),
+        Cmd::LyapunovMap(a) => chaos_cmd::lyapunov_map(a),
         Cmd::Scan(a) => lab::scan(a),
         Cmd::Demo(a) => demo::run(a),
         Cmd::Sweep(a) => sweep::run(a),

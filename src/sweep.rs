@@ -611,7 +611,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
     // the serial part of a short sweep.
     let (chaotic, scales) = pool.install(|| {
         rayon::join(
-            || model.check_chaotic(false),
+            || model.check_chaotic(true),
             || -> Result<BTreeMap<u64, Scale>> {
                 let nu = peak_frequency(&key, [0.1, 0.0, 0.0])?;
                 let v: Vec<(u64, Scale)> = carriers

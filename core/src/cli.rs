@@ -9,8 +9,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use crate::lyapunov::{LyapunovConfig, master_lyapunov};
-use crate::{Circuit, CoreError, Key, Params};
+use crate::orbit::{Classification, OrbitClass, SpectrumConfig, classify_flow};
+use crate::{Circuit, Key, Params};
 
 /// Maximum size of a key file (bytes), checked before reading it.
 pub const MAX_KEY_BYTES: u64 = 64 * 1024;
@@ -27,6 +27,12 @@ pub struct ModelArgs {
     /// (missing ones keep the paper's); overrides --preset.
     #[arg(long)]
     pub circuit: Option<String>,
+    /// Transmit even when the key's orbit is not chaotic (periodic,
+    /// quasi-periodic, an equilibrium): the lab's comparisons with the
+    /// paper's own values use it. Such a carrier hides nothing from a
+    /// harmonic fit.
+    #[arg(long)]
+    pub allow_non_chaotic: bool,
 }
 
 #[derive(Clone, Debug)]
@@ -37,6 +43,9 @@ pub struct Model {
     /// `--circuit` says otherwise.
     pub rc: f64,
     pub initial: Option<[f64; 3]>,
+    /// The circuit the parameters came from (`--circuit`), if any.
+    pub circuit: Option<Circuit>,
+    pub allow_non_chaotic: bool,
 }
 
 impl ModelArgs {
@@ -50,6 +59,8 @@ impl ModelArgs {
                 source: format!("key file {}", path.display()),
                 rc: Circuit::PAPER.time_unit_s(),
                 initial: key.initial,
+                circuit: None,
+                allow_non_chaotic: self.allow_non_chaotic,
             });
         }
         if let Some(s) = &self.circuit {
@@ -60,6 +71,8 @@ impl ModelArgs {
                 source: format!("circuit {s}"),
                 rc: c.time_unit_s(),
                 initial: None,
+                circuit: Some(c),
+                allow_non_chaotic: self.allow_non_chaotic,
             });
         }
         let p = Params::preset(&self.preset)?;
@@ -68,6 +81,8 @@ impl ModelArgs {
             source: format!("preset {}", self.preset),
             rc: Circuit::PAPER.time_unit_s(),
             initial: None,
+            circuit: None,
+            allow_non_chaotic: self.allow_non_chaotic,
         })
     }
 }
@@ -103,27 +118,45 @@ impl Model {
         )
     }
 
-    /// The free master's largest Lyapunov exponent; an error if it diverges,
-    /// and an error (or, with `warn_only`, a warning) if it is not chaotic.
-    pub fn check_chaotic(&self, warn_only: bool) -> Result<f64> {
+    /// Classify the key's orbit (exact flow with saltation, from the key's
+    /// initial state or (0.1, 0, 0); transient 500, record 1000 time
+    /// units). Unbounded is always an error. Any other non-chaotic class is
+    /// an error when `transmits` (unless `--allow-non-chaotic`), else a
+    /// warning on stderr.
+    pub fn check_chaotic(&self, transmits: bool) -> Result<Classification> {
         let x0 = self.initial.unwrap_or([0.1, 0.0, 0.0]);
-        let cfg = LyapunovConfig {
+        let cfg = SpectrumConfig {
             duration: 1000.0,
-            ..LyapunovConfig::default()
+            ..SpectrumConfig::default()
         };
-        let l = master_lyapunov(&self.params, x0, &cfg)?;
-        if l < 0.01 {
-            let e = CoreError::NotChaotic {
-                why: format!("{} gives no positive Lyapunov exponent", self.source),
-                lyapunov: l,
-            };
-            if warn_only {
-                eprintln!("warning: {e}");
-            } else {
-                bail!("{e} (use other parameters)");
-            }
+        let c = classify_flow(&self.params, x0, &cfg)?;
+        match c.class {
+            OrbitClass::Chaotic => return Ok(c),
+            OrbitClass::Unbounded => bail!(
+                "{} has no bounded attractor from {x0:?}: {} (use other parameters)",
+                self.source,
+                c.why
+            ),
+            _ => {}
         }
-        Ok(l)
+        let period = match &c.periodic {
+            Some(o) => format!(
+                ", period {:.4} RC = {}",
+                o.period,
+                fmt_seconds(o.period * self.rc)
+            ),
+            None => String::new(),
+        };
+        let msg = format!(
+            "{} is not chaotic: {}{period}. A non-chaotic carrier is a line spectrum (or a constant), which a harmonic fit of the public sync signal removes without the key (see `chaomask orbit`)",
+            self.source,
+            c.summary()
+        );
+        if transmits && !self.allow_non_chaotic {
+            bail!("{msg}; use a chaotic key (the default preset is one) or pass --allow-non-chaotic");
+        }
+        eprintln!("warning: {msg}");
+        Ok(c)
     }
 }
 
