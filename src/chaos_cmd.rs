@@ -426,7 +426,8 @@ fn column(p: &Params, value: f64, cfg: &SpectrumConfig, keep: usize) -> Column {
         .iter()
         .map(|q| q[0].abs().max(q[1].abs()))
         .fold(1.0, f64::max);
-    let k = chaomask_core::orbit::detect_period(&pts, chaomask_core::orbit::FLOW_PERIOD_TOL * scale);
+    let k =
+        chaomask_core::orbit::detect_period(&pts, chaomask_core::orbit::FLOW_PERIOD_TOL * scale);
     let class = if pts.len() < 2 {
         OrbitClass::Equilibrium
     } else if k.is_some() {
@@ -718,7 +719,10 @@ pub fn lyapunov_map(a: &LyapunovMapArgs) -> Result<()> {
         y: (y0, y1),
         n,
         cells: cells.iter().map(|(_, _, c)| c.lambda1).collect(),
-        mark: (base, format!("{} ({}, {})", m.source, short(base.0), short(base.1))),
+        mark: (
+            base,
+            format!("{} ({}, {})", m.source, short(base.0), short(base.1)),
+        ),
     };
     grid.save(&out, "lyapunov-map")?;
     let count = |k: OrbitClass| cells.iter().filter(|c| c.2.class == k).count();
@@ -778,11 +782,7 @@ impl Heat {
         if v <= 0.005 {
             // periodic / stable: blue, darker the more negative
             let s = (-v / 0.1).clamp(0.0, 1.0);
-            return RGBColor(
-                (200.0 - 150.0 * s) as u8,
-                (220.0 - 150.0 * s) as u8,
-                255,
-            );
+            return RGBColor((200.0 - 150.0 * s) as u8, (220.0 - 150.0 * s) as u8, 255);
         }
         let s = (v / vmax).clamp(0.0, 1.0);
         RGBColor(255, (235.0 * (1.0 - s)) as u8, (120.0 * (1.0 - s)) as u8)
@@ -825,14 +825,21 @@ impl Heat {
                 let (i, j) = (idx % self.n, idx / self.n);
                 let (cx, cy) = (at(self.x.0, self.x.1, i), at(self.y.0, self.y.1, j));
                 Rectangle::new(
-                    [(cx - dx / 2.0, cy - dy / 2.0), (cx + dx / 2.0, cy + dy / 2.0)],
+                    [
+                        (cx - dx / 2.0, cy - dy / 2.0),
+                        (cx + dx / 2.0, cy + dy / 2.0),
+                    ],
                     self.colour(v, vmax).filled(),
                 )
             }))
             .map_err(e)?;
         let (bx, by) = self.mark.0;
         chart
-            .draw_series(std::iter::once(Cross::new((bx, by), 8, BLACK.stroke_width(3))))
+            .draw_series(std::iter::once(Cross::new(
+                (bx, by),
+                8,
+                BLACK.stroke_width(3),
+            )))
             .map_err(e)?
             .label(self.mark.1.clone())
             .legend(|(x, y)| Cross::new((x + 8, y), 5, BLACK.stroke_width(2)));
@@ -852,7 +859,10 @@ impl Heat {
             .map_err(e)?
             .label("blue: periodic or stable (exponent <= 0); grey: unbounded")
             .legend(|(x, y)| {
-                Rectangle::new([(x, y - 5), (x + 12, y + 5)], RGBColor(80, 90, 255).filled())
+                Rectangle::new(
+                    [(x, y - 5), (x + 12, y + 5)],
+                    RGBColor(80, 90, 255).filled(),
+                )
             });
         chart
             .configure_series_labels()

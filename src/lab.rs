@@ -4,9 +4,7 @@ use anyhow::{Result, bail};
 use chaomask_core::design::Gain;
 use chaomask_core::link::link_conditional_lyapunov;
 use chaomask_core::lyapunov::{LyapunovConfig, conditional_lyapunov, master_lyapunov, settle};
-use chaomask_core::stepper::rk4_step;
-use chaomask_core::sync::{SyncConfig, run_sync};
-use chaomask_core::system::Jerk;
+use chaomask_core::sync::{Integrator, SyncConfig, run_sync};
 use chaomask_core::{ControlLaw, Gains};
 use clap::{Args, Subcommand};
 use rand::{RngExt, SeedableRng};
@@ -36,7 +34,7 @@ pub struct PhaseArgs {
     /// Time units to draw after the transient.
     #[arg(long, default_value_t = 500.0)]
     pub duration: f64,
-    /// RK4 step (time units).
+    /// Sample interval of the drawn orbit (time units; exact flow).
     #[arg(long, default_value_t = 0.005)]
     pub h: f64,
     #[arg(long, default_value = "out/phase")]
@@ -61,10 +59,17 @@ pub struct SyncArgs {
     /// Seed for the initial states (printed with the result).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Time units to simulate.
     #[arg(long, default_value_t = 300.0)]
     pub duration: f64,
-    #[arg(long, default_value_t = 0.002)]
+    /// Look interval (time units): the exact flow's answer does not depend
+    /// on it; with --rk4 it is the RK4 step.
+    #[arg(long, default_value_t = 0.01)]
     pub h: f64,
+    /// Integrate with fixed-step RK4 across the switch instead of the exact
+    /// event-located flow (for comparison).
+    #[arg(long)]
+    pub rk4: bool,
     /// |E| below this and staying below counts as synchronised.
     #[arg(long, default_value_t = 1e-6)]
     pub threshold: f64,
@@ -116,16 +121,17 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
     finite("--duration", a.duration)?;
     check_h(a.h)?;
     let l = m.check_chaotic(false)?;
-    let mut x = m.initial.unwrap_or([0.1, 0.0, 0.0]);
-    settle(&m.params, &mut x, a.h, 200.0)?;
-    let sys = Jerk::free(m.params);
+    let x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
+    let mut flow = chaomask_core::flow::jerk_flow(&m.params, x0, a.h)?;
+    chaomask_core::flow::settle_flow(&mut flow, 200.0)?;
     let n = (a.duration / a.h) as usize;
     let every = (n / 20_000).max(1);
     let mut pts = Vec::with_capacity(n / every + 1);
     for i in 0..n {
-        rk4_step(&sys, &mut x, a.h);
+        flow.step(&mut |_| {});
         if i % every == 0 {
-            pts.push((i as f64 * a.h, x));
+            let s = flow.state();
+            pts.push((i as f64 * a.h, [s[0], s[1], s[2]]));
         }
     }
     let out = OutDir::open(&a.out, a.force)?;
@@ -133,7 +139,10 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
         "phase.csv",
         &[
             m.describe(),
-            format!("RK4 h = {}, after 200 time units of transient", a.h),
+            format!(
+                "exact event-located flow sampled every {} time units, after 200 time units of transient",
+                a.h
+            ),
         ],
         &["T", "t_s", "x1", "x2", "x3"],
         pts.iter()
@@ -151,7 +160,10 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
     }
     .save(&out, "phase")?;
     println!("phase portrait: {}", m.describe());
-    println!("the master's orbit (exact flow with saltation): {}", l.summary());
+    println!(
+        "the master's orbit (exact flow with saltation): {}",
+        l.summary()
+    );
     println!("files: {} and phase.svg/.png beside it", csv.display());
     Ok(())
 }
@@ -242,6 +254,11 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         duration: a.duration,
         threshold: a.threshold,
         record_every: ((a.duration / a.h) as usize / 20_000).max(1),
+        integrator: if a.rk4 {
+            Integrator::Rk4
+        } else {
+            Integrator::Exact
+        },
     };
     let r = run_sync(&cfg)?;
     let out = OutDir::open(&a.out, a.force)?;
@@ -250,8 +267,10 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         &[
             m.describe(),
             format!(
-                "law {law:?}, seed {}, x0 {x0:?}, y0 {y0:?}, RK4 h = {}",
-                a.seed, a.h
+                "law {law:?}, seed {}, x0 {x0:?}, y0 {y0:?}, {} h = {}",
+                a.seed,
+                if a.rk4 { "RK4" } else { "exact flow" },
+                a.h
             ),
         ],
         &["T", "t_s", "e1", "e_norm", "x1", "y1"],
@@ -347,8 +366,13 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     }
     println!("chaomask simulate sync — {}", report.model);
     println!(
-        "law: {}; seed {}; x0 {}; y0 {}",
+        "law: {}; {}; seed {}; x0 {}; y0 {}",
         report.law,
+        if a.rk4 {
+            format!("RK4 h = {}", a.h)
+        } else {
+            "exact event-located flow".to_string()
+        },
         a.seed,
         fmt3(x0),
         fmt3(y0)
@@ -511,7 +535,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         &[
             m.describe(),
             format!(
-                "largest conditional Lyapunov exponent vs {}; RK4 h = {}, {} time units each, seed {}, x0 {x0:?}; master exponent {lmax:.5}",
+                "largest conditional Lyapunov exponent vs {}; exact flow with saltation (look interval {}), {} time units each, seed {}, x0 {x0:?}; master exponent {lmax:.5}",
                 gain.name(),
                 a.h,
                 a.duration,

@@ -17,8 +17,9 @@ pub const MAX_KEY_BYTES: u64 = 64 * 1024;
 
 #[derive(Args, Debug, Clone)]
 pub struct ModelArgs {
-    /// Parameter preset: paper | linz-sprott.
-    #[arg(long, default_value = "paper")]
+    /// Parameter preset: default (the paper's circuit with Rv = 80.6k:
+    /// chaotic) | paper (the paper's values: a period-4 cycle) | linz-sprott.
+    #[arg(long, default_value = "default")]
     pub preset: String,
     /// TOML key file with [params] (the shared secret); overrides --preset.
     #[arg(long, conflicts_with = "circuit")]
@@ -153,7 +154,9 @@ impl Model {
             c.summary()
         );
         if transmits && !self.allow_non_chaotic {
-            bail!("{msg}; use a chaotic key (the default preset is one) or pass --allow-non-chaotic");
+            bail!(
+                "{msg}; use a chaotic key (the default preset is one) or pass --allow-non-chaotic"
+            );
         }
         eprintln!("warning: {msg}");
         Ok(c)

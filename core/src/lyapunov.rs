@@ -1,11 +1,13 @@
-//! Lyapunov exponents by the two-trajectory (Benettin) method with periodic
-//! renormalisation: the largest exponent of the free master, and the
-//! largest conditional exponent of the driven slave (Pecora & Carroll,
-//! PRL 64, 821, 1990), negative when the synchronised state is stable.
+//! Largest Lyapunov exponents of the free master and largest conditional
+//! exponents of the driven slave (Pecora & Carroll, PRL 64, 821, 1990),
+//! negative when the synchronised state is stable.
 //!
-//! Two trajectories rather than the variational equation because f jumps
-//! at x1 = 0: a finite, tiny separation sees the jump the way the real
-//! system does.
+//! [`master_lyapunov`] and [`conditional_lyapunov`] are the exact
+//! event-located flow with saltation ([`crate::orbit`]). The `_rk4`
+//! versions are the two-trajectory method on fixed-step RK4 across the
+//! switch, kept for comparison only: RK4 evaluates f on both sides of its
+//! jump inside a step, and its exponent does not converge with h (for the
+//! paper's periodic orbit it reports about +0.15 where the truth is 0).
 
 use crate::error::CoreError;
 use crate::params::Params;
@@ -80,8 +82,48 @@ pub fn settle(p: &Params, x: &mut [f64; 3], h: f64, t: f64) -> Result<(), CoreEr
     Ok(())
 }
 
-/// Largest Lyapunov exponent of the free master (per time unit).
+/// The exact estimators' settings for a [`LyapunovConfig`]: its horizons,
+/// and a look interval of at least 0.05 (the exact flow's answer does not
+/// depend on it).
+fn exact_cfg(cfg: &LyapunovConfig) -> crate::orbit::SpectrumConfig {
+    crate::orbit::SpectrumConfig {
+        h: cfg.h.max(0.05),
+        transient: cfg.transient,
+        duration: cfg.duration,
+        renorm: cfg.renorm_every,
+    }
+}
+
+/// Largest Lyapunov exponent of the free master (per time unit), on the
+/// exact flow with saltation.
 pub fn master_lyapunov(p: &Params, x0: [f64; 3], cfg: &LyapunovConfig) -> Result<f64, CoreError> {
+    Ok(crate::orbit::lyapunov_spectrum(p, x0, &exact_cfg(cfg))?[0])
+}
+
+/// Largest conditional Lyapunov exponent of the slave driven through
+/// `law` (continuous-time coupling, per time unit), on the exact flow with
+/// saltation.
+pub fn conditional_lyapunov(
+    p: &Params,
+    law: ControlLaw,
+    x0: [f64; 3],
+    cfg: &LyapunovConfig,
+) -> Result<f64, CoreError> {
+    let mut c = exact_cfg(cfg);
+    // Strong gains need a shorter look interval (|M| h <= 4).
+    let g = law.gains();
+    let norm = 8.0 + g.alpha.abs() * 2.0 + g.beta.abs() * 2.0 + g.gamma.abs() * 2.0;
+    c.h = c.h.min(crate::flow::MAX_NORM_STEP / norm);
+    Ok(crate::orbit::conditional_spectrum(p, law, x0, &c)?[0])
+}
+
+/// Largest Lyapunov exponent of the free master by two trajectories on
+/// fixed-step RK4 (for comparison: misses the jump's saltation).
+pub fn master_lyapunov_rk4(
+    p: &Params,
+    x0: [f64; 3],
+    cfg: &LyapunovConfig,
+) -> Result<f64, CoreError> {
     let mut x = x0;
     settle(p, &mut x, cfg.h, cfg.transient)?;
     let sys = Jerk::free(*p);
@@ -109,9 +151,9 @@ pub fn master_lyapunov(p: &Params, x0: [f64; 3], cfg: &LyapunovConfig) -> Result
     Ok(sum / (blocks as f64 * per as f64 * cfg.h))
 }
 
-/// Largest conditional Lyapunov exponent of the slave driven by the master
-/// through `law`, continuous-time coupling (per time unit).
-pub fn conditional_lyapunov(
+/// Largest conditional Lyapunov exponent by two trajectories on RK4
+/// (for comparison).
+pub fn conditional_lyapunov_rk4(
     p: &Params,
     law: ControlLaw,
     x0: [f64; 3],
@@ -163,17 +205,23 @@ mod tests {
 
     const X0: [f64; 3] = [0.1, 0.0, 0.0];
 
+    /// The paper's point is a period-4 cycle: the exact estimator says 0,
+    /// RK4 across the switch says about +0.15 (the artefact this project
+    /// once reported), and the default key is chaotic by both.
     #[test]
-    fn paper_master_is_chaotic() {
+    fn paper_master_is_periodic_and_rk4_is_fooled() {
         let cfg = LyapunovConfig::default();
         let l = master_lyapunov(&Params::PAPER, X0, &cfg).unwrap();
-        // science notes: about +0.15 per time unit
-        assert!((0.08..0.25).contains(&l), "lambda = {l}");
+        assert!(l.abs() < 0.005, "exact lambda = {l}");
+        let rk4 = master_lyapunov_rk4(&Params::PAPER, X0, &cfg).unwrap();
+        assert!(rk4 > 0.08, "RK4 lambda = {rk4}");
+        let d = master_lyapunov(&Params::DEFAULT, X0, &cfg).unwrap();
+        assert!(d > 0.05, "default key lambda = {d}");
     }
 
     #[test]
     fn a_stable_parameter_set_is_rejected() {
-        // a weak slope a = -1 settles onto a cycle (exponent about -0.2).
+        // a weak slope a = -1 settles onto a cycle.
         let mut p = Params::PAPER;
         p.a_neg = -1.0;
         let err = require_chaotic(&p, X0, &LyapunovConfig::default()).unwrap_err();
@@ -192,13 +240,13 @@ mod tests {
     }
 
     #[test]
-    fn paper_design_has_negative_conditional_exponent_and_no_control_does_not() {
+    fn beta_minus_10_has_negative_conditional_exponent_and_no_control_does_not() {
         let cfg = LyapunovConfig {
             duration: 1000.0,
             ..LyapunovConfig::default()
         };
         let with = conditional_lyapunov(
-            &Params::PAPER,
+            &Params::DEFAULT,
             ControlLaw::Linear(Gains::beta(-10.0)),
             X0,
             &cfg,
@@ -206,7 +254,7 @@ mod tests {
         .unwrap();
         assert!(with < -0.01, "CLE with beta=-10: {with}");
         let without = conditional_lyapunov(
-            &Params::PAPER,
+            &Params::DEFAULT,
             ControlLaw::Linear(Gains::default()),
             X0,
             &cfg,

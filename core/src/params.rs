@@ -26,9 +26,24 @@ pub struct Params {
 }
 
 /// Names accepted by [`Params::preset`].
-pub const PRESETS: &[&str] = &["paper", "linz-sprott"];
+pub const PRESETS: &[&str] = &["default", "paper", "linz-sprott"];
 
 impl Params {
+    /// The default key: the paper's circuit with one component changed,
+    /// Rv = 80.6 kOhm (E96) instead of 71.1 kOhm, so c = -R/Rv =
+    /// -47/80.6 = -0.58313 (a = -5.8, u = +-0.7 as in the paper). The
+    /// paper's own point lies in a period-4 window of the ideal model; this
+    /// one is chaotic from every start tried (largest exponent 0.060-0.071
+    /// per time unit over 20 seeded starts, `chaomask orbit`).
+    pub const DEFAULT: Params = Params {
+        a_neg: -5.8,
+        u_neg: 0.7,
+        a_pos: 0.0,
+        u_pos: -0.7,
+        b: -1.0,
+        c: -47.0 / 80.6,
+    };
+
     /// Section VI of the paper: a = -5.8, b = -1, c = -0.66, u1 = 0.7, u0 = -0.7.
     pub const PAPER: Params = Params {
         a_neg: -5.8,
@@ -51,6 +66,7 @@ impl Params {
 
     pub fn preset(name: &str) -> Result<Params, CoreError> {
         match name {
+            "default" => Ok(Self::DEFAULT),
             "paper" => Ok(Self::PAPER),
             "linz-sprott" | "linz_sprott" | "linzsprott" => Ok(Self::LINZ_SPROTT),
             other => Err(CoreError::UnknownPreset {

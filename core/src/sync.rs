@@ -23,6 +23,20 @@ pub struct SyncConfig {
     pub threshold: f64,
     /// Keep every n-th step in the trace.
     pub record_every: usize,
+    pub integrator: Integrator,
+}
+
+/// How master and slave are integrated.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Integrator {
+    /// The exact event-located flow ([`crate::flow`]): no integrator error;
+    /// `h` only sets how often the error is looked at.
+    #[default]
+    Exact,
+    /// Fixed-step RK4 across the switch (first order at each crossing),
+    /// kept for comparison.
+    Rk4,
 }
 
 #[derive(Clone, Copy, Debug, Serialize)]
@@ -74,6 +88,17 @@ pub fn run_sync(cfg: &SyncConfig) -> Result<SyncResult, CoreError> {
         law: cfg.law,
         on: true,
     };
+    let mut exact = match cfg.integrator {
+        Integrator::Exact => Some(crate::flow::Flow::new(
+            crate::flow::Pwa::coupled(&cfg.master, &cfg.slave, cfg.law, true),
+            &[
+                cfg.x0[0], cfg.x0[1], cfg.x0[2], cfg.y0[0], cfg.y0[1], cfg.y0[2],
+            ],
+            cfg.h,
+            None,
+        )?),
+        Integrator::Rk4 => None,
+    };
     let mut s = [
         cfg.x0[0], cfg.x0[1], cfg.x0[2], cfg.y0[0], cfg.y0[1], cfg.y0[2],
     ];
@@ -96,7 +121,13 @@ pub fn run_sync(cfg: &SyncConfig) -> Result<SyncResult, CoreError> {
     };
     push(&mut trace, 0.0, &s);
     for i in 1..=n {
-        rk4_step(&sys, &mut s, cfg.h);
+        match exact.as_mut() {
+            Some(f) => {
+                f.step(&mut |_| {});
+                s.copy_from_slice(f.state());
+            }
+            None => rk4_step(&sys, &mut s, cfg.h),
+        }
         let e = [s[3] - s[0], s[4] - s[1], s[5] - s[2]];
         let en = norm3(&e);
         if !en.is_finite() || en > 1e6 {
@@ -196,6 +227,7 @@ mod tests {
             duration: 300.0,
             threshold: 1e-6,
             record_every: 4,
+            integrator: Integrator::Exact,
         }
     }
 
