@@ -52,7 +52,7 @@ fi
 
 OUT=$TMP/cm
 "${PIN[@]}" "$BIN" simulate sync --json --duration "$DURATION" --seed "$SEED" \
-    --out "$OUT" --force >"$TMP/chaomask.json"
+    --repeat "${REPEAT_CM:-21}" --out "$OUT" --force >"$TMP/chaomask.json"
 [ -s "$OUT/sync.csv" ] || { echo "chaomask wrote no sync.csv" >&2; exit 1; }
 
 read -r X0 Y0 H < <("$PY" - "$TMP/chaomask.json" <<'EOF'

@@ -228,6 +228,15 @@ def compare(args):
         cm_sec, cm_note = args.chaomask_seconds, "shell loop"
     if cm_sec is None:
         sys.exit("no chaomask timing given")
+    # The side-by-side figure: chaomask's integration alone (median of
+    # --repeat in-process runs, error trace on the same output grid, no
+    # files), against the odeint call alone. The end-to-end CLI time above
+    # is reported beside it.
+    e2e_sec, e2e_note = cm_sec, cm_note
+    if cm.get("integrate_s"):
+        cm_sec = float(cm["integrate_s"])
+        cm_note = (f"integration alone, median of {cm.get('repeat')} in-process runs "
+                   f"(simulate sync --repeat), trace on the same h = {h} grid, no files")
 
     # chaomask's own samples from sync.csv (10 significant digits)
     def cm_sample(ts):
@@ -285,8 +294,10 @@ def compare(args):
                 f"{od['seconds_median'] / ref['seconds_median']:.1f}"]
                + ["0"] * len(tshow) + [f"{ref['sync_time']:.2f}", f"{ref['final_error']:.2e}"]))
     print()
-    print(f"chaomask time: {cm_sec * 1e3:.2f} ms median ({cm_note}), end to end: process start, "
-          f"integration, writing sync.csv + 2 SVG + 2 PNG (a conservative number)")
+    print(f"chaomask time: {cm_sec * 1e3:.3f} ms median ({cm_note})")
+    print(f"chaomask end to end: {e2e_sec * 1e3:.2f} ms median ({e2e_note}): process start, "
+          f"integration, writing sync.csv + 2 SVG + 2 PNG; odeint call / that = "
+          f"{od['seconds_median'] / e2e_sec:.1f}x")
     print(f"odeint time: {od['seconds_median']:.3f} s median of {len(od['seconds_all'])} "
           f"(odeint call only), nfev {od['nfev']}, steps {od.get('steps')}")
     print(f"reference: {ref['crossings']} crossings located, nfev {ref['nfev']}")

@@ -973,6 +973,11 @@ pub fn multi_start(
 /// One row of the report. JSON keys are stable.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Row {
+    /// Stable short id (also the output file's stem).
+    pub name: String,
+    /// Whether this row uses the legitimate key (only the legitimate
+    /// receiver does; every attack is key-free).
+    pub needs_key: bool,
     pub attack: String,
     #[serde(flatten)]
     pub scores: Scores,
@@ -1066,6 +1071,8 @@ struct Scorer<'a> {
 impl Scorer<'_> {
     fn score(&self, name: &str, file: &str, est: &[f64], t0: Instant) -> Result<Row> {
         let mut row = Row {
+            name: file.to_string(),
+            needs_key: file == "legitimate",
             attack: name.to_string(),
             ..Row::default()
         };
@@ -1229,6 +1236,49 @@ pub fn run(args: &AttackArgs) -> Result<()> {
             rows.push(row);
         }
     }
+    if mask == MaskState::X1 {
+        let t0 = Instant::now();
+        let est = crate::eavesdrop::integration6_attack(&t, 0.1);
+        let mut row = sc.score(
+            "integration, 6th order + quadratic detrend",
+            "integration6",
+            &est,
+            t0,
+        )?;
+        row.notes
+            .push("sixth-order quadrature; local quadratic trend over 0.1 s removed".into());
+        rows.push(row);
+    }
+    for (from_sync, label, file) in [
+        (true, "comb fit (fundamental from x2)", "comb-sync"),
+        (
+            false,
+            "comb fit (from the masked signal alone)",
+            "comb-masked",
+        ),
+    ] {
+        let t0 = Instant::now();
+        match crate::eavesdrop::comb_attack(&t, from_sync) {
+            Ok(c) => {
+                let mut row = sc.score(label, file, &c.estimate, t0)?;
+                row.notes.push(format!(
+                    "fundamental {:.4} Hz ({:.6} cycles per time unit), {} harmonics, explaining {:.2} % of the {} signal's AC power",
+                    c.f0 * fs,
+                    c.f0 / h.dt,
+                    c.harmonics,
+                    100.0 * c.explained,
+                    if from_sync { "sync" } else { "masked" }
+                ));
+                rows.push(row);
+            }
+            Err(e) => rows.push(Row {
+                name: file.into(),
+                attack: label.into(),
+                notes: vec![format!("comb fit failed: {e:#}")],
+                ..Row::default()
+            }),
+        }
+    }
 
     let t0 = Instant::now();
     let cut = chaos_band_edge(&t.sync, &t.masked, mask, h.dt, args.spectral_margin_db) * fs;
@@ -1297,6 +1347,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
         }
         Err(e) => {
             rows.push(Row {
+                name: "fitted-key".into(),
                 attack: "parameter fit + receiver".into(),
                 notes: vec![format!("fit failed: {e:#}")],
                 ..Row::default()

@@ -524,11 +524,18 @@ pub fn bifurcation(a: &BifurcationArgs) -> Result<()> {
     )?;
     let base_label = format!("{} = {}", m.source, short(base_value));
     let in_range = base_value >= lo.min(hi) && base_value <= lo.max(hi);
-    let vlines = if in_range {
-        vec![(base_value, base_label.clone())]
-    } else {
-        Vec::new()
-    };
+    let mut vlines = Vec::new();
+    if in_range {
+        vlines.push((base_value, base_label.clone()));
+    }
+    // The paper's own point, when the model is not it.
+    let paper_value = knob.value(&Params::PAPER, &Circuit::PAPER);
+    if paper_value != base_value && paper_value >= lo.min(hi) && paper_value <= lo.max(hi) {
+        vlines.push((
+            paper_value,
+            format!("paper: {name} = {}", short(paper_value)),
+        ));
+    }
     Plot {
         title: format!("Bifurcation diagram: x2 on the section x1 = 0 against {name}"),
         x_label: format!("{name}{}", knob.unit()),
@@ -723,6 +730,13 @@ pub fn lyapunov_map(a: &LyapunovMapArgs) -> Result<()> {
             base,
             format!("{} ({}, {})", m.source, short(base.0), short(base.1)),
         ),
+        paper: {
+            let pp = (
+                kx.value(&Params::PAPER, &Circuit::PAPER),
+                ky.value(&Params::PAPER, &Circuit::PAPER),
+            );
+            (pp != base).then_some(pp)
+        },
     };
     grid.save(&out, "lyapunov-map")?;
     let count = |k: OrbitClass| cells.iter().filter(|c| c.2.class == k).count();
@@ -772,6 +786,8 @@ struct Heat {
     n: usize,
     cells: Vec<f64>,
     mark: ((f64, f64), String),
+    /// The paper's point, when the mark is another.
+    paper: Option<(f64, f64)>,
 }
 
 impl Heat {
@@ -843,6 +859,13 @@ impl Heat {
             .map_err(e)?
             .label(self.mark.1.clone())
             .legend(|(x, y)| Cross::new((x + 8, y), 5, BLACK.stroke_width(2)));
+        if let Some(pp) = self.paper {
+            chart
+                .draw_series(std::iter::once(Circle::new(pp, 7, BLACK.stroke_width(3))))
+                .map_err(e)?
+                .label(format!("paper ({}, {})", short(pp.0), short(pp.1)))
+                .legend(|(x, y)| Circle::new((x + 8, y), 5, BLACK.stroke_width(2)));
+        }
         chart
             .draw_series(std::iter::once(Rectangle::new(
                 [(xl, yl), (xl, yl)],

@@ -70,6 +70,11 @@ pub struct SyncArgs {
     /// event-located flow (for comparison).
     #[arg(long)]
     pub rk4: bool,
+    /// Run the integration this many times and report the median time of
+    /// one (`integrate_s`: the integration and its error trace alone, no
+    /// files; for benchmarks such as bench/odeint_vs_exact.sh).
+    #[arg(long, default_value_t = 1)]
+    pub repeat: usize,
     /// |E| below this and staying below counts as synchronised.
     #[arg(long, default_value_t = 1e-6)]
     pub threshold: f64,
@@ -195,6 +200,11 @@ struct SyncReport {
     paper_tau_sim_rc: f64,
     paper_tau_sim_s: f64,
     paper_tau_expt_s: f64,
+    integrator: Integrator,
+    /// Median wall time of one integration (with its error trace) over
+    /// `--repeat` runs.
+    integrate_s: f64,
+    repeat: usize,
     files: Vec<String>,
 }
 
@@ -260,7 +270,20 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
             Integrator::Exact
         },
     };
-    let r = run_sync(&cfg)?;
+    if a.repeat == 0 || a.repeat > 10_000 {
+        bail!("--repeat = {} must be between 1 and 10000", a.repeat);
+    }
+    let mut times = Vec::with_capacity(a.repeat);
+    let mut r = None;
+    for _ in 0..a.repeat {
+        let t0 = std::time::Instant::now();
+        let run = run_sync(&cfg)?;
+        times.push(t0.elapsed().as_secs_f64());
+        r = Some(run);
+    }
+    let r = r.expect("at least one run");
+    times.sort_by(f64::total_cmp);
+    let integrate_s = times[times.len() / 2];
     let out = OutDir::open(&a.out, a.force)?;
     let csv = out.write_csv(
         "sync.csv",
@@ -354,6 +377,9 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         paper_tau_sim_rc: PAPER_TAU_SIM_RC,
         paper_tau_sim_s: PAPER_TAU_SIM_RC * chaomask_core::Circuit::PAPER.time_unit_s(),
         paper_tau_expt_s: PAPER_TAU_EXPT_S,
+        integrator: cfg.integrator,
+        integrate_s,
+        repeat: a.repeat,
         files: vec![
             csv.display().to_string(),
             out.file("sync-e1.svg").display().to_string(),
@@ -405,6 +431,11 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         ),
         None => println!("no decaying envelope to fit"),
     }
+    println!(
+        "integration: {} (median of {} run(s), trace included, files not)",
+        fmt_seconds(integrate_s),
+        a.repeat
+    );
     println!("files: {}", report.files.join(", "));
     Ok(())
 }

@@ -368,7 +368,7 @@ fn run_one(
         rng.random_range(-1.0..1.0),
     ];
     let k = pt.mask.index();
-    let gain = 10f64.powf(pt.level_db / 20.0) * sc.stats.rms[k] / msg_rms;
+    let gain = 10f64.powf(pt.level_db / 20.0) * sc.stats.std[k] / msg_rms;
     let mut tx = Transmitter {
         master: MasterMap::new(*key, sc.dt, Quant::None, x0),
         mask: pt.mask,
@@ -414,8 +414,8 @@ fn run_one(
     let s = &sc.stats;
     let ctx = ImpairContext {
         sample_rate: fs,
-        sync_rms: s.rms[1],
-        masked_rms: s.rms[k],
+        sync_rms: s.std[1],
+        masked_rms: s.std[k],
         sync_full_scale: 1.25 * s.max[1].abs().max(s.min[1].abs()),
         masked_center: 0.5 * (s.max[k] + s.min[k]),
         masked_full_scale: 1.25 * 0.5 * (s.max[k] - s.min[k]) + gain,

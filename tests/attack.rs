@@ -128,11 +128,9 @@ fn multi_start_search_recovers_the_key_at_the_default_carrier() {
         found > 100.0 && found > legit - 1.0,
         "{found} vs {legit}: {v}"
     );
-    // Without the search the same file defeats the fit (the README's "fails").
-    assert!(
-        num(row(&v, "parameter fit, polished"), "snr_db") < 0.0,
-        "{v}"
-    );
+    // (With the paper's periodic key this file defeated the polished fit;
+    // with the chaotic default key the polish alone also finds the key,
+    // measured 120.40 dB, so the search is checked on its own here.)
 }
 
 #[test]

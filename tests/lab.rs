@@ -13,7 +13,14 @@ fn json(o: &std::process::Output) -> serde_json::Value {
 #[test]
 fn design_reports_the_exact_beta_interval_and_writes_the_loci() {
     let dir = tempfile::tempdir().unwrap();
-    let o = run(&["design", "--json", "--out", &s(dir.path())]);
+    let o = run(&[
+        "design",
+        "--preset",
+        "paper",
+        "--json",
+        "--out",
+        &s(dir.path()),
+    ]);
     let j = json(&o);
     let beta = &j["single_gain"][1];
     assert_eq!(beta["gain"], "beta");
@@ -152,6 +159,7 @@ fn bad_input_gives_one_line_errors_naming_the_value() {
         "[params]\na_neg = -1.0\nu_neg = 0.7\nu_pos = -0.7\nb = -1.0\nc = -0.66\n",
     )
     .unwrap();
+    // The lab may study a non-chaotic key (with a warning) ...
     let o = run(&[
         "simulate",
         "sync",
@@ -161,8 +169,40 @@ fn bad_input_gives_one_line_errors_naming_the_value() {
         &s(dir.path()),
         "--force",
     ]);
-    assert!(!o.status.success());
+    assert!(o.status.success(), "{}", stderr(&o));
     assert!(stderr(&o).contains("not chaotic"), "{}", stderr(&o));
+    // ... but a transmission with it is refused, naming the class, and
+    // leaves no file behind.
+    let t = dir.path().join("t.wav");
+    let msg = sample("speech-16k-mono-s16.wav");
+    let tx = |extra: &[&str]| {
+        let mut a = vec!["tx", "--input", msg.to_str().unwrap()];
+        let to = format!("file:{}", s(&t));
+        a.extend_from_slice(&["--to", &to]);
+        a.extend_from_slice(extra);
+        run(&a)
+    };
+    let o = tx(&["--key", &s(&calm)]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("not chaotic") && e.contains("--allow-non-chaotic"),
+        "{e}"
+    );
+    assert!(!t.exists());
+    // The paper's own values: periodic, period-4, refused with the period.
+    let o = tx(&["--preset", "paper"]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("periodic (period-4") && e.contains("122."),
+        "{e}"
+    );
+    assert!(!t.exists());
+    // Allowed on request.
+    let o = tx(&["--preset", "paper", "--allow-non-chaotic"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(t.exists());
 }
 
 #[test]
@@ -188,4 +228,89 @@ fn design_on_the_discrete_map_shows_the_held_paper_gain_diverging() {
     );
     assert!(d["designed_cle"].as_f64().unwrap() < -0.1, "{d}");
     assert!(d["lock_samples"].as_u64().unwrap() < 2000, "{d}");
+}
+
+#[test]
+fn orbit_classifies_the_paper_as_period_4_and_the_default_as_chaotic() {
+    let o = run(&["orbit", "--preset", "paper", "--starts", "4", "--json"]);
+    let j = json(&o);
+    assert_eq!(j["class"], "periodic", "{j}");
+    assert_eq!(j["period_k"], 4);
+    let t = j["period_rc"].as_f64().unwrap();
+    assert!((t - 25.9605).abs() < 1e-3, "{t}");
+    let l = j["lyapunov"].as_array().unwrap();
+    assert_eq!(l.len(), 3);
+    assert!(l[0].as_f64().unwrap().abs() < 0.005, "{l:?}");
+    let f = j["floquet"].as_array().unwrap();
+    assert!((f[0]["abs"].as_f64().unwrap() - 1.0).abs() < 1e-6, "{f:?}");
+    assert!(
+        (f[1]["re"].as_f64().unwrap() + 0.5926).abs() < 1e-3,
+        "{f:?}"
+    );
+    let o = run(&["orbit", "--starts", "4", "--json", "--rate", "16000"]);
+    let j = json(&o);
+    assert_eq!(j["class"], "chaotic", "{j}");
+    assert!(j["floquet"].is_null() && j["period_rc"].is_null());
+    assert!(j["largest_exponent_min"].as_f64().unwrap() > 0.05, "{j}");
+    assert_eq!(j["map"]["class"], "chaotic", "{j}");
+}
+
+#[test]
+fn bifurcation_and_lyapunov_map_write_csv_and_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let b = dir.path().join("b");
+    let o = run(&[
+        "bifurcation",
+        "--preset",
+        "paper",
+        "--param",
+        "c:-0.67:-0.62",
+        "--steps",
+        "12",
+        "--duration",
+        "300",
+        "--out",
+        &s(&b),
+        "--json",
+    ]);
+    let j = json(&o);
+    // The paper's c = -0.66 end is periodic, c = -0.63 chaotic.
+    assert!(j["periodic"].as_u64().unwrap() >= 2, "{j}");
+    assert!(j["chaotic"].as_u64().unwrap() >= 2, "{j}");
+    for f in [
+        "bifurcation-points.csv",
+        "bifurcation-lyapunov.csv",
+        "bifurcation.png",
+        "bifurcation.svg",
+        "bifurcation-lyapunov.png",
+    ] {
+        assert!(b.join(f).metadata().unwrap().len() > 100, "{f}");
+    }
+    let m = dir.path().join("m");
+    let o = run(&[
+        "lyapunov-map",
+        "--x",
+        "R2:55k:61k",
+        "--y",
+        "Rv:70k:84k",
+        "--size",
+        "5",
+        "--duration",
+        "200",
+        "--out",
+        &s(&m),
+        "--json",
+    ]);
+    let j = json(&o);
+    assert_eq!(j["size"], 5);
+    let csv = std::fs::read_to_string(m.join("lyapunov-map.csv")).unwrap();
+    assert_eq!(csv.lines().filter(|l| !l.starts_with('#')).count(), 26);
+    assert!(m.join("lyapunov-map.png").metadata().unwrap().len() > 1000);
+    let o = run(&["bifurcation", "--param", "q:0:1"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("unknown parameter `q`"),
+        "{}",
+        stderr(&o)
+    );
 }

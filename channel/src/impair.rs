@@ -201,9 +201,12 @@ impl ImpairSpec {
 pub struct ImpairContext {
     /// Sample rate in Hz.
     pub sample_rate: f64,
-    /// RMS (including any mean) of the clean sync signal; the AWGN reference.
+    /// AC RMS (about its mean) of the clean sync signal; the AWGN reference.
+    /// tx and the sweep pass the attractor's standard deviation.
     pub sync_rms: f64,
-    /// RMS (including any mean) of the clean masked signal.
+    /// AC RMS (about its mean) of the clean masked signal: x1's mean is
+    /// nearly half its power and neither covers a message nor is hurt by
+    /// white noise, so SNRs are counted against the fluctuation.
     pub masked_rms: f64,
     /// The sync quantiser covers `[-sync_full_scale, +sync_full_scale]`.
     pub sync_full_scale: f64,

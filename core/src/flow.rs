@@ -598,6 +598,7 @@ pub fn settle_flow<const D: usize>(flow: &mut Flow<D>, t: f64) -> Result<(), Cor
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // loops over the three states read best indexed
 mod tests {
     use super::*;
     use crate::stepper::Reference;

@@ -204,16 +204,21 @@ pub struct PeriodicOrbit {
     pub closure: f64,
 }
 
-/// `k` returns to the section from the section point `s = [x2, x3]`: the
-/// point reached, the time taken, every intermediate point and the
-/// monodromy matrix (tangent with saltation, from just after the start's
-/// crossing to just after the last).
-fn returns(
-    p: &Params,
-    s: [f64; 2],
-    k: usize,
-    h: f64,
-) -> Result<([f64; 2], f64, Vec<[f64; 2]>, Vec<f64>, Matrix3<f64>), CoreError> {
+/// What `k` returns to the section give: the point reached, the time
+/// taken, every point passed (from the start), the return times, and the
+/// monodromy matrix.
+struct Returns {
+    end: [f64; 2],
+    period: f64,
+    points: Vec<[f64; 2]>,
+    times: Vec<f64>,
+    monodromy: Matrix3<f64>,
+}
+
+/// `k` returns to the section from the section point `s = [x2, x3]`, the
+/// monodromy matrix being the tangent with saltation from just after the
+/// start's crossing to just after the last.
+fn returns(p: &Params, s: [f64; 2], k: usize, h: f64) -> Result<Returns, CoreError> {
     let mut f = Flow::new(Pwa::jerk(p), &[0.0, s[0], s[1]], h, Some(0))?;
     let mut pts = vec![s];
     let mut times = Vec::with_capacity(k);
@@ -236,7 +241,13 @@ fn returns(
     }
     let end = *pts.last().unwrap_or(&s);
     pts.pop();
-    Ok((end, f.t(), pts, times, *f.tangent()))
+    Ok(Returns {
+        end,
+        period: f.t(),
+        points: pts,
+        times,
+        monodromy: *f.tangent(),
+    })
 }
 
 /// Refine a period-`k` orbit from a nearby section point by Newton's method
@@ -251,7 +262,13 @@ pub fn periodic_orbit(
     let mut s = s0;
     let mut best = None;
     for _ in 0..12 {
-        let (end, period, pts, times, mono) = returns(p, s, k, h)?;
+        let Returns {
+            end,
+            period,
+            points: pts,
+            times,
+            monodromy: mono,
+        } = returns(p, s, k, h)?;
         let r = Vector2::new(end[0] - s[0], end[1] - s[1]);
         let closure = r.norm();
         // Field just after the crossing at the end point (x1 = 0, mode x1 >= 0).
@@ -527,7 +544,7 @@ pub fn classify_map(
     let n_tr = (transient / dt).ceil() as usize;
     for i in 0..n_tr {
         prop.step(&mut x, 0.0);
-        if i % 64 == 0 && !(norm(&x) < DIVERGENCE_NORM) {
+        if i % 64 == 0 && norm(&x).partial_cmp(&DIVERGENCE_NORM) != Some(std::cmp::Ordering::Less) {
             c.end = x;
             c.why = format!("diverged during the transient (|x| = {:.2e})", norm(&x));
             return Ok(c);
@@ -558,7 +575,9 @@ pub fn classify_map(
             }
         });
         t = jac * t;
-        if !(norm(&x) < DIVERGENCE_NORM) || !qr_step(&mut t, &mut sums) {
+        if norm(&x).partial_cmp(&DIVERGENCE_NORM) != Some(std::cmp::Ordering::Less)
+            || !qr_step(&mut t, &mut sums)
+        {
             c.end = x;
             c.why = format!("diverged after the transient (|x| = {:.2e})", norm(&x));
             return Ok(c);
@@ -646,6 +665,7 @@ pub fn seeded_starts(base: [f64; 3], n: usize, seed: u64) -> Vec<[f64; 3]> {
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)] // loops over the three states read best indexed
 mod tests {
     use super::*;
     use crate::system::Gains;

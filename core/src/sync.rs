@@ -259,6 +259,65 @@ mod tests {
         assert!(r.final_error < 1e-8, "final |E| = {}", r.final_error);
     }
 
+    /// The conditional exponent and the simulation agree for the default
+    /// key: the exact CLE is negative at beta = -3.5 and positive at
+    /// beta = -1 (threshold about -2.2, `chaomask scan`), and from 20 seeded
+    /// starts the slave locks at -3.5 and never at -1.
+    #[test]
+    fn threshold_and_simulation_agree_from_twenty_starts() {
+        use crate::lyapunov::{LyapunovConfig, conditional_lyapunov};
+        let p = Params::DEFAULT;
+        let lcfg = LyapunovConfig {
+            duration: 1000.0,
+            ..LyapunovConfig::default()
+        };
+        let x0 = [0.1, 0.0, 0.0];
+        let locks =
+            conditional_lyapunov(&p, ControlLaw::Linear(Gains::beta(-3.5)), x0, &lcfg).unwrap();
+        let fails =
+            conditional_lyapunov(&p, ControlLaw::Linear(Gains::beta(-1.0)), x0, &lcfg).unwrap();
+        assert!(locks < -0.02 && fails > 0.005, "CLE {locks} / {fails}");
+        let starts = crate::orbit::seeded_starts([0.1, 0.0, 0.0], 20, 7);
+        let slaves = crate::orbit::seeded_starts([0.0, 0.0, 0.0], 21, 8);
+        for (k, (x0, y0)) in starts.iter().zip(&slaves[1..]).enumerate() {
+            let mut x = *x0;
+            let mut f = crate::flow::jerk_flow(&p, x, 0.05).unwrap();
+            crate::flow::settle_flow(&mut f, 100.0).unwrap();
+            x.copy_from_slice(f.state());
+            let y = [
+                x[0] + 10.0 * y0[0],
+                x[1] + 10.0 * y0[1],
+                x[2] + 10.0 * y0[2],
+            ];
+            let run = |beta: f64| {
+                run_sync(&SyncConfig {
+                    master: p,
+                    slave: p,
+                    law: ControlLaw::Linear(Gains::beta(beta)),
+                    x0: x,
+                    y0: y,
+                    h: 0.05,
+                    duration: 1500.0,
+                    threshold: 1e-6,
+                    record_every: 20,
+                    integrator: Integrator::Exact,
+                })
+                .unwrap()
+            };
+            let good = run(-3.5);
+            assert!(
+                good.sync_time.is_some(),
+                "start {k}: beta -3.5 did not lock"
+            );
+            let bad = run(-1.0);
+            assert!(
+                bad.sync_time.is_none() && bad.final_error > 1e-6,
+                "start {k}: beta -1 locked (final |E| {})",
+                bad.final_error
+            );
+        }
+    }
+
     #[test]
     fn envelope_fit_recovers_a_known_decay() {
         let trace: Vec<TracePoint> = (0..4000)

@@ -46,7 +46,9 @@ pub struct TxArgs {
     /// State that carries the message: x1 or x3.
     #[arg(long, default_value = "x1")]
     pub mask: String,
-    /// Message RMS relative to the masked state's RMS (dB).
+    /// Message RMS relative to the masked state's AC RMS (dB): its
+    /// fluctuation about its mean, what actually covers the message (x1's
+    /// mean carries nearly half its power and hides nothing).
     #[arg(long, default_value_t = -30.0, allow_hyphen_values = true)]
     pub level_db: f64,
     /// Where the chaos's spectral peak sits in the audio band (Hz): sets the

@@ -131,7 +131,7 @@ impl TxPlan {
             }
             (Some(other), _) => bail!("--format `{other}` is not f32, f64 or pcm16"),
         };
-        model.check_chaotic(false)?;
+        model.check_chaotic(true)?;
         let p = model.params;
 
         // The message.
@@ -185,7 +185,7 @@ impl TxPlan {
         };
         let stats = AttractorStats::measure(&p, dt, x0, 100.0, 2000.0)?;
         let k = mask.index();
-        let state_rms = stats.rms[k];
+        let state_rms = stats.std[k];
         let level = 10f64.powf(args.level_db / 20.0);
 
         // Lead-in from the receiver map's conditional exponent.
@@ -363,8 +363,8 @@ impl TxPlan {
         let s = &self.stats;
         let ctx = chaomask_channel::ImpairContext {
             sample_rate: self.header.sample_rate as f64,
-            sync_rms: s.rms[1],
-            masked_rms: s.rms[k],
+            sync_rms: s.std[1],
+            masked_rms: s.std[k],
             sync_full_scale: 1.25 * s.max[1].abs().max(s.min[1].abs()),
             masked_center: 0.5 * (s.max[k] + s.min[k]),
             masked_full_scale: 1.25 * 0.5 * (s.max[k] - s.min[k]),
