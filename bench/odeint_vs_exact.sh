@@ -8,7 +8,8 @@
 #   DURATION=100 SEED=3 RUNS=30 bench/odeint_vs_exact.sh
 #
 # Env: VENV (default /tmp/venv-odeint), BUILD (1; 0 skips `cargo build
-# --release -p chaomask`), DURATION (300), SEED (1), RUNS (20
+# --release -p chaomask`), DURATION (300), H_GRID (chaomask's output grid,
+# default its own 0.05; odeint uses the same), SEED (1), RUNS (20
 # chaomask runs), REPEAT (5 odeint calls), MIN_RATIO (100), CPU (0: pinned
 # with taskset when available).  Exits non-zero if a step fails or a
 # criterion (speed ratio >= MIN_RATIO, chaomask's errors <= odeint's) fails.
@@ -51,7 +52,7 @@ fi
 [ -x "$BIN" ] || { echo "no $BIN" >&2; exit 1; }
 
 OUT=$TMP/cm
-"${PIN[@]}" "$BIN" simulate sync --json --duration "$DURATION" --seed "$SEED" \
+"${PIN[@]}" "$BIN" simulate sync --json --duration "$DURATION" --seed "$SEED" ${H_GRID:+--h "$H_GRID"} \
     --repeat "${REPEAT_CM:-21}" --out "$OUT" --force >"$TMP/chaomask.json"
 [ -s "$OUT/sync.csv" ] || { echo "chaomask wrote no sync.csv" >&2; exit 1; }
 
@@ -64,7 +65,7 @@ EOF
 echo "start: x0 = $X0  y0 = $Y0  (seed $SEED), h = $H, duration $DURATION" >&2
 
 # end-to-end timing of the CLI (process start + integration + CSV/SVG/PNG)
-CM_CMD="$BIN simulate sync --json --duration $DURATION --seed $SEED --out $TMP/cm-bench --force"
+CM_CMD="$BIN simulate sync --json --duration $DURATION --seed $SEED ${H_GRID:+--h $H_GRID} --out $TMP/cm-bench --force"
 TIMING=()
 if command -v hyperfine >/dev/null 2>&1; then
     "${PIN[@]}" hyperfine -N --warmup 3 --runs "$RUNS" --style none \

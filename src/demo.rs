@@ -214,7 +214,8 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let rec_text = out.file("recovered.txt");
     let tx_file = out.file("transmission.wav");
     let wrong_key = out.file("wrong-key.toml");
-    let wrong = Params::PAPER.perturbed("c", 0.01)?;
+    // tx and rx run the default preset; the wrong key is it with c + 1 %.
+    let wrong = Params::DEFAULT.perturbed("c", 0.01)?;
     out.write(
         "wrong-key.toml",
         Key {

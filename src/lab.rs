@@ -62,9 +62,11 @@ pub struct SyncArgs {
     /// Time units to simulate.
     #[arg(long, default_value_t = 300.0)]
     pub duration: f64,
-    /// Look interval (time units): the exact flow's answer does not depend
-    /// on it; with --rk4 it is the RK4 step.
-    #[arg(long, default_value_t = 0.01)]
+    /// Look interval (time units): how often the error is looked at (the
+    /// trace, the sync time, the envelope's peaks); the exact flow's
+    /// trajectory does not depend on it. With --rk4 it is the RK4 step
+    /// (use 0.002 or less there).
+    #[arg(long, default_value_t = 0.05)]
     pub h: f64,
     /// Integrate with fixed-step RK4 across the switch instead of the exact
     /// event-located flow (for comparison).

@@ -84,10 +84,10 @@ fn text_over_tcp_has_no_bit_errors() {
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&text).unwrap());
 }
 
-/// A key file holding the paper preset with `c` off by +1 %.
+/// A key file holding the default preset (what tx uses) with `c` off by +1 %.
 fn write_wrong_key(dir: &std::path::Path) -> std::path::PathBuf {
     let key = dir.join("wrong.toml");
-    let mut p = chaomask_core::Params::PAPER;
+    let mut p = chaomask_core::Params::DEFAULT;
     p.c *= 1.01;
     std::fs::write(
         &key,
@@ -112,16 +112,16 @@ fn a_wrong_key_does_much_worse_than_the_right_one() {
         &["--input", &s(&speech)],
     );
     let wrong = num(&j, "snr_db");
-    // Measured here: 35.6 dB, against 120 dB with the right key: at the
+    // Measured here: 35.1 dB, against 118.0 dB with the right key: at the
     // default -30 dB masking a 1 % key error still recovers the speech.
     assert!(wrong < 50.0, "wrong key still gives {wrong} dB");
 }
 
 #[test]
 fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
-    // The mismatch error is fixed by the key error (-65.6 dB of x1 at
-    // c + 1 %), so a message 80 dB under x1 is buried under it, while the
-    // right key's floor on an f64 wire is rounding (~-330 dB of x1).
+    // The mismatch error is fixed by the key error (about -65 dB of x1's
+    // fluctuation at c + 1 %), so a message 80 dB under it is buried, while
+    // the right key's floor on an f64 wire is rounding (~-330 dB of x1).
     let dir = tempfile::tempdir().unwrap();
     let key = write_wrong_key(dir.path());
     let speech = sample("speech-16k-mono-s16.wav");
@@ -135,7 +135,7 @@ fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
     ];
     let right = send("tcp", &["--reference", &s(&speech)], &tx);
     let wrong = send("tcp", &["--key", &s(&key), "--reference", &s(&speech)], &tx);
-    // Measured here: 246.5 dB against -14.4 dB (correlation 0.19).
+    // Measured here: 245.0 dB against -14.9 dB (correlation 0.18).
     let (r, w) = (num(&right, "snr_db"), num(&wrong, "snr_db"));
     assert!(r >= 100.0, "right key {r} dB");
     assert!(w < 0.0, "a 1 % wrong key still gives {w} dB");

@@ -478,6 +478,9 @@ impl<const D: usize> Flow<D> {
         let mut t = 0.5 * (lo + hi);
         for _ in 0..100 {
             let g = poly.comp(s, t);
+            if g == 0.0 {
+                return t;
+            }
             if out(g) {
                 hi = t;
             } else {
@@ -488,11 +491,16 @@ impl<const D: usize> Flow<D> {
             }
             let d = poly.dcomp(s, t);
             let next = t - g / d;
-            t = if next > lo && next < hi && d != 0.0 {
-                next
+            if next > lo && next < hi && d != 0.0 {
+                // Newton converges from one side, so the bracket alone
+                // would not close: stop when the step is at rounding.
+                if (next - t).abs() <= 4.0 * f64::EPSILON * t.abs().max(1e-300) {
+                    return next;
+                }
+                t = next;
             } else {
-                0.5 * (lo + hi)
-            };
+                t = 0.5 * (lo + hi);
+            }
         }
         hi
     }

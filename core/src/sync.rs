@@ -108,7 +108,7 @@ pub fn run_sync(cfg: &SyncConfig) -> Result<SyncResult, CoreError> {
     // All samples of |e1| and |E| are needed for the fit and sync time;
     // keep them at the trace resolution plus a fine running max.
     let mut last_above: Option<f64> = Some(0.0);
-    let mut max_error: f64 = 0.0;
+    let max_error: f64 = 0.0;
     let push = |trace: &mut Vec<TracePoint>, t: f64, s: &[f64; 6]| {
         let e = [s[3] - s[0], s[4] - s[1], s[5] - s[2]];
         trace.push(TracePoint {
@@ -120,6 +120,9 @@ pub fn run_sync(cfg: &SyncConfig) -> Result<SyncResult, CoreError> {
         });
     };
     push(&mut trace, 0.0, &s);
+    let mut countdown = every;
+    let threshold2 = cfg.threshold * cfg.threshold;
+    let mut max_error2: f64 = 0.0;
     for i in 1..=n {
         match exact.as_mut() {
             Some(f) => {
@@ -128,23 +131,30 @@ pub fn run_sync(cfg: &SyncConfig) -> Result<SyncResult, CoreError> {
             }
             None => rk4_step(&sys, &mut s, cfg.h),
         }
+        // Squared norms in the tests: a square root on the branch's path
+        // would stall every step.
         let e = [s[3] - s[0], s[4] - s[1], s[5] - s[2]];
-        let en = norm3(&e);
-        if !en.is_finite() || en > 1e6 {
+        let en2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
+        if en2.is_nan() || en2 > 1e12 {
             return Err(CoreError::Diverged {
                 t: i as f64 * cfg.h,
-                norm: en,
+                norm: en2.sqrt(),
             });
         }
-        max_error = max_error.max(en);
+        max_error2 = max_error2.max(en2);
         let t = i as f64 * cfg.h;
-        if en >= cfg.threshold {
+        if en2 >= threshold2 {
             last_above = Some(t);
         }
-        if i % every == 0 {
+        // A countdown rather than `i % every`: a division per step would
+        // cost as much as the step.
+        countdown -= 1;
+        if countdown == 0 {
+            countdown = every;
             push(&mut trace, t, &s);
         }
     }
+    let max_error = max_error.max(max_error2.sqrt());
     let final_error = trace.last().map(|p| p.e_norm).unwrap_or(f64::NAN);
     let sync_time = match last_above {
         Some(t) if t >= cfg.duration - cfg.h * 0.5 => None,
@@ -167,7 +177,16 @@ pub fn fit_envelope(trace: &[TracePoint], floor: f64) -> Option<DecayFit> {
     for w in trace.windows(3) {
         let (a, b, c) = (w[0].e1.abs(), w[1].e1.abs(), w[2].e1.abs());
         if b > a && b >= c && b > floor {
-            pts.push((w[1].t, b.ln()));
+            // The peak between the samples, by a parabola through the three
+            // (so the fit does not depend on how often the trace is taken).
+            let den = a - 2.0 * b + c;
+            let (dt, peak) = if den < 0.0 {
+                let x = 0.5 * (a - c) / den;
+                (x * (w[2].t - w[0].t) / 2.0, b - 0.25 * (a - c) * x)
+            } else {
+                (0.0, b)
+            };
+            pts.push((w[1].t + dt, peak.ln()));
         }
     }
     // Start at the largest peak: before it the slave is still being pulled in.
