@@ -261,7 +261,7 @@ fn rx_facing_garbage_wrong_version_or_a_cut_stream_errors_without_panic() {
     let (ok, err) = raw_client(b"CMSK\x07\x01\x10\x00\x00\x00");
     assert!(!ok);
     assert!(err.contains('7') && err.contains("version"), "{err}");
-    let (ok, err) = raw_client(b"CMSK\x01\x02\xff\xff\xff\x7f");
+    let (ok, err) = raw_client(b"CMSK\x02\x02\xff\xff\xff\x7f");
     assert!(!ok && !err.contains("panicked"), "{err}");
     // A valid header, then the connection closes mid-stream.
     let mut buf = bytes::BytesMut::new();
@@ -280,6 +280,7 @@ fn rx_facing_garbage_wrong_version_or_a_cut_stream_errors_without_panic() {
         symbol_len: 0,
         text_amplitude: 0.0,
         orig_len: 1000,
+        design: chaomask_channel::LinkDesign::Injection { sigma: 2.0 },
     })
     .encode(&mut buf);
     let (ok, err) = raw_client(&buf);
@@ -362,4 +363,48 @@ fn a_different_simulation_rate_resamples_both_ways() {
     let b = hound::WavReader::open(&out).unwrap();
     assert_eq!(a.spec(), b.spec());
     assert_eq!(a.duration(), b.duration());
+}
+
+/// The header carries the coupling the lead-in was sized for: rx uses it
+/// by default, and a receiver that chooses another is told, naming both.
+#[test]
+fn the_receiver_follows_the_headers_design_and_names_a_mismatch() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t.wav");
+    let speech = sample("speech-16k-mono-s16.wav");
+    tx_to_file(&t, &["--input", &s(&speech), "--format", "f32"]);
+    let from = format!("file:{}", s(&t));
+    let rx = |extra: &[&str]| {
+        let mut a = vec![
+            "rx",
+            "--from",
+            &from,
+            "--json",
+            "--reference",
+            speech.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        run(&a)
+    };
+    let o = rx(&[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("sized its lead-in"), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(num(&j, "snr_db") > 100.0, "{j}");
+    let o = rx(&["--sigma", "1"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("sigma = 2") && e.contains("sigma = 1") && e.contains("may not be locked"),
+        "{e}"
+    );
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let notes = j["notes"].to_string();
+    assert!(notes.contains("sized its lead-in"), "{notes}");
+    // Measured: 71.7 dB, not locked when the message starts (the lead-in
+    // was sized for sigma = 2).
+    assert!(num(&j, "snr_db") < 100.0, "{j}");
+    let o = rx(&["--sigma", "1", "--beta", "-10"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--sigma = 1 applies"), "{}", stderr(&o));
 }

@@ -40,6 +40,7 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
             symbol_len: 0,
             text_amplitude: 0.0,
             orig_len: 0,
+            design: chaomask_channel::LinkDesign::Injection { sigma: 2.0 },
         }))
         .await?;
         // One frame, refilled in place: no per-sample or per-frame allocation.

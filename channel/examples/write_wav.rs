@@ -36,6 +36,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         symbol_len: 0,
         text_amplitude: 0.0,
         orig_len: 0,
+        design: chaomask_channel::LinkDesign::Injection { sigma: 2.0 },
     }))?;
     let pairs: Vec<[f64; 2]> = (0..8000)
         .map(|i| {

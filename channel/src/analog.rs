@@ -868,6 +868,7 @@ mod tests {
             symbol_len: 64,
             text_amplitude: 0.0123,
             orig_len: 17,
+            design: crate::frame::LinkDesign::Injection { sigma: 2.0 },
         }
     }
 

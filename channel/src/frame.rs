@@ -2,7 +2,7 @@
 //! [`Frame::encode`] / [`Frame::decode`] on [`bytes`], shared by the TCP
 //! codec, single UDP datagrams and the WAV file's `cmsk` chunk.
 //!
-//! # Byte layout (version 1, everything little-endian)
+//! # Byte layout (version 2, everything little-endian)
 //!
 //! Every frame is a 10-byte prefix followed by a payload:
 //!
@@ -14,7 +14,7 @@
 //! | 6      | 4    | payload length `u32` (≤ [`MAX_FRAME_BYTES`]) |
 //! | 10     | len  | payload                                 |
 //!
-//! **Header** payload (68 bytes, or 92 when the wire is `Pcm16`):
+//! **Header** payload (80 bytes, or 104 when the wire is `Pcm16`):
 //!
 //! | off | size | field |
 //! |----:|-----:|-------|
@@ -33,7 +33,13 @@
 //! | 48 | 4 | `symbol_len` u32 |
 //! | 52 | 8 | `text_amplitude` f64 (finite) |
 //! | 60 | 8 | `orig_len` u64: message length in samples at the original rate (audio) or bytes (text) |
-//! | 68 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
+//! | 68 | 1 | `design`: the receiver coupling the lead-in was sized for: 0 designed injection, 1 the paper's held `u = beta e2` |
+//! | 69 | 3 | reserved: written 0, ignored on read |
+//! | 72 | 8 | `design` value f64: sigma (finite, > 0) for 0, beta (finite) for 1 |
+//! | 80 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
+//!
+//! Version 2 added `design` (the contract between the transmitter's
+//! lead-in and the receiver's coupling).
 //!
 //! **Data** payload (24 + count · 2 · width bytes):
 //!
@@ -58,7 +64,7 @@ use bytes::{Buf, BufMut, BytesMut};
 use thiserror::Error;
 
 /// The wire version this build speaks.
-pub const VERSION: u8 = 1;
+pub const VERSION: u8 = 2;
 /// Every frame starts with these four bytes.
 pub const MAGIC: [u8; 4] = *b"CMSK";
 /// Bytes before the payload: magic, version, type, payload length.
@@ -74,7 +80,7 @@ pub const SAMPLE_RATE_RANGE: std::ops::RangeInclusive<u32> = 1..=1_000_000;
 const TYPE_HEADER: u8 = 1;
 const TYPE_DATA: u8 = 2;
 const TYPE_END: u8 = 3;
-const HEADER_LEN: usize = 68;
+const HEADER_LEN: usize = 80;
 const HEADER_PCM16_EXTRA: usize = 24;
 const DATA_FIXED_LEN: usize = 24;
 const END_LEN: usize = 20;
@@ -219,6 +225,30 @@ pub struct Header {
     /// Message length at the original rate (audio samples) or in bytes
     /// (text), so the receiver's output has exactly the original length.
     pub orig_len: u64,
+    /// The receiver coupling the transmitter sized the lead-in for.
+    pub design: LinkDesign,
+}
+
+/// The receiver coupling a transmission's lead-in was sized for: a
+/// receiver with another one may not be locked when the message starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LinkDesign {
+    /// The injection gain designed on the discrete map with error decay
+    /// `sigma` per time unit (`chaomask-rx --sigma`).
+    Injection { sigma: f64 },
+    /// The paper's `u = beta e2`, sampled and held (`chaomask-rx --beta`).
+    Held { beta: f64 },
+}
+
+impl std::fmt::Display for LinkDesign {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkDesign::Injection { sigma } => {
+                write!(f, "the designed injection with sigma = {sigma}")
+            }
+            LinkDesign::Held { beta } => write!(f, "the held u = beta e2 with beta = {beta}"),
+        }
+    }
 }
 
 /// A run of consecutive `[sync, masked]` sample pairs.
@@ -287,6 +317,15 @@ impl Header {
                 self.text_amplitude,
                 "must be finite",
             ));
+        }
+        match self.design {
+            LinkDesign::Injection { sigma } if !(sigma.is_finite() && sigma > 0.0) => {
+                return Err(bad_field("design sigma", sigma, "must be finite and > 0"));
+            }
+            LinkDesign::Held { beta } if !beta.is_finite() => {
+                return Err(bad_field("design beta", beta, "must be finite"));
+            }
+            _ => {}
         }
         if let WireFormat::Pcm16 {
             sync_scale,
@@ -468,6 +507,13 @@ fn encode_header(h: &Header, dst: &mut BytesMut) {
     dst.put_u32_le(h.symbol_len);
     dst.put_f64_le(h.text_amplitude);
     dst.put_u64_le(h.orig_len);
+    let (tag, value) = match h.design {
+        LinkDesign::Injection { sigma } => (0u8, sigma),
+        LinkDesign::Held { beta } => (1u8, beta),
+    };
+    dst.put_u8(tag);
+    dst.put_bytes(0, 3);
+    dst.put_f64_le(value);
     if let WireFormat::Pcm16 {
         sync_scale,
         masked_center,
@@ -529,6 +575,22 @@ fn decode_header(mut p: &[u8]) -> Result<Header, FrameError> {
     let symbol_len = p.get_u32_le();
     let text_amplitude = p.get_f64_le();
     let orig_len = p.get_u64_le();
+    let design_tag = p.get_u8();
+    p.advance(3);
+    let design_value = p.get_f64_le();
+    let design = match design_tag {
+        0 => LinkDesign::Injection {
+            sigma: design_value,
+        },
+        1 => LinkDesign::Held { beta: design_value },
+        t => {
+            return Err(bad_field(
+                "design",
+                t,
+                "must be 0 (designed injection) or 1 (held beta)",
+            ));
+        }
+    };
     let wire = match wire_tag {
         0 => WireFormat::F32,
         1 => WireFormat::F64,
@@ -553,6 +615,7 @@ fn decode_header(mut p: &[u8]) -> Result<Header, FrameError> {
         symbol_len,
         text_amplitude,
         orig_len,
+        design,
     };
     h.validate()?;
     Ok(h)
@@ -743,6 +806,7 @@ mod tests {
             symbol_len: 0,
             text_amplitude: 0.0,
             orig_len: 0,
+            design: LinkDesign::Injection { sigma: 2.0 },
         }
     }
 
@@ -845,6 +909,32 @@ mod tests {
     }
 
     #[test]
+    fn the_design_field_round_trips_and_is_checked() {
+        let mut h = header(WireFormat::F32);
+        for d in [
+            LinkDesign::Injection { sigma: 2.0 },
+            LinkDesign::Held { beta: -10.0 },
+        ] {
+            h.design = d;
+            let mut buf = BytesMut::new();
+            Frame::Header(h.clone()).encode(&mut buf);
+            assert_eq!(
+                Frame::decode(&mut buf).unwrap(),
+                Some(Frame::Header(h.clone()))
+            );
+        }
+        h.design = LinkDesign::Injection { sigma: -1.0 };
+        assert!(h.validate().unwrap_err().to_string().contains("sigma"));
+        // An unknown design tag (offset 68 of the payload) is refused.
+        h.design = LinkDesign::Injection { sigma: 2.0 };
+        let mut buf = BytesMut::new();
+        Frame::Header(h).encode(&mut buf);
+        buf[10 + 68] = 7;
+        let e = Frame::decode(&mut buf).unwrap_err().to_string();
+        assert!(e.contains("design"), "{e}");
+    }
+
+    #[test]
     fn version_mismatch_names_both_versions() {
         let mut buf = BytesMut::from(&b"CMSK\x07"[..]);
         let err = Frame::decode(&mut buf).unwrap_err();
@@ -852,12 +942,12 @@ mod tests {
             err,
             FrameError::VersionMismatch {
                 got: 7,
-                expected: 1
+                expected: VERSION
             }
         );
         assert!(
             err.to_string()
-                .contains("peer speaks wire version 7, this build speaks 1")
+                .contains("peer speaks wire version 7, this build speaks 2")
         );
     }
 
@@ -877,7 +967,7 @@ mod tests {
 
     #[test]
     fn oversize_is_rejected_before_the_payload_arrives() {
-        let mut buf = BytesMut::from(&b"CMSK\x01\x02"[..]);
+        let mut buf = BytesMut::from(&b"CMSK\x02\x02"[..]);
         buf.put_u32_le(u32::MAX);
         assert_eq!(
             Frame::decode(&mut buf),
@@ -890,12 +980,12 @@ mod tests {
 
     #[test]
     fn unknown_type_and_bad_lengths_are_errors() {
-        let mut buf = BytesMut::from(&b"CMSK\x01\x09"[..]);
+        let mut buf = BytesMut::from(&b"CMSK\x02\x09"[..]);
         assert_eq!(
             Frame::decode(&mut buf),
             Err(FrameError::UnknownFrameType { ty: 9 })
         );
-        let mut buf = BytesMut::from(&b"CMSK\x01\x03"[..]);
+        let mut buf = BytesMut::from(&b"CMSK\x02\x03"[..]);
         buf.put_u32_le(3);
         buf.put_slice(&[0; 3]);
         assert!(matches!(
@@ -1031,6 +1121,11 @@ mod tests {
                         symbol_len: sl,
                         text_amplitude: ta,
                         orig_len: sl as u64 * 3,
+                        design: if of {
+                            LinkDesign::Held { beta: -g }
+                        } else {
+                            LinkDesign::Injection { sigma: dt }
+                        },
                     })
                 },
             );
@@ -1108,7 +1203,7 @@ mod tests {
             len in any::<u32>(),
             rest in proptest::collection::vec(any::<u8>(), 0..512),
         ) {
-            let mut buf = BytesMut::from(&b"CMSK\x01"[..]);
+            let mut buf = BytesMut::from(&b"CMSK\x02"[..]);
             buf.put_u8(ty);
             buf.put_u32_le(len);
             buf.put_slice(&rest);

@@ -6,7 +6,7 @@
 
 use chaomask_channel::analog::{AnalogDecoder, AnalogEncoder, AnalogScale, Levels};
 use chaomask_channel::{
-    ChannelError, Frame, Header, ImpairContext, Impairments, MessageKind, WireFormat,
+    ChannelError, Frame, Header, ImpairContext, Impairments, LinkDesign, MessageKind, WireFormat,
 };
 use chaomask_core::Params;
 use chaomask_core::link::{
@@ -67,6 +67,7 @@ fn transmit(msg_s: f64, text: Option<&[u8]>) -> Link {
         symbol_len,
         text_amplitude: if text.is_some() { amp } else { 0.0 },
         orig_len: text.map(|t| t.len() as u64).unwrap_or(body.len() as u64),
+        design: LinkDesign::Injection { sigma: 2.0 },
     };
     let scale = AnalogScale {
         sync_scale: 1.25 * stats.max[1].abs().max(stats.min[1].abs()),

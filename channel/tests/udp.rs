@@ -256,15 +256,15 @@ async fn garbage_wrong_versions_and_partial_datagrams_are_errors() {
         .unwrap();
     let mut buf = BytesMut::new();
     header().encode(&mut buf);
-    buf[4] = 2;
+    buf[4] = chaomask_channel::VERSION + 1;
     s.send_to(&buf, addr).await.unwrap();
     let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();
     assert!(
         matches!(
             err,
             ChannelError::Frame(FrameError::VersionMismatch {
-                got: 2,
-                expected: 1
+                got: 3,
+                expected: 2
             })
         ),
         "{err}"

@@ -19,7 +19,9 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
-use chaomask_channel::{Endpoint, Frame, FrameReceiver, Header, RecvOptions, WireFormat};
+use chaomask_channel::{
+    Endpoint, Frame, FrameReceiver, Header, LinkDesign, RecvOptions, WireFormat,
+};
 use chaomask_core::Params;
 use chaomask_core::cli::ModelArgs;
 use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
@@ -57,9 +59,11 @@ pub struct RxArgs {
     #[arg(long, default_value = "auto", allow_hyphen_values = true)]
     pub beta: String,
     /// Decay rate (per time unit) the `auto` design places the receiver's
-    /// error poles at.
-    #[arg(long, default_value_t = chaomask_core::link::DESIGN_SIGMA)]
-    pub sigma: f64,
+    /// error poles at. Default: the one the transmitter sized its lead-in
+    /// for (in the stream header); another value, or a numeric --beta that
+    /// differs from the header's design, gets a warning naming both.
+    #[arg(long)]
+    pub sigma: Option<f64>,
     /// The original message (WAV or text file), for metrics.
     #[arg(long)]
     pub reference: Option<PathBuf>,
@@ -186,6 +190,16 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
     {
         bail!("--beta = {b} is not a finite number");
     }
+    if let Some(s) = args.sigma {
+        if !(s.is_finite() && s > 0.0) {
+            bail!("--sigma = {s} must be positive (per time unit)");
+        }
+        if let Some(b) = fixed_beta {
+            bail!(
+                "--sigma = {s} applies to the designed coupling (--beta auto), not to --beta {b}"
+            );
+        }
+    }
     for (name, v) in [
         ("--accept-timeout-s", args.accept_timeout_s),
         ("--read-timeout-s", args.read_timeout_s),
@@ -222,6 +236,39 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         }
     }
     Ok(report)
+}
+
+/// The receiver's coupling from `--beta` / `--sigma` and the header's
+/// design: by default exactly the coupling the transmitter sized its
+/// lead-in for; any other choice is honoured, with the mismatch named.
+pub fn coupling_for(
+    beta_arg: &str,
+    sigma: Option<f64>,
+    design: LinkDesign,
+    params: &Params,
+    dt: f64,
+) -> Result<(Coupling, Option<String>)> {
+    let chosen = match (beta_arg, sigma) {
+        ("auto", None) => design,
+        ("auto", Some(sigma)) => LinkDesign::Injection { sigma },
+        (b, _) => LinkDesign::Held {
+            beta: b
+                .parse()
+                .map_err(|_| anyhow::anyhow!("--beta `{b}` is not a number or `auto`"))?,
+        },
+    };
+    let mismatch = (chosen != design).then(|| {
+        format!(
+            "the transmitter sized its lead-in for {design}; this receiver uses {chosen}, so it may not be locked when the message starts (the lock is reported)"
+        )
+    });
+    let coupling = match chosen {
+        LinkDesign::Injection { sigma } => {
+            chaomask_core::link::design_coupling(params, dt, sigma)?.0
+        }
+        LinkDesign::Held { beta } => Coupling::Held { beta },
+    };
+    Ok((coupling, mismatch))
 }
 
 /// `--beta`: `auto` designs the coupling on the discrete receiver map at
@@ -348,7 +395,13 @@ async fn receive(
         rng.random_range(-1.0..1.0),
         rng.random_range(-1.0..1.0),
     ];
-    let coupling = resolve_coupling(&args.beta, args.sigma, &params, header.dt)?;
+    let (coupling, mismatch) =
+        coupling_for(&args.beta, args.sigma, header.design, &params, header.dt)?;
+    if let Some(m) = &mismatch
+        && !args.quiet
+    {
+        eprintln!("warning: {m}");
+    }
     let mut receiver = Receiver {
         slave: SlaveMap::with_coupling(params, coupling, header.dt, Quant::None, y0),
         mask,
@@ -421,7 +474,7 @@ async fn receive(
         }
     }
     let total = header.lead_in + header.message_len.unwrap_or(0);
-    let mut notes = Vec::new();
+    let mut notes: Vec<String> = mismatch.into_iter().collect();
     match end {
         Some(e) => {
             if e.total_samples != total {

@@ -312,6 +312,13 @@ impl TxPlan {
             symbol_len,
             text_amplitude: text_amp,
             orig_len,
+            // The contract: the coupling the lead-in was sized for.
+            design: match args.design_beta {
+                Some(beta) => chaomask_channel::LinkDesign::Held { beta },
+                None => chaomask_channel::LinkDesign::Injection {
+                    sigma: chaomask_core::link::DESIGN_SIGMA,
+                },
+            },
         };
         header.validate().context("building the stream header")?;
         let tx = Transmitter {

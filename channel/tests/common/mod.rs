@@ -3,7 +3,9 @@
 
 #![allow(dead_code)]
 
-use chaomask_channel::{Crc, Data, End, Frame, Header, MessageKind, SampleKind, WireFormat};
+use chaomask_channel::{
+    Crc, Data, End, Frame, Header, LinkDesign, MessageKind, SampleKind, WireFormat,
+};
 
 pub fn header(wire: WireFormat) -> Header {
     Header {
@@ -21,6 +23,7 @@ pub fn header(wire: WireFormat) -> Header {
         symbol_len: 0,
         text_amplitude: 0.0,
         orig_len: 0,
+        design: LinkDesign::Injection { sigma: 2.0 },
     }
 }
 
