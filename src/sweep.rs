@@ -412,13 +412,15 @@ fn run_one(
         spec.samples.extend(e.samples.iter().cloned());
     }
     let s = &sc.stats;
+    let msg_peak = gain * msg.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let f = chaomask_core::link::FullScale::of(s, pt.mask, msg_peak);
     let ctx = ImpairContext {
         sample_rate: fs,
         sync_rms: s.std[1],
         masked_rms: s.std[k],
-        sync_full_scale: 1.25 * s.max[1].abs().max(s.min[1].abs()),
-        masked_center: 0.5 * (s.max[k] + s.min[k]),
-        masked_full_scale: 1.25 * 0.5 * (s.max[k] - s.min[k]) + gain,
+        sync_full_scale: f.sync,
+        masked_center: f.masked_center,
+        masked_full_scale: f.masked,
     };
     let mut imp = if spec.samples.is_empty() {
         None

@@ -408,3 +408,32 @@ fn the_receiver_follows_the_headers_design_and_names_a_mismatch() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("--sigma = 1 applies"), "{}", stderr(&o));
 }
+
+/// `--impair quantize:16` on an f64 wire reproduces the 16-bit file wire
+/// exactly: the same full scales (`chaomask_core::link::FullScale`), the
+/// same grid, so the receiver sees the same numbers and writes the same
+/// WAV to the last sample.
+#[test]
+fn quantize_16_reproduces_the_16_bit_file_wire_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    let t = dir.path().join("t.wav");
+    let (a, b) = (dir.path().join("a.wav"), dir.path().join("b.wav"));
+    tx_to_file(&t, &["--input", &s(&speech)]);
+    let ja = rx_from_file(&t, &["--reference", &s(&speech), "--output", &s(&a)]);
+    let jb = send(
+        "tcp",
+        &["--reference", &s(&speech), "--output", &s(&b)],
+        &[
+            "--input",
+            &s(&speech),
+            "--format",
+            "f64",
+            "--impair",
+            "quantize:16",
+        ],
+    );
+    assert_eq!(num(&ja, "snr_db"), num(&jb, "snr_db"), "{ja}\n{jb}");
+    assert!(num(&ja, "snr_db") > 50.0, "{ja}");
+    assert!(std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap());
+}

@@ -677,6 +677,34 @@ impl Receiver {
     }
 }
 
+/// Headroom of every full scale over the attractor's range (25 %).
+pub const HEADROOM: f64 = 1.25;
+
+/// How the two channel signals map onto a bounded wire (16-bit file,
+/// `--impair quantize`, a sound card): the sync signal on `±sync`, the
+/// masked one on `masked_center ± masked`; each the attractor's range with
+/// [`HEADROOM`], and the masked one also the message's peak. The one place
+/// these scales are computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FullScale {
+    pub sync: f64,
+    pub masked_center: f64,
+    pub masked: f64,
+}
+
+impl FullScale {
+    /// From the attractor's statistics, the masked state and the peak of
+    /// the message as sent (gain × peak).
+    pub fn of(stats: &AttractorStats, mask: MaskState, msg_peak: f64) -> FullScale {
+        let k = mask.index();
+        FullScale {
+            sync: HEADROOM * stats.max[1].abs().max(stats.min[1].abs()),
+            masked_center: 0.5 * (stats.max[k] + stats.min[k]),
+            masked: HEADROOM * 0.5 * (stats.max[k] - stats.min[k]) + msg_peak,
+        }
+    }
+}
+
 /// Statistics of the attractor seen through the link's own map.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct AttractorStats {

@@ -24,12 +24,11 @@ pub fn prepare(args: &TxArgs, endpoint: &Endpoint) -> Result<TxArgs> {
 /// masked state's attractor range (centred, so an AC-coupled path loses no
 /// DC step) with 25 % headroom, plus the message's peak.
 pub fn scale(plan: &TxPlan) -> AnalogScale {
-    let s = &plan.stats;
-    let k = plan.tx.mask.index();
+    let f = chaomask_core::link::FullScale::of(&plan.stats, plan.tx.mask, plan.msg_peak);
     AnalogScale {
-        sync_scale: 1.25 * s.max[1].abs().max(s.min[1].abs()),
-        masked_center: 0.5 * (s.max[k] + s.min[k]),
-        masked_scale: 1.25 * 0.5 * (s.max[k] - s.min[k]) + plan.msg_peak,
+        sync_scale: f.sync,
+        masked_center: f.masked_center,
+        masked_scale: f.masked,
     }
 }
 

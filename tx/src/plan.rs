@@ -6,8 +6,8 @@ use chaomask_channel::message::{MessageReader, Resampler, WavInfo};
 use chaomask_channel::{Endpoint, Header, MessageKind, WireFormat};
 use chaomask_core::cli::{Model, finite, read_bounded};
 use chaomask_core::link::{
-    AttractorStats, MaskState, MasterMap, Quant, Transmitter, dt_for_carrier, lead_in_samples,
-    link_conditional_lyapunov, peak_frequency,
+    AttractorStats, FullScale, MaskState, MasterMap, Quant, Transmitter, dt_for_carrier,
+    lead_in_samples, link_conditional_lyapunov, peak_frequency,
 };
 use chaomask_core::lyapunov::settle;
 use chaomask_core::text;
@@ -286,13 +286,11 @@ impl TxPlan {
 
         let wire = match wire {
             WireFormat::Pcm16 { .. } => {
-                let sync_scale = 1.25 * stats.max[1].abs().max(stats.min[1].abs());
-                let center = 0.5 * (stats.max[k] + stats.min[k]);
-                let half = 0.5 * (stats.max[k] - stats.min[k]);
+                let f = FullScale::of(&stats, mask, orig.3);
                 WireFormat::Pcm16 {
-                    sync_scale,
-                    masked_center: center,
-                    masked_scale: 1.25 * half + orig.3,
+                    sync_scale: f.sync,
+                    masked_center: f.masked_center,
+                    masked_scale: f.masked,
                 }
             }
             w => w,
@@ -368,13 +366,16 @@ impl TxPlan {
         }
         let k = self.tx.mask.index();
         let s = &self.stats;
+        // The same full scales as the 16-bit wire, so `quantize:16`
+        // reproduces it exactly.
+        let f = FullScale::of(s, self.tx.mask, self.msg_peak);
         let ctx = chaomask_channel::ImpairContext {
             sample_rate: self.header.sample_rate as f64,
             sync_rms: s.std[1],
             masked_rms: s.std[k],
-            sync_full_scale: 1.25 * s.max[1].abs().max(s.min[1].abs()),
-            masked_center: 0.5 * (s.max[k] + s.min[k]),
-            masked_full_scale: 1.25 * 0.5 * (s.max[k] - s.min[k]),
+            sync_full_scale: f.sync,
+            masked_center: f.masked_center,
+            masked_full_scale: f.masked,
         };
         Ok(Some(chaomask_channel::Impairments::new(
             spec,
