@@ -1179,7 +1179,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
             Reference::Audio(x)
         }
         (Some(p), MessageKind::Text) => Reference::Text(
-            chaomask_core::cli::read_bounded(p, text::MAX_TEXT_BYTES as u64)?.into_bytes(),
+            chaomask_cli::read_bounded(p, text::MAX_TEXT_BYTES as u64)?.into_bytes(),
         ),
     };
     let out = OutDir::open(&args.out, args.force)?;

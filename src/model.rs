@@ -1,3 +1,3 @@
 //! Re-export of the shared command-line pieces from `chaomask-core`.
 
-pub use chaomask_core::cli::*;
+pub use chaomask_cli::*;

@@ -16,10 +16,7 @@
 //! - [`filter`]: linear-phase FIR band filters (post-filter, attacks).
 //! - [`text`]: text framing as symbols.
 //! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
-//! - `cli` (feature `cli`): clap arguments for the model, shared by the binaries.
 
-#[cfg(feature = "cli")]
-pub mod cli;
 pub mod design;
 pub mod error;
 pub mod filter;

@@ -22,8 +22,8 @@ use anyhow::{Context, Result, bail};
 use chaomask_channel::{
     Endpoint, Frame, FrameReceiver, Header, LinkDesign, RecvOptions, WireFormat,
 };
+use chaomask_cli::ModelArgs;
 use chaomask_core::Params;
-use chaomask_core::cli::ModelArgs;
 use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
 use chaomask_core::metrics::Scores;
 use clap::Parser;

@@ -158,8 +158,7 @@ impl Sink {
                 }
                 let reference = match reference {
                     Some(p) => Some(
-                        chaomask_core::cli::read_bounded(p, text::MAX_TEXT_BYTES as u64)?
-                            .into_bytes(),
+                        chaomask_cli::read_bounded(p, text::MAX_TEXT_BYTES as u64)?.into_bytes(),
                     ),
                     None => None,
                 };

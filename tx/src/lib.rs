@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, bail};
 use chaomask_channel::{Crc, Data, End, Endpoint, Frame, FrameSender, SendOptions};
-use chaomask_core::cli::{ModelArgs, fmt_seconds};
+use chaomask_cli::{ModelArgs, fmt_seconds};
 use clap::Parser;
 
 pub use plan::{MessageSource, TxPlan};

@@ -4,7 +4,7 @@
 use anyhow::{Context, Result, bail};
 use chaomask_channel::message::{MessageReader, Resampler, WavInfo};
 use chaomask_channel::{Endpoint, Header, MessageKind, WireFormat};
-use chaomask_core::cli::{Model, finite, read_bounded};
+use chaomask_cli::{Model, finite, read_bounded};
 use chaomask_core::link::{
     AttractorStats, FullScale, MaskState, MasterMap, Quant, Transmitter, dt_for_carrier,
     lead_in_samples, link_conditional_lyapunov, peak_frequency,

@@ -1,16 +1,17 @@
-//! Command-line pieces shared by the `chaomask`, `chaomask-tx` and
-//! `chaomask-rx` binaries (feature `cli`): where the oscillator's parameters
-//! come from (`--preset`, `--key` or `--circuit`), resolved once into a
-//! [`Model`], and small flag validators. The only I/O in this crate is the
-//! bounded read of the key file here, behind the feature.
+//! chaomask-cli: command-line pieces shared by the `chaomask`,
+//! `chaomask-tx` and `chaomask-rx` binaries: where the oscillator's
+//! parameters come from (`--preset`, `--key` or `--circuit`), resolved once
+//! into a [`Model`], the key's orbit check before a transmission, and small
+//! flag validators. The bounded read of the key file lives here, so that
+//! `chaomask-core` stays pure (no I/O, no clap, no anyhow).
 
 use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use crate::orbit::{Classification, OrbitClass, SpectrumConfig, classify_flow};
-use crate::{Circuit, Key, Params};
+use chaomask_core::orbit::{Classification, OrbitClass, SpectrumConfig, classify_flow};
+use chaomask_core::{Circuit, Key, Params};
 
 /// Maximum size of a key file (bytes), checked before reading it.
 pub const MAX_KEY_BYTES: u64 = 64 * 1024;
@@ -180,8 +181,8 @@ pub fn fmt_seconds(s: f64) -> String {
 }
 
 /// Parse `alpha=1,beta=-10,gamma=0` (any subset).
-pub fn parse_gains(s: &str) -> Result<crate::Gains> {
-    let mut g = crate::Gains::default();
+pub fn parse_gains(s: &str) -> Result<chaomask_core::Gains> {
+    let mut g = chaomask_core::Gains::default();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         let Some((k, v)) = part.split_once('=') else {
             bail!("bad gains `{s}`: `{part}` is not NAME=VALUE (names: alpha, beta, gamma)");
