@@ -437,3 +437,65 @@ fn quantize_16_reproduces_the_16_bit_file_wire_exactly() {
     assert!(num(&ja, "snr_db") > 50.0, "{ja}");
     assert!(std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap());
 }
+
+/// SIGTERM (or Ctrl-C) mid-stream stops the receiver cleanly: a non-zero
+/// exit naming the signal, no output file and no temporary file left.
+#[cfg(unix)]
+#[test]
+fn sigterm_mid_stream_stops_rx_and_leaves_no_file() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec.wav");
+    let rx = start_rx("tcp", &["--output", &s(&out), "--read-timeout-s", "60"]);
+    let addr = rx.addr.trim_start_matches("tcp://").to_string();
+    let mut conn = std::net::TcpStream::connect(&addr).unwrap();
+    let mut buf = bytes::BytesMut::new();
+    chaomask_channel::Frame::Header(chaomask_channel::Header {
+        sample_rate: 16000,
+        kind: chaomask_channel::MessageKind::Audio,
+        masked_state: 1,
+        lead_in: 100,
+        message_len: Some(100_000),
+        dt: 0.5,
+        msg_gain: 0.1,
+        wire: chaomask_channel::WireFormat::F32,
+        orig_sample_rate: 16000,
+        orig_bits: 16,
+        orig_float: false,
+        symbol_len: 0,
+        text_amplitude: 0.0,
+        orig_len: 100_000,
+        design: chaomask_channel::LinkDesign::Injection { sigma: 2.0 },
+    })
+    .encode(&mut buf);
+    conn.write_all(&buf).unwrap();
+    // Wait (bounded) until rx has opened its temporary output file.
+    let part = || {
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .any(|e| e.file_name().to_string_lossy().ends_with(".part"))
+    };
+    let t0 = std::time::Instant::now();
+    while !part() && t0.elapsed() < std::time::Duration::from_secs(20) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    assert!(part(), "rx never opened its output");
+    let pid = rx.child.id().to_string();
+    // The shell's own `kill` builtin: no procps needed.
+    let k = std::process::Command::new("sh")
+        .args(["-c", &format!("kill -TERM {pid}")])
+        .status()
+        .unwrap();
+    assert!(k.success());
+    let (ok, _, err) = rx.finish();
+    drop(conn);
+    assert!(!ok, "rx exited 0 after SIGTERM");
+    assert!(err.contains("stopped by SIGTERM"), "{err}");
+    let left: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name())
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}

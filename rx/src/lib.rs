@@ -223,7 +223,13 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         .enable_all()
         .build()
         .context("starting the async runtime")?;
-    let report = rt.block_on(receive(args, &endpoint, model.params, model.describe()))?;
+    let report = rt.block_on(receive_until(
+        args,
+        &endpoint,
+        model.params,
+        model.describe(),
+        os_shutdown(),
+    ))?;
     if let Some(path) = &args.metrics_json {
         let json = serde_json::to_vec_pretty(&report)?;
         chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
@@ -346,6 +352,47 @@ impl LockTracker {
         if self.gap_start.is_none() {
             self.gap_start = Some(resume_at);
         }
+    }
+}
+
+/// Ctrl-C (SIGINT) or SIGTERM, whichever comes first; its name.
+pub async fn os_shutdown() -> String {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => tokio::select! {
+                _ = tokio::signal::ctrl_c() => "Ctrl-C (SIGINT)".to_string(),
+                _ = term.recv() => "SIGTERM".to_string(),
+            },
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+                "Ctrl-C (SIGINT)".to_string()
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+        "Ctrl-C".to_string()
+    }
+}
+
+/// Receive until the stream ends or `shutdown` resolves (with the reason),
+/// whichever comes first (the shutdown is passed in, as mini-redis passes
+/// its own). On shutdown the reception is dropped where it stands: the
+/// output's temporary file is removed with it, nothing is written, and
+/// the result is an error naming the reason.
+pub async fn receive_until(
+    args: &RxArgs,
+    endpoint: &Endpoint,
+    params: Params,
+    model: String,
+    shutdown: impl std::future::Future<Output = String>,
+) -> Result<RxReport> {
+    tokio::select! {
+        r = receive(args, endpoint, params, model) => r,
+        why = shutdown => bail!("stopped by {why} before the stream ended: nothing was written"),
     }
 }
 
