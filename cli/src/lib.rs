@@ -22,7 +22,7 @@ pub struct ModelArgs {
     /// chaotic) | paper (the paper's values: a period-4 cycle) | linz-sprott.
     #[arg(long, default_value = "default")]
     pub preset: String,
-    /// TOML key file with [params] (the shared secret); overrides --preset.
+    /// TOML key file with a params table (the shared secret); overrides --preset.
     #[arg(long, conflicts_with = "circuit")]
     pub key: Option<PathBuf>,
     /// Circuit component values, e.g. R=47k,C=0.1n,Rv=71.1k,R1=10k,R2=58k

@@ -36,7 +36,7 @@ use sink::Sink;
 #[command(name = "chaomask-rx", version, about = "chaomask receiver")]
 pub struct RxArgs {
     /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind),
-    /// file:PATH.wav, or audio[:DEVICE] (the sound card; `audio` feature).
+    /// file:PATH.wav, or audio or audio:DEVICE (the sound card; `audio` feature).
     #[arg(long, required_unless_present = "list_devices", default_value = "")]
     pub from: String,
     /// List the sound-card devices (for audio:DEVICE) and exit.

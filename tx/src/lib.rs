@@ -35,7 +35,7 @@ pub struct TxArgs {
     #[arg(long, group = "message")]
     pub text_file: Option<PathBuf>,
     /// Where to send: tcp://HOST:PORT, udp://HOST:PORT, file:PATH.wav, or
-    /// audio[:DEVICE] (the sound card; needs the `audio` feature).
+    /// audio or audio:DEVICE (the sound card; needs the `audio` feature).
     #[arg(long, required_unless_present = "list_devices", default_value = "")]
     pub to: String,
     /// List the sound-card devices (for audio:DEVICE) and exit.
