@@ -6,7 +6,6 @@ mod attack;
 mod chaos_cmd;
 mod demo;
 mod design_cmd;
-mod eavesdrop;
 mod lab;
 mod model;
 mod out;

@@ -13,11 +13,14 @@
 //! - [`lyapunov`]: largest and conditional Lyapunov exponents.
 //! - [`sync`]: the synchronisation experiment and envelope fit.
 //! - [`link`]: the discrete-time transmitter/receiver maps at the sample clock.
+//! - [`eavesdrop`]: the key-free and key-estimating attacks on a
+//!   transmission's public signals.
 //! - [`filter`]: linear-phase FIR band filters (post-filter, attacks).
 //! - [`text`]: text framing as symbols.
 //! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
 
 pub mod design;
+pub mod eavesdrop;
 pub mod error;
 pub mod filter;
 pub mod flow;

@@ -12,10 +12,21 @@
 //!   quadrature and local polynomial (Savitzky–Golay, quadratic) detrending
 //!   of the integration constant and drift.
 
-use anyhow::{Result, bail};
 use nalgebra::{DMatrix, DVector};
 
-use crate::attack::Transmission;
+use super::Recording;
+use super::dsp::{integrate, power_spectrum};
+use crate::error::CoreError;
+
+type Result<T> = std::result::Result<T, CoreError>;
+
+fn comb_error(why: String) -> CoreError {
+    CoreError::OutOfRange {
+        what: "comb fit".into(),
+        value: f64::NAN,
+        why,
+    }
+}
 
 /// Phase-regression estimate of the frequency (cycles per sample) of the
 /// line nearest `f_coarse`: the signal is demodulated at `f_coarse` in
@@ -84,7 +95,9 @@ fn harmonics_at(f: f64, n: usize, c: &mut [f64], s: &mut [f64]) {
 /// of `x[from..]`'s power (about its mean) it explains.
 pub fn fit_comb(x: &[f64], f: f64, from: usize) -> Result<(Vec<f64>, f64)> {
     if !(f > 0.0 && f < 0.5) {
-        bail!("comb fundamental {f} cycles per sample is outside (0, 0.5)");
+        return Err(comb_error(format!(
+            "the fundamental {f} cycles per sample is outside (0, 0.5)"
+        )));
     }
     let k = comb_harmonics(f);
     let p = 2 * k + 1;
@@ -123,7 +136,11 @@ pub fn fit_comb(x: &[f64], f: f64, from: usize) -> Result<(Vec<f64>, f64)> {
     }
     let coef = gm
         .cholesky()
-        .ok_or_else(|| anyhow::anyhow!("comb fit at {f} cycles per sample is singular"))?
+        .ok_or_else(|| {
+            comb_error(format!(
+                "the normal equations at {f} cycles per sample are singular"
+            ))
+        })?
         .solve(&DVector::from_vec(rhs));
     let mut out = vec![0.0; x.len()];
     for (n, o) in out.iter_mut().enumerate() {
@@ -169,14 +186,14 @@ pub struct Comb {
 /// explains at least 99 % as much as the best one.
 pub fn fundamental(x: &[f64]) -> Result<(f64, f64)> {
     let seg = 4096.min(x.len().next_power_of_two() / 2).max(256);
-    let ps = crate::attack::power_spectrum(x, seg);
+    let ps = power_spectrum(x, seg);
     let peak = ps
         .iter()
         .enumerate()
         .skip(2)
         .max_by(|a, b| a.1.total_cmp(b.1))
         .map(|(i, _)| i)
-        .ok_or_else(|| anyhow::anyhow!("no spectrum"))?;
+        .ok_or_else(|| comb_error("the signal is too short for a spectrum".into()))?;
     let line = refine_line(x, peak as f64 / seg as f64);
     // Score candidates on a bounded stretch (the comb fit is O(n K^2)).
     let probe = &x[..x.len().min(40_000)];
@@ -193,17 +210,17 @@ pub fn fundamental(x: &[f64]) -> Result<(f64, f64)> {
     let (f0, e) = cands
         .into_iter()
         .find(|c| c.1 >= 0.99 * best)
-        .ok_or_else(|| anyhow::anyhow!("no comb candidate"))?;
+        .ok_or_else(|| comb_error("no candidate fundamental".into()))?;
     Ok((f0, e))
 }
 
 /// The comb attack: fundamental from the sync signal (`from_sync`) or from
 /// the masked signal alone, comb fitted to the masked signal and removed.
-pub fn comb_attack(t: &Transmission, from_sync: bool) -> Result<Comb> {
+pub fn comb_attack(t: &Recording, from_sync: bool) -> Result<Comb> {
     let src = if from_sync { &t.sync } else { &t.masked };
     // Skip the first quarter of the lead-in: the master may still be
     // settling onto its cycle there.
-    let skip = (t.header.lead_in as usize / 4).min(src.len() / 4);
+    let skip = (t.lead_in as usize / 4).min(src.len() / 4);
     let (f0, explained) = fundamental(&src[skip..])?;
     let (fit, _) = fit_comb(&t.masked, f0, 0)?;
     let r: Vec<f64> = t.masked.iter().zip(&fit).map(|(s, c)| s - c).collect();
@@ -222,9 +239,9 @@ pub fn integrate6(x: &[f64], h: f64) -> Vec<f64> {
     let n = x.len();
     let mut out = vec![0.0; n];
     if n < 6 {
-        return crate::attack::integrate(x, h);
+        return integrate(x, h);
     }
-    let four = crate::attack::integrate(x, h);
+    let four = integrate(x, h);
     for k in 0..n - 1 {
         let step = if k >= 2 && k + 3 < n {
             h / 1440.0
@@ -266,12 +283,10 @@ pub fn detrend_quadratic(x: &[f64], m: usize) -> Vec<f64> {
 
 /// `s − ∫x2 dt` by the sixth-order rule, detrended by a local quadratic
 /// over `window_s` seconds. Message estimate.
-pub fn integration6_attack(t: &Transmission, window_s: f64) -> Vec<f64> {
-    let i = integrate6(&t.sync, t.header.dt);
+pub fn integration6_attack(t: &Recording, window_s: f64) -> Vec<f64> {
+    let i = integrate6(&t.sync, t.dt);
     let r: Vec<f64> = t.masked.iter().zip(&i).map(|(s, v)| s - v).collect();
-    let m = ((window_s * t.header.sample_rate as f64) / 2.0)
-        .round()
-        .max(2.0) as usize;
+    let m = ((window_s * t.sample_rate) / 2.0).round().max(2.0) as usize;
     t.message_part(&detrend_quadratic(&r, m))
 }
 
@@ -312,7 +327,7 @@ mod tests {
         let exact = |n: usize| (0.9 * n as f64 * h).sin() / 0.9;
         // Interior steps only (both start with low-order end rules).
         let d = |i: &[f64]| ((i[300] - i[10]) - (exact(300) - exact(10))).abs();
-        let e4 = d(&crate::attack::integrate(&x, h));
+        let e4 = d(&integrate(&x, h));
         let e6 = d(&integrate6(&x, h));
         assert!(e6 < e4 / 5.0, "{e6} vs {e4}");
     }
