@@ -1,0 +1,215 @@
+//! The receiver coupling designed on the discrete map, its conditional
+//! exponent, how long it takes to lock, and the lead-in that covers it.
+
+use super::{Coupling, MasterMap, Propagator, Quant, SlaveMap, coupled_step};
+use crate::error::CoreError;
+use crate::params::Params;
+
+/// Default decay rate (per time unit) of the designed receiver's error in
+/// mode A1: poles at exp(-s dt), exp(-0.9 s dt), exp(-0.8 s dt).
+pub const DESIGN_SIGMA: f64 = 2.0;
+
+/// Design the receiver's gain on the discrete map: the error of the
+/// receiver map in mode A1 (x1, y1 < 0) is `e <- (F - l C) e` with F the
+/// per-sample RK4 transition of A1 and C = [0, 1, 0] (only e2 is seen);
+/// Ackermann's formula places its eigenvalues at exp(-sigma dt),
+/// exp(-0.9 sigma dt), exp(-0.8 sigma dt). Mode A0 of the paper keeps its
+/// eigenvalue at 1 whatever the gain (e1 is unobservable there), so the
+/// exponent of the whole switching map is measured, not assumed: returns
+/// the coupling and the receiver map's conditional exponent (per time
+/// unit), an error if it is not negative.
+pub fn design_coupling(p: &Params, dt: f64, sigma: f64) -> Result<(Coupling, f64), CoreError> {
+    use nalgebra::{Matrix3, RowVector3, Vector3};
+    if !(sigma.is_finite() && sigma > 0.0) {
+        return Err(CoreError::OutOfRange {
+            what: "design decay rate sigma".into(),
+            value: sigma,
+            why: "must be positive (per time unit)".into(),
+        });
+    }
+    let prop = Propagator::new(*p, dt);
+    let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, p.a_neg, p.b, p.c) * prop.h();
+    let i = Matrix3::identity();
+    let t = i + a + a * a / 2.0 + a * a * a / 6.0 + a * a * a * a / 24.0;
+    let mut f = i;
+    for _ in 0..prop.substeps() {
+        f = t * f;
+    }
+    let c = RowVector3::new(0.0, 1.0, 0.0);
+    let o = Matrix3::from_rows(&[c, c * f, c * f * f]);
+    let oi = o.try_inverse().ok_or_else(|| CoreError::OutOfRange {
+        what: "a_neg".into(),
+        value: p.a_neg,
+        why: "x1 is not observable from x2 in mode A1: no gain on e2 can place its poles".into(),
+    })?;
+    let z = [
+        (-sigma * dt).exp(),
+        (-0.9 * sigma * dt).exp(),
+        (-0.8 * sigma * dt).exp(),
+    ];
+    let a2 = -(z[0] + z[1] + z[2]);
+    let a1 = z[0] * z[1] + z[0] * z[2] + z[1] * z[2];
+    let a0 = -z[0] * z[1] * z[2];
+    let phi = f * f * f + f * f * a2 + f * a1 + i * a0;
+    let l = phi * oi * Vector3::new(0.0, 0.0, 1.0);
+    let coupling = Coupling::Injection {
+        l: [l[0], l[1], l[2]],
+    };
+    let dur = 400.0f64.max(2000.0 * dt);
+    let cle = link_cle(p, coupling, dt, [0.1, 0.0, 0.0], dur)?;
+    if cle.is_nan() || cle >= 0.0 {
+        return Err(CoreError::OutOfRange {
+            what: "time units per sample".into(),
+            value: dt,
+            why: format!(
+                "the designed receiver ({coupling}) does not lock at this time scale (exponent {cle:.4}): change the carrier or sample rate"
+            ),
+        });
+    }
+    Ok((coupling, cle))
+}
+
+/// Largest conditional Lyapunov exponent of the *discrete* receiver map
+/// (per time unit): how fast the receiver locks at this dt and beta.
+pub fn link_conditional_lyapunov(
+    p: &Params,
+    beta: f64,
+    h: f64,
+    x0: [f64; 3],
+    duration: f64,
+) -> Result<f64, CoreError> {
+    link_cle(p, Coupling::Held { beta }, h, x0, duration)
+}
+
+/// Largest conditional exponent of the receiver map with any coupling.
+pub fn link_cle(
+    p: &Params,
+    coupling: Coupling,
+    h: f64,
+    x0: [f64; 3],
+    duration: f64,
+) -> Result<f64, CoreError> {
+    let mut x = x0;
+    crate::lyapunov::settle(p, &mut x, h.min(0.05), 100.0)?;
+    let d0 = 1e-7;
+    let mut m = MasterMap::new(*p, h, Quant::None, x);
+    let mut s = SlaveMap::with_coupling(*p, coupling, h, Quant::None, [x[0] + d0, x[1], x[2]]);
+    let per = ((1.0 / h).round() as usize).max(1);
+    let blocks = ((duration / (per as f64 * h)).round() as usize).max(1);
+    let mut sum = 0.0;
+    for _ in 0..blocks {
+        for _ in 0..per {
+            coupled_step(&mut m, &mut s);
+        }
+        match crate::lyapunov::renormalize(&m.x, &mut s.y, d0) {
+            Some(l) => sum += l,
+            None => return Ok(f64::INFINITY),
+        }
+    }
+    Ok(sum / (blocks as f64 * per as f64 * h))
+}
+
+/// Moduli of the eigenvalues of the receiver's linearised per-sample error
+/// map in each mode, `[A0, A1]` (A0: x >= 0 slope, A1: x < 0), sorted
+/// largest first: `F_m - l C` for the designed injection, `F_m + beta G_m C`
+/// for the held law (G_m the held input's per-sample response). Inside 1
+/// is contraction in that mode; the switching map can still differ.
+pub fn discrete_error_spectra(p: &Params, coupling: Coupling, dt: f64) -> [[f64; 3]; 2] {
+    use nalgebra::{Matrix3, RowVector3, Vector3};
+    let prop = Propagator::new(*p, dt);
+    let mut out = [[0.0; 3]; 2];
+    for (k, slope) in [p.a_pos, p.a_neg].into_iter().enumerate() {
+        let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, slope, p.b, p.c) * prop.h();
+        let i = Matrix3::identity();
+        let t = i + a + a * a / 2.0 + a * a * a / 6.0 + a * a * a * a / 24.0;
+        let s = (i + a / 2.0 + a * a / 6.0 + a * a * a / 24.0) * prop.h();
+        let (mut f, mut g) = (i, Vector3::zeros());
+        for _ in 0..prop.substeps() {
+            g = t * g + s * Vector3::new(0.0, 0.0, 1.0);
+            f = t * f;
+        }
+        let c = RowVector3::new(0.0, 1.0, 0.0);
+        let m = match coupling {
+            Coupling::Held { beta } => f + g * c * beta,
+            Coupling::Injection { l } => f - Vector3::new(l[0], l[1], l[2]) * c,
+        };
+        let mut e: Vec<f64> = m.complex_eigenvalues().iter().map(|z| z.norm()).collect();
+        e.sort_by(|x, y| y.total_cmp(x));
+        out[k] = [e[0], e[1], e[2]];
+    }
+    out
+}
+
+/// Samples the receiver needs to lock from far away, measured: the
+/// coupled maps are run from eight receiver states spread over the
+/// attractor's box, each until the whole error |y - x| has stayed below
+/// 1e-10 for 20 time units; the slowest start counts. (A local exponent is
+/// not enough: in the paper's mode A0 the error e1 is invisible in e2, so
+/// e2 can look locked while e1 is still wrong.) An error if a start does
+/// not lock within 5000 time units.
+pub fn lock_samples(p: &Params, coupling: Coupling, dt: f64) -> Result<u64, CoreError> {
+    let mut x0 = [0.3, 0.1, -0.2];
+    crate::lyapunov::settle(p, &mut x0, dt.min(0.05), 100.0)?;
+    let stay = (20.0 / dt).ceil() as u64;
+    let max_n = (5000.0 / dt).ceil() as u64;
+    let mut worst = 0;
+    for k in 0..8 {
+        let f = k as f64 / 7.0;
+        let y0 = [
+            -1.0 + 6.0 * f,
+            2.5 - 5.0 * f,
+            -2.0 + 4.0 * ((3 * k) % 8) as f64 / 7.0,
+        ];
+        let mut m = MasterMap::new(*p, dt, Quant::None, x0);
+        let mut s = SlaveMap::with_coupling(*p, coupling, dt, Quant::None, y0);
+        let (mut since, mut locked_at) = (0u64, None);
+        for n in 0..max_n {
+            coupled_step(&mut m, &mut s);
+            let e = (0..3).map(|i| (m.x[i] - s.y[i]).abs()).fold(0.0, f64::max);
+            if !e.is_finite() {
+                break;
+            }
+            if e < 1e-10 {
+                since += 1;
+                if since == 1 {
+                    locked_at = Some(n + 1);
+                }
+                if since >= stay {
+                    break;
+                }
+            } else {
+                since = 0;
+                locked_at = None;
+            }
+        }
+        match locked_at {
+            Some(n) if since >= stay => worst = worst.max(n),
+            _ => {
+                return Err(CoreError::OutOfRange {
+                    what: "time units per sample".into(),
+                    value: dt,
+                    why: format!(
+                        "the receiver ({coupling}) does not lock from {y0:?} within 5000 time units"
+                    ),
+                });
+            }
+        }
+    }
+    Ok(worst)
+}
+
+/// Lead-in (samples) for the receiver to lock: the time for an O(10)
+/// initial error to fall by `decades` decades at the conditional exponent
+/// `cle` (< 0), times a safety factor of 1.5.
+pub fn lead_in_samples(cle: f64, h: f64, decades: f64) -> Result<u64, CoreError> {
+    if cle.is_nan() || cle >= 0.0 {
+        return Err(CoreError::OutOfRange {
+            what: "conditional Lyapunov exponent of the receiver".into(),
+            value: cle,
+            why: "must be negative for the receiver to lock: choose another beta or time scale"
+                .into(),
+        });
+    }
+    let t = 1.5 * (decades + 1.0) * std::f64::consts::LN_10 / -cle;
+    Ok((t / h).ceil() as u64)
+}

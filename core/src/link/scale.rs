@@ -1,0 +1,158 @@
+//! The link's time scale (the chaos's spectral peak placed at a carrier
+//! frequency), the attractor's statistics through the link's own map, and
+//! the full scales of the two signals on a bounded wire.
+
+use super::MaskState;
+use crate::error::CoreError;
+use crate::params::Params;
+use crate::stepper::rk4_step;
+use crate::system::Jerk;
+
+/// Headroom of every full scale over the attractor's range (25 %).
+pub const HEADROOM: f64 = 1.25;
+
+/// How the two channel signals map onto a bounded wire (16-bit file,
+/// `--impair quantize`, a sound card): the sync signal on `±sync`, the
+/// masked one on `masked_center ± masked`; each the attractor's range with
+/// [`HEADROOM`], and the masked one also the message's peak. The one place
+/// these scales are computed.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FullScale {
+    pub sync: f64,
+    pub masked_center: f64,
+    pub masked: f64,
+}
+
+impl FullScale {
+    /// From the attractor's statistics, the masked state and the peak of
+    /// the message as sent (gain × peak).
+    pub fn of(stats: &AttractorStats, mask: MaskState, msg_peak: f64) -> FullScale {
+        let k = mask.index();
+        FullScale {
+            sync: HEADROOM * stats.max[1].abs().max(stats.min[1].abs()),
+            masked_center: 0.5 * (stats.max[k] + stats.min[k]),
+            masked: HEADROOM * 0.5 * (stats.max[k] - stats.min[k]) + msg_peak,
+        }
+    }
+}
+
+/// Statistics of the attractor seen through the link's own map.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct AttractorStats {
+    pub mean: [f64; 3],
+    pub std: [f64; 3],
+    pub rms: [f64; 3],
+    pub min: [f64; 3],
+    pub max: [f64; 3],
+}
+
+impl AttractorStats {
+    /// Run the free map for `transient` then `duration` time units.
+    pub fn measure(
+        p: &Params,
+        h: f64,
+        x0: [f64; 3],
+        transient: f64,
+        duration: f64,
+    ) -> Result<AttractorStats, CoreError> {
+        let mut x = x0;
+        crate::lyapunov::settle(p, &mut x, h, transient)?;
+        let sys = Jerk::free(*p);
+        let n = (duration / h).round().max(1.0) as usize;
+        let (mut s1, mut s2) = ([0.0; 3], [0.0; 3]);
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for _ in 0..n {
+            rk4_step(&sys, &mut x, h);
+            for i in 0..3 {
+                s1[i] += x[i];
+                s2[i] += x[i] * x[i];
+                lo[i] = lo[i].min(x[i]);
+                hi[i] = hi[i].max(x[i]);
+            }
+        }
+        let nf = n as f64;
+        let mean = s1.map(|v| v / nf);
+        let rms = s2.map(|v| (v / nf).sqrt());
+        let std = [0, 1, 2].map(|i| (s2[i] / nf - mean[i] * mean[i]).max(0.0).sqrt());
+        if rms
+            .iter()
+            .any(|v| !v.is_finite() || *v > crate::lyapunov::DIVERGENCE_NORM)
+        {
+            return Err(CoreError::Diverged {
+                t: transient + duration,
+                norm: rms[0],
+            });
+        }
+        Ok(AttractorStats {
+            mean,
+            std,
+            rms,
+            min: lo,
+            max: hi,
+        })
+    }
+}
+
+/// Spectral peak of x2 in cycles per time unit: averaged, Hann-windowed
+/// periodograms evaluated on a frequency grid (Goertzel), no FFT crate.
+pub fn peak_frequency(p: &Params, x0: [f64; 3]) -> Result<f64, CoreError> {
+    let h = 0.05;
+    let mut x = x0;
+    crate::lyapunov::settle(p, &mut x, 0.01, 200.0)?;
+    let sys = Jerk::free(*p);
+    let seg = 4096usize; // 204.8 time units per segment
+    let segs = 8;
+    let mut data = Vec::with_capacity(seg * segs);
+    for _ in 0..seg * segs {
+        // four RK4 sub-steps per sample for accuracy
+        for _ in 0..4 {
+            rk4_step(&sys, &mut x, h / 4.0);
+        }
+        data.push(x[1]);
+    }
+    let window: Vec<f64> = (0..seg)
+        .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / seg as f64).cos())
+        .collect();
+    let (f_lo, f_hi, nf) = (0.01, 1.0, 400usize);
+    let mut best = (0.0, f64::NEG_INFINITY);
+    for j in 0..nf {
+        let f = f_lo + (f_hi - f_lo) * j as f64 / (nf - 1) as f64;
+        let w = 2.0 * std::f64::consts::PI * f * h;
+        let coeff = 2.0 * w.cos();
+        let mut power = 0.0;
+        for s in 0..segs {
+            let (mut s1, mut s2) = (0.0, 0.0);
+            for (i, v) in data[s * seg..(s + 1) * seg].iter().enumerate() {
+                let s0 = v * window[i] + coeff * s1 - s2;
+                s2 = s1;
+                s1 = s0;
+            }
+            power += s1 * s1 + s2 * s2 - coeff * s1 * s2;
+        }
+        if power > best.1 {
+            best = (f, power);
+        }
+    }
+    Ok(best.0)
+}
+
+/// Time units per sample that put the chaos's spectral peak (`nu_peak`
+/// cycles per time unit) at `carrier_hz` for a sample clock `fs`: the peak
+/// in Hz is `nu_peak * dt * fs`, so `dt = carrier_hz / (nu_peak * fs)`.
+pub fn dt_for_carrier(nu_peak: f64, carrier_hz: f64, fs: f64) -> Result<f64, CoreError> {
+    if !(carrier_hz.is_finite() && carrier_hz > 0.0 && carrier_hz < fs / 2.0) {
+        return Err(CoreError::OutOfRange {
+            what: "carrier frequency (Hz)".into(),
+            value: carrier_hz,
+            why: format!("must lie in (0, {}) for a {fs} Hz sample clock", fs / 2.0),
+        });
+    }
+    if !(nu_peak.is_finite() && nu_peak > 0.0) {
+        return Err(CoreError::OutOfRange {
+            what: "spectral peak (cycles per time unit)".into(),
+            value: nu_peak,
+            why: "must be positive".into(),
+        });
+    }
+    Ok(carrier_hz / (nu_peak * fs))
+}

@@ -1,0 +1,211 @@
+use super::*;
+use crate::params::Params;
+use crate::stepper::rk4_step;
+use crate::system::Jerk;
+
+const H: f64 = 0.0096;
+
+#[test]
+fn synchronised_state_is_an_exact_fixed_point() {
+    for q in [
+        Quant::None,
+        Quant::F32,
+        Quant::Pcm16 {
+            scale: 6.0,
+            center: 0.0,
+        },
+    ] {
+        let x0 = [0.3, 0.1, -0.2];
+        let mut m = MasterMap::new(Params::PAPER, H, q, x0);
+        let mut s = SlaveMap::new(Params::PAPER, -10.0, H, q, m.x);
+        for _ in 0..100_000 {
+            coupled_step(&mut m, &mut s);
+            assert_eq!(m.x, s.y, "{q:?}");
+        }
+    }
+}
+
+#[test]
+fn slave_locks_from_a_different_state_and_message_comes_back() {
+    // f64 wire: exact after the lead-in. In-loop f32 rounding of x2 leaves
+    // a dead zone: once |e2| is below the f32 quantum the control is 0 and
+    // e1, e3 drift until e2 shows again, so the floor is ~1e-7, not 0.
+    for (q, tol) in [(Quant::None, 1e-9), (Quant::F32, 2e-6)] {
+        check_lock(q, tol);
+    }
+}
+
+fn check_lock(q: Quant, tol: f64) {
+    let p = Params::PAPER;
+    let mut tx = Transmitter {
+        master: MasterMap::new(p, H, q, [0.3, 0.1, -0.2]),
+        mask: MaskState::X1,
+    };
+    let mut rx = Receiver {
+        slave: SlaveMap::new(p, -10.0, H, q, [-0.5, 0.4, 0.9]),
+        mask: MaskState::X1,
+    };
+    let n = 120_000;
+    let msg: Vec<f64> = (0..n)
+        .map(|i| {
+            if i < 80_000 {
+                0.0
+            } else {
+                0.05 * (i as f64 * 0.01).sin()
+            }
+        })
+        .collect();
+    let mut wire = vec![[0.0; 2]; n];
+    tx.process_into(&msg, &mut wire);
+    let mut out = vec![0.0; n];
+    let mut e2 = vec![0.0; n];
+    rx.process_into(&wire, &mut out, &mut e2);
+    let err: f64 = (80_000..n)
+        .map(|i| (out[i] - msg[i]).abs())
+        .fold(0.0, f64::max);
+    assert!(err < tol, "{q:?}: max error {err:e}");
+}
+
+#[test]
+fn a_one_percent_wrong_key_loses_most_of_the_snr() {
+    let p = Params::PAPER;
+    let q = p.perturbed("c", 0.01).unwrap();
+    let mut tx = Transmitter {
+        master: MasterMap::new(p, H, Quant::None, [0.3, 0.1, -0.2]),
+        mask: MaskState::X1,
+    };
+    let mut rx = Receiver {
+        slave: SlaveMap::new(q, -10.0, H, Quant::None, [-0.5, 0.4, 0.9]),
+        mask: MaskState::X1,
+    };
+    let n = 100_000;
+    let msg: Vec<f64> = (0..n).map(|i| 0.05 * (i as f64 * 0.01).sin()).collect();
+    let mut wire = vec![[0.0; 2]; n];
+    tx.process_into(&msg, &mut wire);
+    let mut out = vec![0.0; n];
+    let mut e2 = vec![0.0; n];
+    rx.process_into(&wire, &mut out, &mut e2);
+    let (mut se, mut ss) = (0.0, 0.0);
+    for i in 50_000..n {
+        se += (out[i] - msg[i]).powi(2);
+        ss += msg[i] * msg[i];
+    }
+    let snr = 10.0 * (ss / se).log10();
+    assert!(snr < 40.0, "wrong key still gives {snr:.1} dB");
+}
+
+#[test]
+fn propagator_is_rk4_away_from_the_switch_and_continuous_across_it() {
+    let p = Params::PAPER;
+    let prop = Propagator::new(p, H);
+    let mut a = [0.3, 0.1, -0.2];
+    let (mut fast, mut events) = (0, 0);
+    for _ in 0..50_000 {
+        let before = a;
+        let mut b = a;
+        rk4_step(&Jerk { p, u: 0.0 }, &mut b, H);
+        prop.step(&mut a, 0.0);
+        let d = (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
+        if before[0].abs() > 0.1 {
+            // plain RK4 inside a mode
+            assert!(d < 1e-12, "step from {before:?}: {d:e}");
+            fast += 1;
+        } else if before[0].abs() < 0.01 {
+            events += 1;
+            // near the switch: close to the exact flow
+            let mut r = crate::stepper::Reference::new(&p);
+            let mut e = before;
+            r.advance(&mut e, H);
+            let de = (0..3).map(|i| (a[i] - e[i]).abs()).fold(0.0, f64::max);
+            assert!(de < 1e-9, "from {before:?}: {de:e} off the exact flow");
+        }
+    }
+    assert!(fast > 10_000 && events > 10, "{fast} {events}");
+    // The whole-sample shortcut is the substep loop to rounding.
+    let prop = Propagator::new(p, 0.406);
+    assert!(prop.substeps() > 1);
+    let mut a = [0.3, 0.1, -0.2];
+    for _ in 0..20_000 {
+        let mut b = a;
+        for _ in 0..prop.substeps() {
+            prop.substep(&mut b, 0.1, 0.0, &mut |_, _, _| {});
+        }
+        prop.step(&mut a, 0.1);
+        let d = (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
+        assert!(d < 1e-12, "{d:e}");
+        a = b;
+    }
+    // Continuity: states 1e-9 apart straddling x1 = 0 map 1e-9-ish apart.
+    let prop = Propagator::new(p, 0.406);
+    for k in 0..200 {
+        let x2 = -1.5 + 3.0 * k as f64 / 199.0;
+        for x1 in [-0.05, -0.01, -1e-6, 0.0, 1e-6, 0.01, 0.05] {
+            let mut a = [x1, x2, 0.3];
+            let mut b = [x1 + 1e-9, x2, 0.3];
+            prop.step(&mut a, 0.0);
+            prop.step(&mut b, 0.0);
+            let d = (0..3).map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
+            assert!(d < 1e-6, "from x1 = {x1}, x2 = {x2}: 1e-9 became {d:e}");
+        }
+    }
+}
+
+#[test]
+fn pcm16_grid_round_trips() {
+    for v in [-3.0, -0.1234, 0.0, 2.5, 5.9] {
+        let q = pcm16_quantize(v, 6.0, 0.0);
+        let back = pcm16_value(q, 6.0, 0.0);
+        assert!((back - v).abs() <= 6.0 / 32767.0 / 2.0 + 1e-15);
+        assert_eq!(pcm16_quantize(back, 6.0, 0.0), q);
+    }
+    assert_eq!(pcm16_quantize(1e9, 6.0, 0.0), 32767);
+}
+
+#[test]
+fn paper_peak_frequency_matches_the_notes() {
+    let f = peak_frequency(&Params::PAPER, [0.1, 0.0, 0.0]).unwrap();
+    assert!((f - 0.154).abs() < 0.02, "peak {f}");
+}
+
+#[test]
+fn discrete_design_locks_globally_where_the_held_paper_gain_diverges() {
+    let p = Params::PAPER;
+    for dt in [dt_for_carrier(0.154, 1000.0, 16000.0).unwrap(), 0.1, 0.0096] {
+        let paper = link_conditional_lyapunov(&p, -10.0, dt, [0.1, 0.0, 0.0], 400.0).unwrap();
+        if dt > 0.4 {
+            assert!(paper > 0.0, "held beta = -10 at dt {dt}: {paper}");
+        }
+        let (c, cle) = design_coupling(&p, dt, DESIGN_SIGMA).unwrap();
+        assert!(cle < -0.05, "dt {dt}: {c} gives {cle}");
+        // From far-away receiver states, not only near the lock.
+        for k in 0..6 {
+            let y0 = [
+                -1.0 + 0.4 * k as f64,
+                0.9 - 0.3 * k as f64,
+                0.5 - 0.2 * k as f64,
+            ];
+            let mut m = MasterMap::new(p, dt, Quant::None, [0.3, 0.1, -0.2]);
+            let mut s = SlaveMap::with_coupling(p, c, dt, Quant::None, y0);
+            let n = (300.0 / dt) as usize;
+            for _ in 0..n {
+                coupled_step(&mut m, &mut s);
+            }
+            let e = (0..3).map(|i| (m.x[i] - s.y[i]).abs()).fold(0.0, f64::max);
+            assert!(
+                e < 1e-12,
+                "dt {dt}, start {y0:?}: |e| = {e:e} after 300 time units"
+            );
+        }
+    }
+}
+
+#[test]
+fn carrier_bounds() {
+    assert!(dt_for_carrier(0.154, 9000.0, 16000.0).is_err());
+    assert!(dt_for_carrier(0.154, -1.0, 16000.0).is_err());
+    // 1 kHz peak at 16 kHz: 0.154 cycles per time unit, so 154 time
+    // units per second, 0.406 per sample.
+    let dt = dt_for_carrier(0.154, 1000.0, 16000.0).unwrap();
+    assert!((dt - 1000.0 / (0.154 * 16000.0)).abs() < 1e-12);
+    assert!((0.154 * dt * 16000.0 - 1000.0).abs() < 1e-9);
+}
