@@ -41,7 +41,6 @@ use chaomask_core::link::MaskState;
 use chaomask_core::metrics::{Scores, StreamMetrics, bit_errors, correlation, snr_db};
 use chaomask_core::text;
 use clap::Args;
-use rand::{RngExt, SeedableRng};
 
 use crate::model::ModelArgs;
 use crate::out::OutDir;
@@ -393,8 +392,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
         reference,
         out,
     };
-    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(args.seed);
-    let y0: [f64; 3] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+    let y0 = chaomask_core::link::receiver_start(args.seed);
 
     let mut rows = Vec::new();
     let t0 = Instant::now();

@@ -12,15 +12,14 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use chaomask_channel::{ImpairContext, ImpairSpec, Impairments};
 use chaomask_core::filter::Fir;
+use chaomask_core::link::plan::BASE_STATE;
 use chaomask_core::link::{
-    AttractorStats, Coupling, MaskState, MasterMap, Quant, Receiver, SlaveMap, Transmitter,
-    dt_for_carrier, lead_in_samples, peak_frequency,
+    Coupling, Design, LinkPlan, MaskState, MasterMap, Quant, Receiver, SlaveMap, Transmitter,
+    master_start, peak_frequency, receiver_start,
 };
-use chaomask_core::lyapunov::settle;
 use chaomask_core::metrics::{seg_snr_db, snr_db};
 use chaomask_core::{Params, metrics};
 use clap::{Args, Subcommand};
-use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 
 use crate::model::ModelArgs;
@@ -307,34 +306,16 @@ fn run_seed(base: u64, point: usize, rep: u32) -> u64 {
 }
 
 /// What depends only on the key and the time scale: computed once.
-struct Scale {
-    nu: f64,
-    dt: f64,
-    /// The receiver coupling designed for this dt (used unless beta is swept).
-    coupling: Coupling,
-    stats: AttractorStats,
-    lead_in: u64,
-}
+/// Everything a carrier's runs share: the link plan (core).
+type Scale = LinkPlan;
 
 fn scale(p: &Params, carrier: f64, fs: f64, nu: f64) -> Result<Scale> {
-    let dt = dt_for_carrier(nu, carrier, fs)?;
-    let x0 = [0.1, 0.0, 0.0];
-    let (stats, design) = rayon::join(
-        || AttractorStats::measure(p, dt, x0, 100.0, 2000.0),
-        || chaomask_core::link::design_coupling(p, dt, chaomask_core::link::DESIGN_SIGMA),
-    );
-    let (stats, (coupling, cle)) = (stats?, design?);
-    let lead_in = lead_in_samples(cle, dt, 10.0)?.max({
-        let b = chaomask_core::link::lock_samples(p, coupling, dt)?;
-        b + b / 2
-    });
-    Ok(Scale {
-        nu,
-        dt,
-        coupling,
-        stats,
-        lead_in,
-    })
+    let design = Design::Injection {
+        sigma: chaomask_core::link::DESIGN_SIGMA,
+    };
+    Ok(LinkPlan::with_peak(
+        p, fs, carrier, nu, design, BASE_STATE, None,
+    )?)
 }
 
 struct RunResult {
@@ -356,19 +337,12 @@ fn run_one(
     pf: Option<&Fir>,
     seed: u64,
 ) -> Result<RunResult> {
-    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut x0 = [0.1, 0.0, 0.0];
-    for v in x0.iter_mut() {
-        *v += rng.random_range(-0.1..0.1);
-    }
-    settle(key, &mut x0, 0.01, 100.0 + rng.random_range(0.0..50.0))?;
-    let y0 = [
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-    ];
+    // The same seeded starts as `chaomask-tx --seed s` and
+    // `chaomask-rx --seed s+1` (core::link::plan).
+    let x0 = master_start(key, BASE_STATE, seed)?;
+    let y0 = receiver_start(seed.wrapping_add(1));
     let k = pt.mask.index();
-    let gain = 10f64.powf(pt.level_db / 20.0) * sc.stats.std[k] / msg_rms;
+    let gain = sc.gain(pt.mask, pt.level_db, msg_rms);
     let mut tx = Transmitter {
         master: MasterMap::new(*key, sc.dt, Quant::None, x0),
         mask: pt.mask,
@@ -626,7 +600,11 @@ fn sweep(a: &SweepRun) -> Result<()> {
     });
     chaotic?;
     let scales = scales?;
-    let nu = scales.values().next().map(|s| s.nu).unwrap_or(f64::NAN);
+    let nu = scales
+        .values()
+        .next()
+        .map(|s| s.nu_peak)
+        .unwrap_or(f64::NAN);
     let jobs: Vec<(usize, u32)> = points
         .iter()
         .flat_map(|&p| (0..a.seeds).map(move |r| (p, r)))

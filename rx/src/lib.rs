@@ -27,7 +27,6 @@ use chaomask_core::Params;
 use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
 use chaomask_core::metrics::Scores;
 use clap::Parser;
-use rand::{RngExt, SeedableRng};
 
 use sink::Sink;
 
@@ -436,12 +435,7 @@ async fn receive(
     let thr = args
         .sync_threshold
         .unwrap_or_else(|| default_threshold(&header.wire));
-    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(args.seed);
-    let y0 = [
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-    ];
+    let y0 = chaomask_core::link::receiver_start(args.seed);
     let (coupling, mismatch) =
         coupling_for(&args.beta, args.sigma, header.design, &params, header.dt)?;
     if let Some(m) = &mismatch

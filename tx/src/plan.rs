@@ -6,19 +6,15 @@ use chaomask_channel::message::{MessageReader, Resampler, WavInfo};
 use chaomask_channel::{Endpoint, Header, MessageKind, WireFormat};
 use chaomask_cli::{Model, finite, read_bounded};
 use chaomask_core::link::{
-    AttractorStats, FullScale, MaskState, MasterMap, Quant, Transmitter, dt_for_carrier,
-    lead_in_samples, link_conditional_lyapunov, peak_frequency,
+    AttractorStats, Design, FullScale, LinkPlan, MaskState, MasterMap, Quant, Transmitter,
+    master_start,
 };
-use chaomask_core::lyapunov::settle;
 use chaomask_core::text;
-use rand::{RngExt, SeedableRng};
 
 use crate::TxArgs;
 
 /// Largest text file read (bytes).
 pub const MAX_TEXT_FILE: u64 = chaomask_core::text::MAX_TEXT_BYTES as u64;
-/// Decades the receiver's error must fall during the lead-in.
-pub const LOCK_DECADES: f64 = 10.0;
 
 /// Where message samples come from.
 pub enum MessageSource {
@@ -160,10 +156,38 @@ impl TxPlan {
             }
         }
 
-        // Time scale, attractor statistics, initial state.
-        let x_start = model.initial.unwrap_or([0.1, 0.0, 0.0]);
-        let nu_peak = peak_frequency(&p, x_start)?;
-        let dt = dt_for_carrier(nu_peak, args.carrier_hz, fs as f64)?;
+        // Time scale, statistics, receiver coupling and lead-in: the link
+        // plan (core), the one place they are computed.
+        let base = model
+            .initial
+            .unwrap_or(chaomask_core::link::plan::BASE_STATE);
+        let lead_override = match args.lead_in_s {
+            Some(s) => {
+                if !(0.0..=3600.0).contains(&s) {
+                    bail!("--lead-in-s = {s} must be between 0 and 3600");
+                }
+                Some((s * fs as f64).round() as u64)
+            }
+            None => None,
+        };
+        let want = match args.design_beta {
+            Some(beta) => Design::Held { beta },
+            None => Design::Injection {
+                sigma: chaomask_core::link::DESIGN_SIGMA,
+            },
+        };
+        let link = LinkPlan::new(&p, fs as f64, args.carrier_hz, want, base, lead_override)
+            .with_context(|| {
+                format!("planning the link for the receiver coupling {want:?} at {fs} Hz")
+            })?;
+        let (nu_peak, dt, stats, design, link_cle, lead_in) = (
+            link.nu_peak,
+            link.dt,
+            link.stats,
+            link.coupling,
+            link.cle,
+            link.lead_in,
+        );
         if args.carrier_hz > fs as f64 / 6.0 {
             notes.push(format!(
                 "carrier {} Hz is above fs/6 = {:.0} Hz: x3's band (up to 3x the peak) folds back above fs/2",
@@ -173,48 +197,11 @@ impl TxPlan {
         }
         let x0 = match model.initial {
             Some(x) => x,
-            None => {
-                let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(args.seed);
-                let mut x = [0.1, 0.0, 0.0];
-                for v in x.iter_mut() {
-                    *v += rng.random_range(-0.1..0.1);
-                }
-                settle(&p, &mut x, 0.01, 100.0 + rng.random_range(0.0..100.0))?;
-                x
-            }
+            None => master_start(&p, base, args.seed)?,
         };
-        let stats = AttractorStats::measure(&p, dt, x0, 100.0, 2000.0)?;
         let k = mask.index();
         let state_rms = stats.std[k];
         let level = 10f64.powf(args.level_db / 20.0);
-
-        // Lead-in from the receiver map's conditional exponent.
-        let (design, link_cle) = match args.design_beta {
-            Some(b) => (
-                chaomask_core::link::Coupling::Held { beta: b },
-                link_conditional_lyapunov(&p, b, dt, x0, 500.0)?,
-            ),
-            None => {
-                chaomask_core::link::design_coupling(&p, dt, chaomask_core::link::DESIGN_SIGMA)?
-            }
-        };
-        let lead_in = match args.lead_in_s {
-            Some(s) => {
-                if !(0.0..=3600.0).contains(&s) {
-                    bail!("--lead-in-s = {s} must be between 0 and 3600");
-                }
-                (s * fs as f64).round() as u64
-            }
-            // The slower of the measured global lock (x 1.5) and the local
-            // exponent's 10 decades.
-            None => lead_in_samples(link_cle, dt, LOCK_DECADES)
-                .and_then(|a| {
-                    chaomask_core::link::lock_samples(&p, design, dt).map(|b| a.max(b + b / 2))
-                })
-                .with_context(|| {
-                    format!("the receiver ({design}) does not lock at this time scale")
-                })?,
-        };
 
         // Message samples, gain and lengths.
         let (source, gain, msg_len, orig_len, text_amp, symbol_len, orig) = match kind {
@@ -311,11 +298,9 @@ impl TxPlan {
             text_amplitude: text_amp,
             orig_len,
             // The contract: the coupling the lead-in was sized for.
-            design: match args.design_beta {
-                Some(beta) => chaomask_channel::LinkDesign::Held { beta },
-                None => chaomask_channel::LinkDesign::Injection {
-                    sigma: chaomask_core::link::DESIGN_SIGMA,
-                },
+            design: match link.design {
+                Design::Held { beta } => chaomask_channel::LinkDesign::Held { beta },
+                Design::Injection { sigma } => chaomask_channel::LinkDesign::Injection { sigma },
             },
         };
         header.validate().context("building the stream header")?;

@@ -16,11 +16,14 @@
 //! - [`maps`]: the transmitter's and receiver's oscillators and couplings.
 //! - [`design`]: the receiver coupling designed on the map, its exponent,
 //!   lock time and lead-in.
+//! - [`plan`]: the link plan built from the key, the rate, the carrier and
+//!   the coupling ([`LinkPlan`]), and the seeded start states.
 //! - [`scale`]: the time scale (spectral peak → time units per sample), the
 //!   attractor's statistics and the signals' full scales.
 
 pub mod design;
 pub mod maps;
+pub mod plan;
 pub mod propagator;
 pub mod scale;
 
@@ -29,6 +32,7 @@ pub use design::{
     link_conditional_lyapunov, lock_samples,
 };
 pub use maps::{Coupling, MasterMap, Receiver, SlaveMap, Transmitter, coupled_step};
+pub use plan::{Design, LinkPlan, master_start, receiver_start};
 pub use propagator::{MAX_SUBSTEP, Propagator};
 pub use scale::{AttractorStats, FullScale, HEADROOM, dt_for_carrier, peak_frequency};
 

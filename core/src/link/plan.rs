@@ -1,0 +1,156 @@
+//! The link plan: everything both ends derive from the key, the sample
+//! rate, the carrier and the receiver coupling, computed in one place (the
+//! transmitter, the in-process sweep and the lab all build from it).
+//!
+//! time scale (the chaos's spectral peak at the carrier) → attractor
+//! statistics → the receiver coupling designed on the map → the lead-in
+//! that covers its lock → message gain and full scales on demand, and the
+//! seeded start states.
+
+use rand::{RngExt, SeedableRng};
+
+use super::{
+    AttractorStats, Coupling, FullScale, MaskState, design_coupling, dt_for_carrier,
+    lead_in_samples, link_conditional_lyapunov, lock_samples, peak_frequency,
+};
+use crate::error::CoreError;
+use crate::params::Params;
+
+/// Time units the master runs before it transmits, plus a seeded extra of
+/// up to [`MASTER_SETTLE_SPREAD`], so that seeds give different stretches
+/// of the attractor.
+pub const MASTER_SETTLE: f64 = 100.0;
+/// See [`MASTER_SETTLE`].
+pub const MASTER_SETTLE_SPREAD: f64 = 100.0;
+/// Transient and record (time units) of the attractor statistics that set
+/// the gain and the full scales.
+pub const STATS_TRANSIENT: f64 = 100.0;
+/// See [`STATS_TRANSIENT`].
+pub const STATS_DURATION: f64 = 2000.0;
+/// Decades the local exponent must shrink an error by within the lead-in.
+pub const LOCK_DECADES: f64 = 10.0;
+/// Start of the statistics and of the seeded master state (before its
+/// offset), unless the key file gives one.
+pub const BASE_STATE: [f64; 3] = [0.1, 0.0, 0.0];
+
+/// The receiver coupling a link is planned for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Design {
+    /// The injection gain designed on the map, error decay `sigma`.
+    Injection { sigma: f64 },
+    /// The paper's held `u = beta e2`.
+    Held { beta: f64 },
+}
+
+/// The derived quantities of one link (see the module doc).
+#[derive(Clone, Debug)]
+pub struct LinkPlan {
+    pub params: Params,
+    /// Sample rate (Hz).
+    pub fs: f64,
+    pub carrier_hz: f64,
+    /// The chaos's spectral peak (cycles per time unit).
+    pub nu_peak: f64,
+    /// Time units per sample.
+    pub dt: f64,
+    pub design: Design,
+    pub coupling: Coupling,
+    /// The receiver map's conditional exponent (per time unit).
+    pub cle: f64,
+    /// Samples of pure chaos before the message.
+    pub lead_in: u64,
+    pub stats: AttractorStats,
+}
+
+impl LinkPlan {
+    /// Plan a link. `base` is the key's initial state (or [`BASE_STATE`]);
+    /// `lead_in` overrides the measured one.
+    pub fn new(
+        params: &Params,
+        fs: f64,
+        carrier_hz: f64,
+        design: Design,
+        base: [f64; 3],
+        lead_in: Option<u64>,
+    ) -> Result<LinkPlan, CoreError> {
+        let nu_peak = peak_frequency(params, base)?;
+        Self::with_peak(params, fs, carrier_hz, nu_peak, design, base, lead_in)
+    }
+
+    /// [`LinkPlan::new`] with the spectral peak already measured (it does
+    /// not depend on the rate or the carrier: a sweep over carriers
+    /// measures it once).
+    pub fn with_peak(
+        params: &Params,
+        fs: f64,
+        carrier_hz: f64,
+        nu_peak: f64,
+        design: Design,
+        base: [f64; 3],
+        lead_in: Option<u64>,
+    ) -> Result<LinkPlan, CoreError> {
+        let dt = dt_for_carrier(nu_peak, carrier_hz, fs)?;
+        let stats = AttractorStats::measure(params, dt, base, STATS_TRANSIENT, STATS_DURATION)?;
+        let (coupling, cle) = match design {
+            Design::Injection { sigma } => design_coupling(params, dt, sigma)?,
+            Design::Held { beta } => (
+                Coupling::Held { beta },
+                link_conditional_lyapunov(params, beta, dt, base, 500.0)?,
+            ),
+        };
+        let lead_in = match lead_in {
+            Some(n) => n,
+            // The slower of the measured global lock (x 1.5) and the local
+            // exponent's decades.
+            None => {
+                let local = lead_in_samples(cle, dt, LOCK_DECADES)?;
+                let global = lock_samples(params, coupling, dt)?;
+                local.max(global + global / 2)
+            }
+        };
+        Ok(LinkPlan {
+            params: *params,
+            fs,
+            carrier_hz,
+            nu_peak,
+            dt,
+            design,
+            coupling,
+            cle,
+            lead_in,
+            stats,
+        })
+    }
+
+    /// The message gain that puts a message of RMS `msg_rms` at `level_db`
+    /// under the masked state's AC RMS.
+    pub fn gain(&self, mask: MaskState, level_db: f64, msg_rms: f64) -> f64 {
+        10f64.powf(level_db / 20.0) * self.stats.std[mask.index()] / msg_rms
+    }
+
+    /// The full scales for a message whose peak as sent is `msg_peak`.
+    pub fn full_scale(&self, mask: MaskState, msg_peak: f64) -> FullScale {
+        FullScale::of(&self.stats, mask, msg_peak)
+    }
+}
+
+/// The master's seeded start: `base` plus a uniform ±0.1 in each state,
+/// then [`MASTER_SETTLE`] + U(0, [`MASTER_SETTLE_SPREAD`]) time units of the
+/// free oscillator. The one distribution tx and the sweep draw from.
+pub fn master_start(params: &Params, base: [f64; 3], seed: u64) -> Result<[f64; 3], CoreError> {
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut x = base;
+    for v in x.iter_mut() {
+        *v += rng.random_range(-0.1..0.1);
+    }
+    let settle = MASTER_SETTLE + rng.random_range(0.0..MASTER_SETTLE_SPREAD);
+    crate::lyapunov::settle(params, &mut x, 0.01, settle)?;
+    Ok(x)
+}
+
+/// The receiver's seeded start: uniform in [-1, 1) in each state. The one
+/// distribution rx, the sweep and the attack draw from.
+pub fn receiver_start(seed: u64) -> [f64; 3] {
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(seed);
+    std::array::from_fn(|_| rng.random_range(-1.0..1.0))
+}
