@@ -375,16 +375,28 @@ impl<const D: usize> Flow<D> {
     /// One step of `h`; `on` sees every crossing located inside it.
     #[inline]
     pub fn step(&mut self, on: &mut impl FnMut(&Crossing<D>)) {
+        self.step_until(None, on);
+    }
+
+    /// One step of `h` by the precomputed `exp(M h)` when it cannot touch a
+    /// surface, else on the Taylor series; the first crossing matching
+    /// `stop`, if the step reaches one (the step then ends there).
+    #[inline]
+    fn step_until(
+        &mut self,
+        stop: Option<StopAt>,
+        on: &mut impl FnMut(&Crossing<D>),
+    ) -> Option<Crossing<D>> {
         let zn = self.step_exp[self.mode] * self.z;
-        if !self.may_switch(&zn) {
-            self.z = zn;
-            if self.block.is_some() {
-                self.tangent = self.block_exp[self.mode] * self.tangent;
-            }
-            self.t += self.h;
-            return;
+        if self.may_switch(&zn) {
+            return self.advance_span(self.h, stop, on);
         }
-        self.advance_span(self.h, None, on);
+        self.z = zn;
+        if self.block.is_some() {
+            self.tangent = self.block_exp[self.mode] * self.tangent;
+        }
+        self.t += self.h;
+        None
     }
 
     /// Advance by `span` time units (whole steps, then the remainder), or
@@ -398,20 +410,7 @@ impl<const D: usize> Flow<D> {
     ) -> Option<Crossing<D>> {
         let end = self.t + span;
         while self.t + self.h <= end {
-            if stop.is_none() {
-                self.step(on);
-                continue;
-            }
-            let zn = self.step_exp[self.mode] * self.z;
-            if !self.may_switch(&zn) {
-                self.z = zn;
-                if self.block.is_some() {
-                    self.tangent = self.block_exp[self.mode] * self.tangent;
-                }
-                self.t += self.h;
-                continue;
-            }
-            if let Some(c) = self.advance_span(self.h, stop, on) {
+            if let Some(c) = self.step_until(stop, on) {
                 return Some(c);
             }
         }
