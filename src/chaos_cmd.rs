@@ -900,16 +900,18 @@ impl Heat {
     }
 
     fn save(&self, out: &OutDir, stem: &str) -> Result<()> {
-        crate::plot::ensure_font();
-        let mut svg = String::new();
-        self.draw(SVGBackend::with_string(&mut svg, (900, 700)).into_drawing_area())?;
-        out.write(&format!("{stem}.svg"), svg.as_bytes())?;
-        let (w, h) = (900u32, 700u32);
-        let mut buf = vec![0u8; (w * h * 3) as usize];
-        self.draw(BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area())?;
-        let mut png = Vec::new();
-        crate::plot::image_png(&mut png, w, h, &buf)?;
-        out.write(&format!("{stem}.png"), &png)?;
-        Ok(())
+        crate::plot::save_svg_png(self, out, stem, (900, 700))
+    }
+}
+
+impl crate::plot::Picture for Heat {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        self.draw(root)
     }
 }

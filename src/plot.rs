@@ -67,7 +67,7 @@ pub struct Plot {
 
 static FONT: Once = Once::new();
 
-pub(crate) fn ensure_font() {
+fn ensure_font() {
     FONT.call_once(|| {
         let _ = plotters::style::register_font(
             "sans-serif",
@@ -243,22 +243,55 @@ impl Plot {
 
     /// Write `<stem>.svg` and `<stem>.png` into `out`, atomically.
     pub fn save(&self, out: &OutDir, stem: &str) -> Result<()> {
-        ensure_font();
-        let mut svg = String::new();
-        self.draw(SVGBackend::with_string(&mut svg, (900, 600)).into_drawing_area())?;
-        out.write(&format!("{stem}.svg"), svg.as_bytes())?;
-        let (w, h) = (900u32, 600u32);
-        let mut buf = vec![0u8; (w * h * 3) as usize];
-        self.draw(BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area())?;
-        let mut png = Vec::new();
-        image_png(&mut png, w, h, &buf)?;
-        out.write(&format!("{stem}.png"), &png)?;
-        Ok(())
+        save_svg_png(self, out, stem, (900, 600))
     }
 }
 
+/// A picture that can draw itself on any plotters backend.
+pub(crate) trait Picture {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<()>
+    where
+        DB::ErrorType: 'static;
+}
+
+impl Picture for Plot {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        self.draw(root)
+    }
+}
+
+/// Write `<stem>.svg` and `<stem>.png` of `pic` at `size` into `out`,
+/// atomically (the one place pictures are encoded).
+pub(crate) fn save_svg_png(
+    pic: &impl Picture,
+    out: &OutDir,
+    stem: &str,
+    size: (u32, u32),
+) -> Result<()> {
+    ensure_font();
+    let mut svg = String::new();
+    pic.draw_on(SVGBackend::with_string(&mut svg, size).into_drawing_area())?;
+    out.write(&format!("{stem}.svg"), svg.as_bytes())?;
+    let (w, h) = size;
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    pic.draw_on(BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area())?;
+    let mut png = Vec::new();
+    image_png(&mut png, w, h, &buf)?;
+    out.write(&format!("{stem}.png"), &png)?;
+    Ok(())
+}
+
 /// Encode an RGB buffer as PNG.
-pub(crate) fn image_png(out: &mut Vec<u8>, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
+fn image_png(out: &mut Vec<u8>, w: u32, h: u32, rgb: &[u8]) -> Result<()> {
     let mut enc = png::Encoder::new(out, w, h);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
