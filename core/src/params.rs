@@ -33,7 +33,7 @@ impl Params {
     /// Rv = 80.6 kOhm (E96) instead of 71.1 kOhm, so c = -R/Rv =
     /// -47/80.6 = -0.58313 (a = -5.8, u = +-0.7 as in the paper). The
     /// paper's own point lies in a period-4 window of the ideal model; this
-    /// one is chaotic from every start tried (largest exponent 0.060-0.071
+    /// one is chaotic from every start tried (largest exponent 0.062-0.074
     /// per time unit over 20 seeded starts, `chaomask orbit`).
     pub const DEFAULT: Params = Params {
         a_neg: -5.8,
