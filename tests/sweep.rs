@@ -169,3 +169,60 @@ fn bad_grids_name_the_bad_part() {
     ]);
     assert!(stderr(&o).contains("3/3"), "{}", stderr(&o));
 }
+
+/// The in-process lab is the real link: one sweep point, with its run
+/// seed, equals `chaomask-tx --seed s` → f32 file → `chaomask-rx --seed
+/// s+1` (the same link plan and seeded starts, `core::link::plan`), to
+/// the ten digits the sweep writes.
+#[test]
+fn a_sweep_point_equals_the_real_processes() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "sweep",
+        "--axis",
+        "level_db=-30",
+        "--seeds",
+        "1",
+        "--out",
+        &s(dir.path()),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let runs = std::fs::read_to_string(dir.path().join("sweep-runs.csv")).unwrap();
+    let row: Vec<String> = runs
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .nth(1)
+        .expect("one run")
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let (seed, snr, seg): (u64, f64, f64) = (
+        row[2].parse().unwrap(),
+        row[3].parse().unwrap(),
+        row[4].parse().unwrap(),
+    );
+    let t = dir.path().join("t.wav");
+    let speech = sample("speech-16k-mono-s16.wav");
+    tx_to_file(
+        &t,
+        &[
+            "--input",
+            &s(&speech),
+            "--format",
+            "f32",
+            "--seed",
+            &seed.to_string(),
+        ],
+    );
+    let rx_seed = seed.wrapping_add(1).to_string();
+    let j = rx_from_file(&t, &["--reference", &s(&speech), "--seed", &rx_seed]);
+    let (p_snr, p_seg) = (num(&j, "snr_db"), num(&j, "seg_snr_db"));
+    assert!(
+        (p_snr - snr).abs() <= 1e-9 * snr.abs(),
+        "{p_snr} vs sweep {snr}"
+    );
+    assert!(
+        (p_seg - seg).abs() <= 1e-9 * seg.abs(),
+        "{p_seg} vs sweep {seg}"
+    );
+}
