@@ -1,0 +1,276 @@
+//! What a sweep writes: the CSV headers, the run and point tables, the
+//! plot and the printed summary.
+
+use std::collections::BTreeMap;
+
+use anyhow::Result;
+use chaomask_channel::ImpairSpec;
+
+use crate::out::{OutDir, num};
+use crate::plot::{Plot, Series};
+
+use super::grid::{Axis, Value, point};
+use super::stats::mean_ci;
+use super::{RUN_HEADER, SweepRun};
+
+#[allow(clippy::too_many_arguments)]
+pub(super) fn header_comments(
+    a: &SweepRun,
+    model: &str,
+    input: &std::path::Path,
+    n: usize,
+    fs: f64,
+    axes: &[Axis],
+    extra: Option<&ImpairSpec>,
+    nu: f64,
+) -> Vec<String> {
+    let mut c = vec![
+        format!("chaomask sweep {}", env!("CARGO_PKG_VERSION")),
+        format!("model: {model}"),
+        format!("message: {} ({n} samples at {fs} Hz)", input.display()),
+        format!(
+            "base seed {}, {} seeds per point; run seed = splitmix64(base, point, rep)",
+            a.seed, a.seeds
+        ),
+        format!(
+            "chaos peak {nu:.6} cycles per time unit; receiver coupling and lead-in designed on the discrete map (link::design_coupling, sigma 2) unless beta (held u = beta e2) is swept"
+        ),
+        format!(
+            "defaults: snr inf, beta designed, level_db -30, mask x1, no quantisation, no mismatch, carrier 1000 Hz, wire f32; extra impairments: {}",
+            extra
+                .map(|e| e.to_string())
+                .unwrap_or_else(|| "none".into())
+        ),
+        format!(
+            "postfilter: {}",
+            a.postfilter.clone().unwrap_or_else(|| "none".into())
+        ),
+    ];
+    for ax in axes {
+        c.push(format!(
+            "axis {} = {}",
+            ax.name,
+            ax.values
+                .iter()
+                .map(Value::text)
+                .collect::<Vec<_>>()
+                .join(",")
+        ));
+    }
+    c
+}
+
+pub(super) struct RunRow {
+    pub(super) point: usize,
+    pub(super) rep: u32,
+    pub(super) fields: Vec<String>,
+}
+
+#[derive(serde::Serialize)]
+pub(super) struct PointSummary {
+    pub(super) point: usize,
+    pub(super) values: BTreeMap<String, String>,
+    pub(super) n: usize,
+    pub(super) snr_mean_db: f64,
+    pub(super) snr_ci95_db: f64,
+    pub(super) seg_snr_mean_db: f64,
+    pub(super) postfilter_mean_db: f64,
+    pub(super) postfilter_gain_db: f64,
+    pub(super) theory_db: Option<f64>,
+}
+
+/// Additive noise on the masked signal only: recovered SNR = channel SNR
+/// plus the masking ratio (dB), both relative to the masked state's RMS.
+pub(super) fn theory(values: &BTreeMap<String, String>) -> Option<f64> {
+    let level: f64 = values
+        .get("level_db")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(-30.0);
+    let snr: f64 = values
+        .get("snr_masked")
+        .or_else(|| values.get("snr_both"))
+        .and_then(|v| if v == "inf" { None } else { v.parse().ok() })?;
+    Some(snr + level)
+}
+
+pub(super) fn write_results(
+    out: &OutDir,
+    comments: &[String],
+    axes: &[Axis],
+    mut rows: Vec<RunRow>,
+    complete: bool,
+) -> Result<Vec<PointSummary>> {
+    rows.sort_by_key(|r| (r.point, r.rep));
+    out.write_csv(
+        "sweep-runs.csv",
+        comments,
+        &RUN_HEADER,
+        rows.iter().map(|r| r.fields.clone()),
+    )?;
+    let mut by_point: BTreeMap<usize, Vec<&RunRow>> = BTreeMap::new();
+    for r in &rows {
+        by_point.entry(r.point).or_default().push(r);
+    }
+    let col = |r: &RunRow, i: usize| r.fields[i].parse::<f64>().unwrap_or(f64::NAN);
+    let mut summary = Vec::new();
+    for (p, rs) in &by_point {
+        let (_, labels) = point(axes, *p);
+        let values: BTreeMap<String, String> = axes
+            .iter()
+            .zip(labels)
+            .map(|(a, l)| (a.name.to_string(), l))
+            .collect();
+        let snr: Vec<f64> = rs.iter().map(|r| col(r, 3)).collect();
+        let seg: Vec<f64> = rs.iter().map(|r| col(r, 4)).collect();
+        let pf: Vec<f64> = rs.iter().map(|r| col(r, 6)).collect();
+        let (m, ci) = mean_ci(&snr);
+        let pfm = mean_ci(&pf).0;
+        summary.push(PointSummary {
+            point: *p,
+            theory_db: theory(&values),
+            values,
+            n: rs.len(),
+            snr_mean_db: m,
+            snr_ci95_db: ci,
+            seg_snr_mean_db: mean_ci(&seg).0,
+            postfilter_mean_db: pfm,
+            postfilter_gain_db: pfm - m,
+        });
+    }
+    let mut header: Vec<&str> = axes.iter().map(|a| a.name).collect();
+    header.extend([
+        "point",
+        "n",
+        "snr_mean_db",
+        "snr_ci95_db",
+        "seg_snr_mean_db",
+        "postfilter_mean_db",
+        "postfilter_gain_db",
+        "theory_db",
+    ]);
+    out.write_csv(
+        "sweep.csv",
+        comments,
+        &header,
+        summary.iter().map(|s| {
+            let mut v: Vec<String> = axes.iter().map(|a| s.values[a.name].clone()).collect();
+            v.extend([
+                s.point.to_string(),
+                s.n.to_string(),
+                num(s.snr_mean_db),
+                num(s.snr_ci95_db),
+                num(s.seg_snr_mean_db),
+                num(s.postfilter_mean_db),
+                num(s.postfilter_gain_db),
+                s.theory_db.map(num).unwrap_or_default(),
+            ]);
+            v
+        }),
+    )?;
+    if complete {
+        plot(out, axes, &summary)?;
+    }
+    Ok(summary)
+}
+
+pub(super) fn plot(out: &OutDir, axes: &[Axis], summary: &[PointSummary]) -> Result<()> {
+    // x: the first numeric axis; one series per combination of the others.
+    let Some(xa) = axes.iter().find(|a| matches!(a.values[0], Value::Num(_))) else {
+        return Ok(());
+    };
+    let mut groups: BTreeMap<String, Vec<&PointSummary>> = BTreeMap::new();
+    for s in summary {
+        let key: Vec<String> = axes
+            .iter()
+            .filter(|a| a.name != xa.name)
+            .map(|a| format!("{}={}", a.name, s.values[a.name]))
+            .collect();
+        groups.entry(key.join(", ")).or_default().push(s);
+    }
+    let xnum = |s: &PointSummary| s.values[xa.name].parse::<f64>().unwrap_or(f64::NAN);
+    let mut series = Vec::new();
+    for (name, pts) in &groups {
+        let label = if name.is_empty() {
+            "measured (mean, 95% CI)".to_string()
+        } else {
+            name.clone()
+        };
+        let mut s = Series::line_points(
+            label,
+            pts.iter().map(|p| (xnum(p), p.snr_mean_db)).collect(),
+        );
+        s.errors = pts
+            .iter()
+            .map(|p| {
+                (
+                    xnum(p),
+                    p.snr_mean_db - p.snr_ci95_db,
+                    p.snr_mean_db + p.snr_ci95_db,
+                )
+            })
+            .collect();
+        series.push(s);
+        if pts.iter().any(|p| p.postfilter_mean_db.is_finite()) {
+            series.push(Series::line_points(
+                format!("{name} post-filtered").trim().to_string(),
+                pts.iter()
+                    .map(|p| (xnum(p), p.postfilter_mean_db))
+                    .collect(),
+            ));
+        }
+    }
+    let theory: Vec<(f64, f64)> = summary
+        .iter()
+        .filter_map(|s| s.theory_db.map(|t| (xnum(s), t)))
+        .collect();
+    // The theory line depends on the channel SNR and the masking level
+    // only; drawn first so the measured points sit on top of it.
+    if !theory.is_empty() && !axes.iter().any(|a| a.name == "level_db") {
+        let mut t = theory;
+        t.sort_by(|a, b| a.0.total_cmp(&b.0));
+        t.dedup_by(|a, b| a.0 == b.0);
+        series.insert(
+            0,
+            Series::line("theory: channel SNR + masking ratio (masked noise only)", t),
+        );
+    }
+    Plot {
+        title: format!("Recovered SNR vs {}", xa.name),
+        x_label: xa.name.into(),
+        y_label: "recovered SNR (dB)".into(),
+        series,
+        ..Plot::default()
+    }
+    .save(out, "sweep")
+}
+
+pub(super) fn print_summary(axes: &[Axis], summary: &[PointSummary]) {
+    let mut head = String::new();
+    for a in axes {
+        head.push_str(&format!("{:>14}", a.name));
+    }
+    println!(
+        "{head} {:>10} {:>8} {:>10} {:>10} {:>10}",
+        "SNR dB", "±95%", "segSNR", "postfilt", "theory"
+    );
+    for s in summary {
+        let mut line = String::new();
+        for a in axes {
+            line.push_str(&format!("{:>14}", s.values[a.name]));
+        }
+        println!(
+            "{line} {:>10.2} {:>8.2} {:>10.2} {:>10} {:>10}",
+            s.snr_mean_db,
+            s.snr_ci95_db,
+            s.seg_snr_mean_db,
+            if s.postfilter_mean_db.is_finite() {
+                format!("{:.2}", s.postfilter_mean_db)
+            } else {
+                "-".into()
+            },
+            s.theory_db
+                .map(|t| format!("{t:.2}"))
+                .unwrap_or_else(|| "-".into())
+        );
+    }
+}
