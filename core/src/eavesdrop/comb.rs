@@ -91,9 +91,10 @@ fn harmonics_at(f: f64, n: usize, c: &mut [f64], s: &mut [f64]) {
 }
 
 /// Least-squares fit of `a0 + Σ a_k cos(2π k f n) + b_k sin(2π k f n)` to
-/// `x[from..]`; returns the fitted series over all of `x` and the fraction
-/// of `x[from..]`'s power (about its mean) it explains.
-pub fn fit_comb(x: &[f64], f: f64, from: usize) -> Result<(Vec<f64>, f64)> {
+/// `x[fit]`; returns the fitted series over all of `x` and the fraction
+/// of `x[fit]`'s power (about its mean) it explains.
+pub fn fit_comb(x: &[f64], f: f64, fit: std::ops::Range<usize>) -> Result<(Vec<f64>, f64)> {
+    let fit = fit.start.min(x.len())..fit.end.min(x.len());
     if !(f > 0.0 && f < 0.5) {
         return Err(comb_error(format!(
             "the fundamental {f} cycles per sample is outside (0, 0.5)"
@@ -107,7 +108,7 @@ pub fn fit_comb(x: &[f64], f: f64, from: usize) -> Result<(Vec<f64>, f64)> {
     let mut rhs = vec![0.0; p];
     let (mut c, mut s) = (vec![0.0; k], vec![0.0; k]);
     let mut row = vec![0.0; p];
-    for (n, &v) in x.iter().enumerate().skip(from) {
+    for (n, &v) in x.iter().enumerate().take(fit.end).skip(fit.start) {
         harmonics_at(f, n, &mut c, &mut s);
         row[0] = 1.0;
         row[1..=k].copy_from_slice(&c);
@@ -151,24 +152,30 @@ pub fn fit_comb(x: &[f64], f: f64, from: usize) -> Result<(Vec<f64>, f64)> {
         }
         *o = v;
     }
-    let part = &x[from..];
+    let part = &x[fit.clone()];
     let mean = part.iter().sum::<f64>() / part.len() as f64;
     let total: f64 = part.iter().map(|v| (v - mean).powi(2)).sum();
     let resid: f64 = part
         .iter()
-        .zip(&out[from..])
+        .zip(&out[fit])
         .map(|(a, b)| (a - b).powi(2))
         .sum();
     Ok((out, 1.0 - resid / total.max(1e-300)))
 }
 
-/// Harmonics in the comb: every one below Nyquist, at most 160. (Adding
-/// the folded harmonics above Nyquist was tried: on the paper's key it
-/// changed the recovery by 1 dB, so the limit is elsewhere: the map's
-/// cycle is not an exact comb to better than about -60 dB.)
+/// Harmonics in the comb: every one below Nyquist, at most 64 (a periodic
+/// carrier at the default time scale has about 30; a "fundamental" far
+/// lower than that is not a line spectrum's, and more harmonics only cost
+/// time). Adding the folded harmonics above Nyquist was tried: on the
+/// paper's key it changed the recovery by 1 dB, so the limit is elsewhere:
+/// the map's cycle is not an exact comb to better than about −60 dB.
 pub fn comb_harmonics(f: f64) -> usize {
-    (((0.5 / f) - 1e-9).floor().max(1.0) as usize).min(160)
+    (((0.5 / f) - 1e-9).floor().max(1.0) as usize).min(64)
 }
+
+/// Samples the comb's coefficients are fitted on (the fit costs
+/// samples × harmonics²).
+pub const COMB_FIT_SAMPLES: usize = 1 << 17;
 
 /// What the comb attack found.
 pub struct Comb {
@@ -196,14 +203,14 @@ pub fn fundamental(x: &[f64]) -> Result<(f64, f64)> {
         .ok_or_else(|| comb_error("the signal is too short for a spectrum".into()))?;
     let line = refine_line(x, peak as f64 / seg as f64);
     // Score candidates on a bounded stretch (the comb fit is O(n K^2)).
-    let probe = &x[..x.len().min(40_000)];
+    let probe = &x[..x.len().min(16_384)];
     let mut cands = Vec::new();
     for j in 1..=8 {
         let f = line / j as f64;
         if f * (probe.len() as f64) < 4.0 {
             break;
         }
-        let (_, e) = fit_comb(probe, f, 0)?;
+        let (_, e) = fit_comb(probe, f, 0..probe.len())?;
         cands.push((f, e));
     }
     let best = cands.iter().map(|c| c.1).fold(f64::NEG_INFINITY, f64::max);
@@ -222,7 +229,9 @@ pub fn comb_attack(t: &Recording, from_sync: bool) -> Result<Comb> {
     // settling onto its cycle there.
     let skip = (t.lead_in as usize / 4).min(src.len() / 4);
     let (f0, explained) = fundamental(&src[skip..])?;
-    let (fit, _) = fit_comb(&t.masked, f0, 0)?;
+    // Coefficients from a bounded stretch (hundreds of periods of a
+    // carrier: plenty), removed from the whole signal.
+    let (fit, _) = fit_comb(&t.masked, f0, skip..skip + COMB_FIT_SAMPLES)?;
     let r: Vec<f64> = t.masked.iter().zip(&fit).map(|(s, c)| s - c).collect();
     Ok(Comb {
         f0,
@@ -313,7 +322,7 @@ mod tests {
         let (f, e) = fundamental(&x).unwrap();
         assert!((f - f0).abs() < 1e-8, "{f} vs {f0}");
         assert!(e > 0.999, "{e}");
-        let (fit, _) = fit_comb(&x, f, 0).unwrap();
+        let (fit, _) = fit_comb(&x, f, 0..x.len()).unwrap();
         let resid: Vec<f64> = x.iter().zip(&fit).map(|(a, b)| a - b).collect();
         let p: f64 = resid.iter().map(|v| v * v).sum::<f64>() / resid.len() as f64;
         // What is left is the tone (power 5e-7), not the carrier (~0.7).
