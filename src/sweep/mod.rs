@@ -6,11 +6,11 @@
 //! into exactly what one run writes.
 //!
 //! # Layout
-//! - [`grid`]: axes, values, points, run seeds.
-//! - [`run`]: the link plan per carrier and one in-process run.
-//! - [`stats`]: means and intervals over seeds.
-//! - [`output`]: CSV, plot, summary.
-//! - [`merge`]: joining shards.
+//! - [`mod@grid`]: axes, values, points, run seeds.
+//! - [`mod@run`]: the link plan per carrier and one in-process run.
+//! - [`mod@stats`]: means and intervals over seeds.
+//! - [`mod@output`]: CSV, plot, summary.
+//! - [`mod@merge`]: joining shards.
 
 mod grid;
 mod merge;
