@@ -422,10 +422,7 @@ fn column(p: &Params, value: f64, cfg: &SpectrumConfig, keep: usize) -> Column {
     }) else {
         return fail(OrbitClass::Unbounded);
     };
-    let scale = pts
-        .iter()
-        .map(|q| q[0].abs().max(q[1].abs()))
-        .fold(1.0, f64::max);
+    let scale = chaomask_core::orbit::section_scale(&pts);
     let k =
         chaomask_core::orbit::detect_period(&pts, chaomask_core::orbit::FLOW_PERIOD_TOL * scale);
     let class = if pts.len() < 2 {

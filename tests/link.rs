@@ -265,24 +265,7 @@ fn rx_facing_garbage_wrong_version_or_a_cut_stream_errors_without_panic() {
     assert!(!ok && !err.contains("panicked"), "{err}");
     // A valid header, then the connection closes mid-stream.
     let mut buf = bytes::BytesMut::new();
-    chaomask_channel::Frame::Header(chaomask_channel::Header {
-        sample_rate: 16000,
-        kind: chaomask_channel::MessageKind::Audio,
-        masked_state: 1,
-        lead_in: 100,
-        message_len: Some(1000),
-        dt: 0.01,
-        msg_gain: 0.1,
-        wire: chaomask_channel::WireFormat::F32,
-        orig_sample_rate: 16000,
-        orig_bits: 16,
-        orig_float: false,
-        symbol_len: 0,
-        text_amplitude: 0.0,
-        orig_len: 1000,
-        design: chaomask_channel::LinkDesign::Injection { sigma: 2.0 },
-    })
-    .encode(&mut buf);
+    chaomask_channel::Frame::Header(audio_header(1000, 0.01)).encode(&mut buf);
     let (ok, err) = raw_client(&buf);
     assert!(!ok && !err.contains("panicked"), "{err}");
 }
@@ -450,24 +433,7 @@ fn sigterm_mid_stream_stops_rx_and_leaves_no_file() {
     let addr = rx.addr.trim_start_matches("tcp://").to_string();
     let mut conn = std::net::TcpStream::connect(&addr).unwrap();
     let mut buf = bytes::BytesMut::new();
-    chaomask_channel::Frame::Header(chaomask_channel::Header {
-        sample_rate: 16000,
-        kind: chaomask_channel::MessageKind::Audio,
-        masked_state: 1,
-        lead_in: 100,
-        message_len: Some(100_000),
-        dt: 0.5,
-        msg_gain: 0.1,
-        wire: chaomask_channel::WireFormat::F32,
-        orig_sample_rate: 16000,
-        orig_bits: 16,
-        orig_float: false,
-        symbol_len: 0,
-        text_amplitude: 0.0,
-        orig_len: 100_000,
-        design: chaomask_channel::LinkDesign::Injection { sigma: 2.0 },
-    })
-    .encode(&mut buf);
+    chaomask_channel::Frame::Header(audio_header(100_000, 0.5)).encode(&mut buf);
     conn.write_all(&buf).unwrap();
     // Wait (bounded) until rx has opened its temporary output file.
     let part = || {
@@ -498,4 +464,26 @@ fn sigterm_mid_stream_stops_rx_and_leaves_no_file() {
         .map(|e| e.file_name())
         .collect();
     assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+/// A valid 16 kHz audio stream header (f32 wire, lead-in 100) announcing
+/// `len` message samples at `dt` time units per sample.
+fn audio_header(len: u64, dt: f64) -> chaomask_channel::Header {
+    chaomask_channel::Header {
+        sample_rate: 16000,
+        kind: chaomask_channel::MessageKind::Audio,
+        masked_state: 1,
+        lead_in: 100,
+        message_len: Some(len),
+        dt,
+        msg_gain: 0.1,
+        wire: chaomask_channel::WireFormat::F32,
+        orig_sample_rate: 16000,
+        orig_bits: 16,
+        orig_float: false,
+        symbol_len: 0,
+        text_amplitude: 0.0,
+        orig_len: len,
+        design: chaomask_channel::LinkDesign::Injection { sigma: 2.0 },
+    }
 }

@@ -313,6 +313,14 @@ pub fn periodic_orbit(
     })
 }
 
+/// The section points' size (at least 1): tolerances are relative to it.
+pub fn section_scale(points: &[[f64; 2]]) -> f64 {
+    points
+        .iter()
+        .map(|q| q[0].abs().max(q[1].abs()))
+        .fold(1.0, f64::max)
+}
+
 /// The smallest `k <= MAX_PERIOD_K` with `|s_i - s_(i-k)| < tol` over the
 /// last `4k` section points (at least 16), if any.
 pub fn detect_period(points: &[[f64; 2]], tol: f64) -> Option<usize> {
@@ -374,6 +382,30 @@ pub struct Classification {
 }
 
 impl Classification {
+    /// An orbit that left the bounded region (or no record yet): no
+    /// exponents, no section.
+    fn unbounded(
+        start: [f64; 3],
+        end: [f64; 3],
+        transient: f64,
+        duration: f64,
+        why: String,
+    ) -> Self {
+        Classification {
+            class: OrbitClass::Unbounded,
+            start,
+            lyapunov: None,
+            lyapunov_sum: None,
+            kaplan_yorke: None,
+            section_points: 0,
+            periodic: None,
+            end,
+            transient,
+            duration,
+            why,
+        }
+    }
+
     pub fn period_k(&self) -> Option<usize> {
         self.periodic.as_ref().map(|o| o.k)
     }
@@ -413,18 +445,9 @@ pub fn classify_flow(
 ) -> Result<Classification, CoreError> {
     p.validate()?;
     let mut f = Flow::new(Pwa::jerk(p), &x0, cfg.h, Some(0))?;
-    let unbounded = |f: &Flow<4>, why: String| Classification {
-        class: OrbitClass::Unbounded,
-        start: x0,
-        lyapunov: None,
-        lyapunov_sum: None,
-        kaplan_yorke: None,
-        section_points: 0,
-        periodic: None,
-        end: [f.state()[0], f.state()[1], f.state()[2]],
-        transient: cfg.transient,
-        duration: cfg.duration,
-        why,
+    let unbounded = |f: &Flow<4>, why: String| {
+        let end = [f.state()[0], f.state()[1], f.state()[2]];
+        Classification::unbounded(x0, end, cfg.transient, cfg.duration, why)
     };
     if let Err(e) = crate::flow::settle_flow(&mut f, cfg.transient) {
         return Ok(unbounded(&f, e.to_string()));
@@ -467,10 +490,7 @@ pub fn classify_flow(
         c.why = format!("fewer than two section crossings, still moving (|x'| = {speed:.1e})");
         return Ok(c);
     }
-    let scale = pts
-        .iter()
-        .map(|q| q[0].abs().max(q[1].abs()))
-        .fold(1.0, f64::max);
+    let scale = section_scale(&pts);
     if let Some(k) = detect_period(&pts, FLOW_PERIOD_TOL * scale) {
         let last = pts[pts.len() - k];
         let orbit = periodic_orbit(p, last, k, cfg.h)?;
@@ -528,19 +548,7 @@ pub fn classify_map(
     }
     let prop = Propagator::new(*p, dt);
     let mut x = x0;
-    let mut c = Classification {
-        class: OrbitClass::Unbounded,
-        start: x0,
-        lyapunov: None,
-        lyapunov_sum: None,
-        kaplan_yorke: None,
-        section_points: 0,
-        periodic: None,
-        end: x0,
-        transient,
-        duration,
-        why: String::new(),
-    };
+    let mut c = Classification::unbounded(x0, x0, transient, duration, String::new());
     let n_tr = (transient / dt).ceil() as usize;
     for i in 0..n_tr {
         prop.step(&mut x, 0.0);
@@ -590,10 +598,7 @@ pub fn classify_map(
     c.section_points = pts.len();
     c.end = x;
     c.class = OrbitClass::QuasiPeriodic;
-    let scale = pts
-        .iter()
-        .map(|q| q[0].abs().max(q[1].abs()))
-        .fold(1.0, f64::max);
+    let scale = section_scale(&pts);
     if pts.len() < 2 {
         c.class = OrbitClass::Equilibrium;
         c.why = "no section crossings after the transient".into();
