@@ -278,15 +278,10 @@ pub fn coupling_for(
 
 /// `--beta`: `auto` designs the coupling on the discrete receiver map at
 /// `dt` (decay rate `sigma`); a number is the paper's held `u = beta e2`.
+/// (The same choice as [`coupling_for`], with no header to compare to.)
 pub fn resolve_coupling(arg: &str, sigma: f64, params: &Params, dt: f64) -> Result<Coupling> {
-    Ok(match arg {
-        "auto" => chaomask_core::link::design_coupling(params, dt, sigma)?.0,
-        b => Coupling::Held {
-            beta: b
-                .parse()
-                .map_err(|_| anyhow::anyhow!("--beta `{b}` is not a number or `auto`"))?,
-        },
-    })
+    let planned = LinkDesign::Injection { sigma };
+    Ok(coupling_for(arg, Some(sigma), planned, params, dt)?.0)
 }
 
 fn default_threshold(wire: &WireFormat) -> f64 {
