@@ -70,19 +70,11 @@ fn main() {
         Cmd::Demo(a) => demo::run(a),
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::Attack(a) => attack::run(a),
-        Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()),
-        Cmd::Rx(a) => chaomask_rx::run(a).map(|_| ()),
+        Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()).map_err(Into::into),
+        Cmd::Rx(a) => chaomask_rx::run(a).map(|_| ()).map_err(Into::into),
     };
     if let Err(e) = r {
-        eprintln!("error: {}", chain(&e));
+        eprintln!("error: {}", chaomask_cli::error_line(e.as_ref()));
         std::process::exit(1);
     }
-}
-
-/// `outer: inner: innermost` on one line.
-fn chain(e: &anyhow::Error) -> String {
-    e.chain()
-        .map(|c| c.to_string())
-        .collect::<Vec<_>>()
-        .join(": ")
 }

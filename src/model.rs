@@ -1,3 +1,3 @@
-//! Re-export of the shared command-line pieces from `chaomask-core`.
+//! Re-export of the shared command-line pieces from `chaomask-cli`.
 
 pub use chaomask_cli::*;

@@ -5,13 +5,66 @@
 //! flag validators. The bounded read of the key file lives here, so that
 //! `chaomask-core` stays pure (no I/O, no clap, no anyhow).
 
-use std::path::PathBuf;
+use std::io::Read;
+use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
 use clap::Args;
+use thiserror::Error;
 
 use chaomask_core::orbit::{Classification, OrbitClass, SpectrumConfig, classify_flow};
-use chaomask_core::{Circuit, Key, Params};
+use chaomask_core::{Circuit, CoreError, Key, Params};
+
+/// What can go wrong resolving a key or validating a flag.
+#[derive(Debug, Error)]
+pub enum CliError {
+    /// A parameter, preset, circuit or key value the core refuses.
+    #[error(transparent)]
+    Core(#[from] CoreError),
+    #[error("key file {}", path.display())]
+    KeyFile {
+        path: PathBuf,
+        #[source]
+        source: CoreError,
+    },
+    #[error("cannot read {}", path.display())]
+    Read {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("{} is not UTF-8 text", path.display())]
+    NotText { path: PathBuf },
+    #[error("{} is larger than the {max} bytes accepted", path.display())]
+    TooLarge { path: PathBuf, max: u64 },
+    /// The key's orbit is not chaotic and the command transmits.
+    #[error("{0}")]
+    NotChaotic(String),
+    /// The key's orbit leaves every bound.
+    #[error("{0}")]
+    Unbounded(String),
+    /// A flag's value, named with the flag.
+    #[error("{0}")]
+    Flag(String),
+}
+
+pub type Result<T, E = CliError> = std::result::Result<T, E>;
+
+/// An error and its causes on one line, `outer: inner: root`, skipping a
+/// cause whose text the line already ends with (an error that prints its
+/// source as well as returning it).
+pub fn error_line(e: &dyn std::error::Error) -> String {
+    let mut line = e.to_string();
+    let mut cause = e.source();
+    while let Some(c) = cause {
+        let text = c.to_string();
+        if !line.ends_with(&text) {
+            line.push_str(": ");
+            line.push_str(&text);
+        }
+        cause = c.source();
+    }
+    line
+}
 
 /// Maximum size of a key file (bytes), checked before reading it.
 pub const MAX_KEY_BYTES: u64 = 64 * 1024;
@@ -54,8 +107,10 @@ impl ModelArgs {
     pub fn resolve(&self) -> Result<Model> {
         if let Some(path) = &self.key {
             let text = read_bounded(path, MAX_KEY_BYTES)?;
-            let key = Key::from_toml_str(&text)
-                .with_context(|| format!("key file {}", path.display()))?;
+            let key = Key::from_toml_str(&text).map_err(|source| CliError::KeyFile {
+                path: path.clone(),
+                source,
+            })?;
             return Ok(Model {
                 params: key.params,
                 source: format!("key file {}", path.display()),
@@ -89,19 +144,28 @@ impl ModelArgs {
     }
 }
 
-/// Read a small text file, refusing anything larger than `max` bytes.
-pub fn read_bounded(path: &std::path::Path, max: u64) -> Result<String> {
-    let meta =
-        std::fs::metadata(path).with_context(|| format!("cannot read {}", path.display()))?;
-    if meta.len() > max {
-        bail!(
-            "{} is {} bytes; at most {max} are accepted",
-            path.display(),
-            meta.len()
-        );
+/// Read a small text file, refusing anything larger than `max` bytes. The
+/// bound is on the bytes actually read, not on the file's metadata (which
+/// is 0 for a pipe or a device such as `/dev/zero`).
+pub fn read_bounded(path: &Path, max: u64) -> Result<String> {
+    let read_err = |source| CliError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(read_err)?;
+    let mut bytes = Vec::new();
+    file.take(max.saturating_add(1))
+        .read_to_end(&mut bytes)
+        .map_err(read_err)?;
+    if bytes.len() as u64 > max {
+        return Err(CliError::TooLarge {
+            path: path.to_path_buf(),
+            max,
+        });
     }
-    std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read {} as UTF-8 text", path.display()))
+    String::from_utf8(bytes).map_err(|_| CliError::NotText {
+        path: path.to_path_buf(),
+    })
 }
 
 impl Model {
@@ -134,11 +198,12 @@ impl Model {
         let c = classify_flow(&self.params, x0, &cfg)?;
         match c.class {
             OrbitClass::Chaotic => return Ok(c),
-            OrbitClass::Unbounded => bail!(
-                "{} has no bounded attractor from {x0:?}: {} (use other parameters)",
-                self.source,
-                c.why
-            ),
+            OrbitClass::Unbounded => {
+                return Err(CliError::Unbounded(format!(
+                    "{} has no bounded attractor from {x0:?}: {} (use other parameters)",
+                    self.source, c.why
+                )));
+            }
             _ => {}
         }
         let period = match &c.periodic {
@@ -155,9 +220,9 @@ impl Model {
             c.summary()
         );
         if transmits && !self.allow_non_chaotic {
-            bail!(
+            return Err(CliError::NotChaotic(format!(
                 "{msg}; use a chaotic key (the default preset is one) or pass --allow-non-chaotic"
-            );
+            )));
         }
         eprintln!("warning: {msg}");
         Ok(c)
@@ -185,20 +250,28 @@ pub fn parse_gains(s: &str) -> Result<chaomask_core::Gains> {
     let mut g = chaomask_core::Gains::default();
     for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         let Some((k, v)) = part.split_once('=') else {
-            bail!("bad gains `{s}`: `{part}` is not NAME=VALUE (names: alpha, beta, gamma)");
+            return Err(CliError::Flag(format!(
+                "bad gains `{s}`: `{part}` is not NAME=VALUE (names: alpha, beta, gamma)"
+            )));
         };
         let v: f64 = v
             .trim()
             .parse()
-            .map_err(|_| anyhow::anyhow!("bad gains `{s}`: `{v}` is not a number"))?;
+            .map_err(|_| CliError::Flag(format!("bad gains `{s}`: `{v}` is not a number")))?;
         if !v.is_finite() {
-            bail!("bad gains `{s}`: {k} = {v} is not finite");
+            return Err(CliError::Flag(format!(
+                "bad gains `{s}`: {k} = {v} is not finite"
+            )));
         }
         match k.trim() {
             "alpha" => g.alpha = v,
             "beta" => g.beta = v,
             "gamma" => g.gamma = v,
-            other => bail!("bad gains `{s}`: unknown gain `{other}` (names: alpha, beta, gamma)"),
+            other => {
+                return Err(CliError::Flag(format!(
+                    "bad gains `{s}`: unknown gain `{other}` (names: alpha, beta, gamma)"
+                )));
+            }
         }
     }
     Ok(g)
@@ -207,7 +280,48 @@ pub fn parse_gains(s: &str) -> Result<chaomask_core::Gains> {
 /// A finite-number check for flags, naming the flag.
 pub fn finite(name: &str, v: f64) -> Result<f64> {
     if !v.is_finite() {
-        bail!("{name} = {v} is not a finite number");
+        return Err(CliError::Flag(format!(
+            "{name} = {v} is not a finite number"
+        )));
     }
     Ok(v)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Debug, Error)]
+    #[error("opening x: {0}")]
+    struct Repeats(#[source] std::io::Error);
+
+    #[derive(Debug, Error)]
+    #[error("opening y")]
+    struct Wraps(#[source] std::io::Error);
+
+    #[test]
+    fn error_line_names_each_cause_once() {
+        let io = || std::io::Error::other("refused");
+        assert_eq!(error_line(&Repeats(io())), "opening x: refused");
+        assert_eq!(error_line(&Wraps(io())), "opening y: refused");
+    }
+
+    #[test]
+    fn read_bounded_stops_at_the_bound_whatever_the_metadata_says() {
+        // /dev/zero reports length 0 and never ends.
+        let e = read_bounded(Path::new("/dev/zero"), 1024).unwrap_err();
+        assert!(matches!(e, CliError::TooLarge { max: 1024, .. }), "{e}");
+        let dir = std::env::temp_dir().join(format!("cli-bounded-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let f = dir.join("k.toml");
+        std::fs::write(&f, "abc").unwrap();
+        assert_eq!(read_bounded(&f, 3).unwrap(), "abc");
+        assert!(matches!(
+            read_bounded(&f, 2),
+            Err(CliError::TooLarge { max: 2, .. })
+        ));
+        std::fs::write(&f, [0xff, 0xfe]).unwrap();
+        assert!(matches!(read_bounded(&f, 8), Err(CliError::NotText { .. })));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -3,10 +3,9 @@
 
 use std::io::Write;
 
-use anyhow::Result;
 use chaomask_channel::{AudioOptions, FrameReceiver};
 
-use crate::RxArgs;
+use crate::{Result, RxArgs, RxError};
 
 /// The sound card's options for this capture.
 pub fn options(args: &RxArgs) -> AudioOptions {
@@ -22,8 +21,9 @@ pub fn options(args: &RxArgs) -> AudioOptions {
 pub fn announce(rxch: &FrameReceiver) -> Result<()> {
     if let Some((dev, rate)) = rxch.audio_device() {
         let mut out = std::io::stdout().lock();
-        writeln!(out, "chaomask-rx: listening on audio:{dev} at {rate} Hz")?;
-        out.flush()?;
+        writeln!(out, "chaomask-rx: listening on audio:{dev} at {rate} Hz")
+            .and_then(|()| out.flush())
+            .map_err(RxError::Stdout)?;
     }
     Ok(())
 }

@@ -11,6 +11,7 @@
 //! - [`run`]: the receive loop (tokio, one thread) and the report.
 
 pub mod audio;
+pub mod error;
 pub mod sink;
 
 use std::io::Write;
@@ -18,7 +19,6 @@ use std::net::IpAddr;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
 use chaomask_channel::{
     Endpoint, Frame, FrameReceiver, Header, LinkDesign, RecvOptions, WireFormat,
 };
@@ -28,6 +28,7 @@ use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
 use chaomask_core::metrics::Scores;
 use clap::Parser;
 
+pub use error::{Result, RxError};
 use sink::Sink;
 
 /// Receive and unmask a message.
@@ -140,13 +141,6 @@ pub struct RxReport {
     pub notes: Vec<String>,
 }
 
-pub fn error_line(e: &anyhow::Error) -> String {
-    e.chain()
-        .map(|c| c.to_string())
-        .collect::<Vec<_>>()
-        .join(": ")
-}
-
 fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
     let addr = match ep {
         Endpoint::Tcp { addr } | Endpoint::Udp { addr } => addr,
@@ -160,9 +154,9 @@ fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
             .map(|ip| ip.is_loopback())
             .unwrap_or(false);
     if !loopback && !allow_remote {
-        bail!(
+        return Err(RxError::usage(format!(
             "refusing to listen on {addr}: not a loopback address (pass --allow-remote to accept remote senders)"
-        );
+        )));
     }
     Ok(())
 }
@@ -181,22 +175,26 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         "auto" => None,
         b => Some(
             b.parse()
-                .map_err(|_| anyhow::anyhow!("--beta `{b}` is not a number or `auto`"))?,
+                .map_err(|_| RxError::usage(format!("--beta `{b}` is not a number or `auto`")))?,
         ),
     };
     if let Some(b) = fixed_beta
         && !b.is_finite()
     {
-        bail!("--beta = {b} is not a finite number");
+        return Err(RxError::usage(format!(
+            "--beta = {b} is not a finite number"
+        )));
     }
     if let Some(s) = args.sigma {
         if !(s.is_finite() && s > 0.0) {
-            bail!("--sigma = {s} must be positive (per time unit)");
+            return Err(RxError::usage(format!(
+                "--sigma = {s} must be positive (per time unit)"
+            )));
         }
         if let Some(b) = fixed_beta {
-            bail!(
+            return Err(RxError::usage(format!(
                 "--sigma = {s} applies to the designed coupling (--beta auto), not to --beta {b}"
-            );
+            )));
         }
     }
     for (name, v) in [
@@ -204,24 +202,26 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         ("--read-timeout-s", args.read_timeout_s),
     ] {
         if !(v.is_finite() && v > 0.0) {
-            bail!("{name} = {v} must be positive");
+            return Err(RxError::usage(format!("{name} = {v} must be positive")));
         }
     }
     if let Some(t) = args.sync_threshold
         && !(t.is_finite() && t > 0.0)
     {
-        bail!("--sync-threshold = {t} must be positive");
+        return Err(RxError::usage(format!(
+            "--sync-threshold = {t} must be positive"
+        )));
     }
     for p in [&args.output, &args.metrics_json].into_iter().flatten() {
         if p.exists() && !args.force {
-            bail!("{} exists; pass --force to replace it", p.display());
+            return Err(RxError::Exists(p.clone()));
         }
     }
     let model = args.model.resolve()?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
-        .context("starting the async runtime")?;
+        .map_err(RxError::Runtime)?;
     let report = rt.block_on(receive_until(
         args,
         &endpoint,
@@ -230,12 +230,13 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         os_shutdown(),
     ))?;
     if let Some(path) = &args.metrics_json {
-        let json = serde_json::to_vec_pretty(&report)?;
+        let json = serde_json::to_vec_pretty(&report).map_err(RxError::Report)?;
         chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
     }
     if !args.quiet {
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&report)?);
+            let json = serde_json::to_string_pretty(&report).map_err(RxError::Report)?;
+            println!("{json}");
         } else {
             print_report(&report);
         }
@@ -259,7 +260,7 @@ pub fn coupling_for(
         (b, _) => LinkDesign::Held {
             beta: b
                 .parse()
-                .map_err(|_| anyhow::anyhow!("--beta `{b}` is not a number or `auto`"))?,
+                .map_err(|_| RxError::usage(format!("--beta `{b}` is not a number or `auto`")))?,
         },
     };
     let mismatch = (chosen != design).then(|| {
@@ -386,7 +387,7 @@ pub async fn receive_until(
 ) -> Result<RxReport> {
     tokio::select! {
         r = receive(args, endpoint, params, model) => r,
-        why = shutdown => bail!("stopped by {why} before the stream ended: nothing was written"),
+        why = shutdown => Err(RxError::Stopped(why)),
     }
 }
 
@@ -403,29 +404,35 @@ async fn receive(
     };
     let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, &opts, &audio::options(args))
         .await
-        .with_context(|| format!("opening {}", args.from))?;
+        .map_err(|source| RxError::Endpoint {
+            endpoint: args.from.clone(),
+            source,
+        })?;
     if let Some(a) = bound {
         let mut out = std::io::stdout().lock();
-        writeln!(out, "chaomask-rx: listening on {}://{a}", endpoint.scheme())?;
-        out.flush()?;
+        writeln!(out, "chaomask-rx: listening on {}://{a}", endpoint.scheme())
+            .and_then(|()| out.flush())
+            .map_err(RxError::Stdout)?;
     }
     audio::announce(&rxch)?;
     let header: Header = match rxch.recv().await? {
         Some(Frame::Header(h)) => h,
-        Some(other) => bail!(
-            "the stream did not start with a header (got {})",
-            frame_name(&other)
-        ),
-        None => bail!("the stream ended before its header"),
+        Some(other) => {
+            return Err(RxError::protocol(format!(
+                "the stream did not start with a header (got {})",
+                frame_name(&other)
+            )));
+        }
+        None => return Err(RxError::protocol("the stream ended before its header")),
     };
     // Timed from the header on: waiting for the sender to connect is not
     // the receiver's work.
     let t0 = Instant::now();
     let mask = MaskState::from_number(header.masked_state).ok_or_else(|| {
-        anyhow::anyhow!(
+        RxError::protocol(format!(
             "header names masked state {} (expected 1 or 3)",
             header.masked_state
-        )
+        ))
     })?;
     let thr = args
         .sync_threshold
@@ -467,7 +474,9 @@ async fn receive(
     let mut end = None;
     while let Some(frame) = rxch.recv().await? {
         match frame {
-            Frame::Header(_) => bail!("a second header arrived mid-stream"),
+            Frame::Header(_) => {
+                return Err(RxError::protocol("a second header arrived mid-stream"));
+            }
             Frame::End(e) => {
                 end = Some(e);
                 break;
@@ -479,9 +488,9 @@ async fn receive(
                 if first > expected {
                     let gap = first - expected;
                     if gap > 1 << 32 {
-                        bail!(
+                        return Err(RxError::protocol(format!(
                             "frame claims to start at sample {first}, {gap} samples after the last one"
-                        );
+                        )));
                     }
                     receiver.skip(gap);
                     sink.gap(expected, gap)?;
@@ -538,7 +547,10 @@ async fn receive(
                     lost += total - expected;
                 }
             } else {
-                bail!("the stream closed after {expected} of {total} samples without an end frame");
+                return Err(RxError::Truncated {
+                    received: expected,
+                    total,
+                });
             }
         }
     }

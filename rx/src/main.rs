@@ -7,7 +7,7 @@ fn main() {
     match chaomask_rx::run(&args) {
         Ok(_) => {}
         Err(e) => {
-            eprintln!("chaomask-rx: error: {}", chaomask_rx::error_line(&e));
+            eprintln!("chaomask-rx: error: {}", chaomask_cli::error_line(&e));
             std::process::exit(1);
         }
     }

@@ -6,12 +6,13 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
 use chaomask_channel::message::{MessageReader, MessageWriter, Resampler};
 use chaomask_channel::{Header, MessageKind};
 use chaomask_core::filter::{Fir, FirStream};
 use chaomask_core::metrics::{Scores, StreamMetrics, bit_errors};
 use chaomask_core::text;
+
+use crate::{Result, RxError};
 
 /// What the sink measured once finished.
 #[derive(Default)]
@@ -59,17 +60,22 @@ pub struct TextSink {
 /// Parse `LOW-HIGH` (Hz) into the receiver's post-filter.
 pub fn parse_band(band: &str, fs: f64) -> Result<Fir> {
     let (lo, hi) = band.trim_end_matches("Hz").split_once('-').ok_or_else(|| {
-        anyhow::anyhow!("--postfilter `{band}` is not LOW-HIGH in Hz, e.g. 100-4000")
+        RxError::usage(format!(
+            "--postfilter `{band}` is not LOW-HIGH in Hz, e.g. 100-4000"
+        ))
     })?;
     let lo: f64 = lo
         .trim()
         .parse()
-        .map_err(|_| anyhow::anyhow!("--postfilter `{band}`: `{lo}` is not a number"))?;
+        .map_err(|_| RxError::usage(format!("--postfilter `{band}`: `{lo}` is not a number")))?;
     let hi: f64 = hi
         .trim()
         .parse()
-        .map_err(|_| anyhow::anyhow!("--postfilter `{band}`: `{hi}` is not a number"))?;
-    Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511).with_context(|| format!("--postfilter {band}"))
+        .map_err(|_| RxError::usage(format!("--postfilter `{band}`: `{hi}` is not a number")))?;
+    Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511).map_err(|source| RxError::Postfilter {
+        band: band.to_string(),
+        source,
+    })
 }
 
 /// Most text symbols a receiver accepts (bounded before allocating).
@@ -89,7 +95,9 @@ impl Sink {
         match h.kind {
             MessageKind::Audio => {
                 if h.orig_sample_rate == 0 {
-                    bail!("audio header without an original sample rate");
+                    return Err(RxError::protocol(
+                        "audio header without an original sample rate",
+                    ));
                 }
                 let resampler = if h.orig_sample_rate != h.sample_rate {
                     Some(Resampler::new(h.sample_rate, h.orig_sample_rate)?)
@@ -97,28 +105,24 @@ impl Sink {
                     None
                 };
                 let writer = match output {
-                    Some(p) => Some(
-                        MessageWriter::create(
-                            p,
-                            h.orig_sample_rate,
-                            h.orig_bits,
-                            h.orig_float,
-                            force,
-                        )
-                        .with_context(|| format!("creating {}", p.display()))?,
-                    ),
+                    Some(p) => Some(MessageWriter::create(
+                        p,
+                        h.orig_sample_rate,
+                        h.orig_bits,
+                        h.orig_float,
+                        force,
+                    )?),
                     None => None,
                 };
                 let reference = match reference {
                     Some(p) => {
                         let r = MessageReader::open(p)?;
                         if r.info().sample_rate != h.orig_sample_rate {
-                            bail!(
-                                "reference {} is at {} Hz but the message was sent from {} Hz",
-                                p.display(),
-                                r.info().sample_rate,
-                                h.orig_sample_rate
-                            );
+                            return Err(RxError::ReferenceRate {
+                                path: p.to_path_buf(),
+                                rate: r.info().sample_rate,
+                                sent: h.orig_sample_rate,
+                            });
                         }
                         Some(r)
                     }
@@ -145,16 +149,18 @@ impl Sink {
             MessageKind::Text => {
                 let sl = h.symbol_len as usize;
                 if sl == 0 {
-                    bail!("text header with symbol length 0");
+                    return Err(RxError::protocol("text header with symbol length 0"));
                 }
                 if post.is_some() {
-                    bail!("--postfilter is for audio messages; text symbols are already averaged");
+                    return Err(RxError::usage(
+                        "--postfilter is for audio messages; text symbols are already averaged",
+                    ));
                 }
                 if msg_len > max_text_symbols(sl) {
-                    bail!(
+                    return Err(RxError::protocol(format!(
                         "text message of {msg_len} symbols is longer than the {} accepted",
                         max_text_symbols(sl)
-                    );
+                    )));
                 }
                 let reference = match reference {
                     Some(p) => Some(
@@ -323,7 +329,7 @@ impl TextSink {
                 }
                 if let Some(p) = &self.output {
                     if p.exists() && !self.force {
-                        bail!("{} exists; pass --force to replace it", p.display());
+                        return Err(RxError::Exists(p.clone()));
                     }
                     chaomask_channel::atomic::write_atomic(p, &d.payload, self.force)?;
                     f.output = Some(p.display().to_string());

@@ -2,11 +2,10 @@
 //! simulation rate (the message is resampled to it, the chaos never is),
 //! the signals' scale into `[-1, 1]`, the level meter and `--list-devices`.
 
-use anyhow::{Context, Result};
 use chaomask_channel::analog::AnalogScale;
 use chaomask_channel::{AudioOptions, Endpoint};
 
-use crate::{TxArgs, TxPlan};
+use crate::{Result, TxArgs, TxError, TxPlan};
 
 /// `args` with `--rate` set to what the output device runs at, for an
 /// `audio` endpoint (unchanged otherwise).
@@ -14,7 +13,11 @@ pub fn prepare(args: &TxArgs, endpoint: &Endpoint) -> Result<TxArgs> {
     let mut a = args.clone();
     if let Endpoint::Audio { device } = endpoint {
         let rate = chaomask_channel::negotiate_audio_rate(device.as_deref(), true, args.rate)
-            .with_context(|| format!("opening {endpoint} for playback"))?;
+            .map_err(|source| TxError::Endpoint {
+                during: "opening for playback",
+                endpoint: endpoint.to_string(),
+                source,
+            })?;
         a.rate = Some(rate);
     }
     Ok(a)

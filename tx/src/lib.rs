@@ -9,16 +9,17 @@
 //! - [`run`]: the streaming loop (tokio, one thread).
 
 pub mod audio;
+pub mod error;
 pub mod plan;
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
 use chaomask_channel::{Crc, Data, End, Endpoint, Frame, FrameSender, SendOptions};
 use chaomask_cli::{ModelArgs, fmt_seconds};
 use clap::Parser;
 
+pub use error::{Result, TxError};
 pub use plan::{MessageSource, TxPlan};
 
 /// Transmit a masked message.
@@ -139,14 +140,6 @@ pub struct TxReport {
     pub realtime_factor: f64,
 }
 
-/// `outer: inner` on one line.
-pub fn error_line(e: &anyhow::Error) -> String {
-    e.chain()
-        .map(|c| c.to_string())
-        .collect::<Vec<_>>()
-        .join(": ")
-}
-
 pub fn run(args: &TxArgs) -> Result<TxReport> {
     let t0 = Instant::now();
     if args.list_devices {
@@ -159,11 +152,12 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
-        .context("starting the async runtime")?;
+        .map_err(TxError::Runtime)?;
     let report = rt.block_on(stream(args, &endpoint, &mut plan, t0))?;
     if !args.quiet {
         if args.json {
-            println!("{}", serde_json::to_string_pretty(&report)?);
+            let json = serde_json::to_string_pretty(&report).map_err(TxError::Report)?;
+            println!("{json}");
         } else {
             print_report(&report);
         }
@@ -183,7 +177,11 @@ async fn stream(
     };
     let mut sender = FrameSender::open_with(endpoint, &opts, &audio::options(args, plan))
         .await
-        .with_context(|| format!("opening {}", args.to))?;
+        .map_err(|source| TxError::Endpoint {
+            during: "opening",
+            endpoint: args.to.clone(),
+            source,
+        })?;
     let mut impair = plan.impairments(args)?;
     if let (Some(spec), FrameSender::Udp(u)) = (&plan.impair_spec, &mut sender)
         && !spec.packet.is_none()
@@ -207,7 +205,9 @@ async fn stream(
     if let Some(x) = pace
         && !(x.is_finite() && x > 0.0)
     {
-        bail!("--pace = {x} must be a positive multiple of real time");
+        return Err(TxError::usage(format!(
+            "--pace = {x} must be a positive multiple of real time"
+        )));
     }
     let start = tokio::time::Instant::now();
     loop {
@@ -245,12 +245,16 @@ async fn stream(
         crc32: crc.value(),
     };
     sender.send(&Frame::End(end)).await?;
-    sender
-        .finish()
-        .await
-        .with_context(|| format!("finishing {}", args.to))?;
+    sender.finish().await.map_err(|source| TxError::Endpoint {
+        during: "finishing",
+        endpoint: args.to.clone(),
+        source,
+    })?;
     if sent != plan.total_samples() {
-        bail!("sent {sent} samples but planned {}", plan.total_samples());
+        return Err(TxError::Shortfall {
+            sent,
+            planned: plan.total_samples(),
+        });
     }
     let elapsed = t0.elapsed().as_secs_f64();
     Ok(TxReport {

@@ -1,7 +1,6 @@
 //! Everything the transmitter decides before the first sample: the key,
 //! the time scale, the masking gain, the lead-in and the wire format.
 
-use anyhow::{Context, Result, bail};
 use chaomask_channel::message::{MessageReader, Resampler, WavInfo};
 use chaomask_channel::{Endpoint, Header, MessageKind, WireFormat};
 use chaomask_cli::{Model, finite, read_bounded};
@@ -11,7 +10,7 @@ use chaomask_core::link::{
 };
 use chaomask_core::text;
 
-use crate::TxArgs;
+use crate::{Result, TxArgs, TxError};
 
 /// Largest text file read (bytes).
 pub const MAX_TEXT_FILE: u64 = chaomask_core::text::MAX_TEXT_BYTES as u64;
@@ -75,7 +74,7 @@ fn scan_audio(path: &std::path::Path) -> Result<AudioScan> {
         n += got as u64;
     }
     if n == 0 || s2 == 0.0 {
-        bail!("{} is silent: there is no message to hide", path.display());
+        return Err(TxError::SilentMessage(path.to_path_buf()));
     }
     Ok(AudioScan {
         info,
@@ -94,22 +93,25 @@ impl TxPlan {
             finite("--design-beta", b)?;
         }
         if args.level_db > 20.0 || args.level_db < -200.0 {
-            bail!("--level-db = {} is outside [-200, 20] dB", args.level_db);
+            return Err(TxError::usage(format!(
+                "--level-db = {} is outside [-200, 20] dB",
+                args.level_db
+            )));
         }
         if args.frame_pairs == 0 || args.frame_pairs > 65_534 {
-            bail!(
+            return Err(TxError::usage(format!(
                 "--frame-pairs = {} must be between 1 and 65534",
                 args.frame_pairs
-            );
+            )));
         }
         if !(args.connect_timeout_s.is_finite() && args.connect_timeout_s > 0.0) {
-            bail!(
+            return Err(TxError::usage(format!(
                 "--connect-timeout-s = {} must be positive",
                 args.connect_timeout_s
-            );
+            )));
         }
         let mask = MaskState::parse(&args.mask)
-            .ok_or_else(|| anyhow::anyhow!("--mask `{}` is not x1 or x3", args.mask))?;
+            .ok_or_else(|| TxError::usage(format!("--mask `{}` is not x1 or x3", args.mask)))?;
         let is_file = matches!(endpoint, Endpoint::File { .. });
         let wire = match (args.format.as_deref(), is_file) {
             (None, false) | (Some("f32"), _) => WireFormat::F32,
@@ -120,12 +122,20 @@ impl TxPlan {
                 masked_scale: 1.0,
             },
             (Some("f64"), true) => {
-                bail!("--format f64 is not available in a WAV file (use pcm16 or f32)")
+                return Err(TxError::usage(
+                    "--format f64 is not available in a WAV file (use pcm16 or f32)",
+                ));
             }
             (Some("pcm16"), false) => {
-                bail!("--format pcm16 is only for file: endpoints (the network carries f32 or f64)")
+                return Err(TxError::usage(
+                    "--format pcm16 is only for file: endpoints (the network carries f32 or f64)",
+                ));
             }
-            (Some(other), _) => bail!("--format `{other}` is not f32, f64 or pcm16"),
+            (Some(other), _) => {
+                return Err(TxError::usage(format!(
+                    "--format `{other}` is not f32, f64 or pcm16"
+                )));
+            }
         };
         model.check_chaotic(true)?;
         let p = model.params;
@@ -134,7 +144,11 @@ impl TxPlan {
         let (kind, audio) = match (&args.input, &args.text, &args.text_file) {
             (Some(path), None, None) => (MessageKind::Audio, Some(scan_audio(path)?)),
             (None, Some(_), None) | (None, None, Some(_)) => (MessageKind::Text, None),
-            _ => bail!("give exactly one message: --input WAV, --text STRING or --text-file FILE"),
+            _ => {
+                return Err(TxError::usage(
+                    "give exactly one message: --input WAV, --text STRING or --text-file FILE",
+                ));
+            }
         };
         let fs = match (args.rate, &audio) {
             (Some(r), _) => r,
@@ -142,7 +156,9 @@ impl TxPlan {
             (None, None) => 16_000,
         };
         if !(1000..=1_000_000).contains(&fs) {
-            bail!("simulation rate {fs} Hz is outside 1000..=1000000 Hz");
+            return Err(TxError::usage(format!(
+                "simulation rate {fs} Hz is outside 1000..=1000000 Hz"
+            )));
         }
         if let Some(a) = &audio {
             if a.info.channels > 1 {
@@ -164,7 +180,9 @@ impl TxPlan {
         let lead_override = match args.lead_in_s {
             Some(s) => {
                 if !(0.0..=3600.0).contains(&s) {
-                    bail!("--lead-in-s = {s} must be between 0 and 3600");
+                    return Err(TxError::usage(format!(
+                        "--lead-in-s = {s} must be between 0 and 3600"
+                    )));
                 }
                 Some((s * fs as f64).round() as u64)
             }
@@ -177,8 +195,10 @@ impl TxPlan {
             },
         };
         let link = LinkPlan::new(&p, fs as f64, args.carrier_hz, want, base, lead_override)
-            .with_context(|| {
-                format!("planning the link for the receiver coupling {want:?} at {fs} Hz")
+            .map_err(|source| TxError::Plan {
+                design: format!("{want:?}"),
+                fs,
+                source,
             })?;
         let (nu_peak, dt, stats, design, link_cle, lead_in) = (
             link.nu_peak,
@@ -247,13 +267,13 @@ impl TxPlan {
                     _ => unreachable!("checked above"),
                 };
                 if bytes.is_empty() {
-                    bail!("the text message is empty");
+                    return Err(TxError::usage("the text message is empty"));
                 }
                 if args.symbol_len == 0 || args.symbol_len > 1 << 16 {
-                    bail!(
+                    return Err(TxError::usage(format!(
                         "--symbol-len = {} must be between 1 and 65536",
                         args.symbol_len
-                    );
+                    )));
                 }
                 let amp = level * state_rms;
                 // Symbols of ±1, scaled by the gain like audio.
@@ -303,7 +323,7 @@ impl TxPlan {
                 Design::Injection { sigma } => chaomask_channel::LinkDesign::Injection { sigma },
             },
         };
-        header.validate().context("building the stream header")?;
+        header.validate().map_err(TxError::Header)?;
         let tx = Transmitter {
             master: MasterMap::new(p, dt, Quant::None, x0),
             mask,
@@ -312,9 +332,9 @@ impl TxPlan {
             Some(s) => {
                 let spec: chaomask_channel::ImpairSpec = s.parse()?;
                 if !spec.packet.is_none() && !matches!(endpoint, Endpoint::Udp { .. }) {
-                    bail!(
+                    return Err(TxError::usage(format!(
                         "--impair `{s}`: loss, reorder and duplicate apply to udp:// endpoints only"
-                    );
+                    )));
                 }
                 Some(spec)
             }

@@ -1,0 +1,74 @@
+//! [`RxError`]: why a reception failed. Each variant names the value the
+//! user can act on; causes are returned by `source()`, not repeated in the
+//! message.
+
+use std::path::PathBuf;
+
+use chaomask_channel::ChannelError;
+use chaomask_cli::CliError;
+use chaomask_core::CoreError;
+use thiserror::Error;
+
+/// Everything `chaomask-rx` can fail with.
+#[derive(Debug, Error)]
+pub enum RxError {
+    /// A flag's value is unusable (the message names the flag and value).
+    #[error("{0}")]
+    Usage(String),
+    /// An output that exists, without `--force`.
+    #[error("{} exists; pass --force to replace it", .0.display())]
+    Exists(PathBuf),
+    /// The key, a key file, the reference text or the key's orbit check.
+    #[error(transparent)]
+    Key(#[from] CliError),
+    #[error(transparent)]
+    Channel(#[from] ChannelError),
+    /// Opening the endpoint.
+    #[error("opening {endpoint}")]
+    Endpoint {
+        endpoint: String,
+        #[source]
+        source: ChannelError,
+    },
+    /// The numerics refused (the coupling design, the text frame).
+    #[error(transparent)]
+    Core(#[from] CoreError),
+    #[error("--postfilter {band}")]
+    Postfilter {
+        band: String,
+        #[source]
+        source: CoreError,
+    },
+    /// The reference message is at another rate than the one sent.
+    #[error("reference {} is at {rate} Hz but the message was sent from {sent} Hz", path.display())]
+    ReferenceRate { path: PathBuf, rate: u32, sent: u32 },
+    /// The stream said something a receiver cannot use.
+    #[error("{0}")]
+    Protocol(String),
+    /// The stream closed before its end frame (TCP, files, audio).
+    #[error("the stream closed after {received} of {total} samples without an end frame")]
+    Truncated { received: u64, total: u64 },
+    /// Stopped by a signal before the stream ended.
+    #[error("stopped by {0} before the stream ended: nothing was written")]
+    Stopped(String),
+    #[error("writing to stdout")]
+    Stdout(#[source] std::io::Error),
+    #[error("starting the async runtime")]
+    Runtime(#[source] std::io::Error),
+    #[error("writing the report")]
+    Report(#[source] serde_json::Error),
+}
+
+impl RxError {
+    /// Shorthand for a [`RxError::Usage`].
+    pub fn usage(msg: impl Into<String>) -> RxError {
+        RxError::Usage(msg.into())
+    }
+
+    /// Shorthand for a [`RxError::Protocol`].
+    pub fn protocol(msg: impl Into<String>) -> RxError {
+        RxError::Protocol(msg.into())
+    }
+}
+
+pub type Result<T, E = RxError> = std::result::Result<T, E>;

@@ -1,0 +1,63 @@
+//! [`TxError`]: why a transmission did not happen, or did not finish.
+
+use chaomask_channel::{ChannelError, FrameError, ImpairError};
+use chaomask_cli::CliError;
+use chaomask_core::CoreError;
+use thiserror::Error;
+
+/// Everything `chaomask-tx` can fail with. Each variant names the value
+/// the user can act on; causes are returned by `source()`, not repeated in
+/// the message.
+#[derive(Debug, Error)]
+pub enum TxError {
+    /// A flag's value is unusable (the message names the flag and value).
+    #[error("{0}")]
+    Usage(String),
+    /// The key, a key file or the key's orbit check.
+    #[error(transparent)]
+    Key(#[from] CliError),
+    /// The message WAV holds only zeros.
+    #[error("{0} is silent: there is no message to hide")]
+    SilentMessage(std::path::PathBuf),
+    #[error(transparent)]
+    Channel(#[from] ChannelError),
+    /// Opening or finishing the endpoint.
+    #[error("{during} {endpoint}")]
+    Endpoint {
+        during: &'static str,
+        endpoint: String,
+        #[source]
+        source: ChannelError,
+    },
+    #[error(transparent)]
+    Impair(#[from] ImpairError),
+    /// The numerics refused (text too long, a start state that diverged).
+    #[error(transparent)]
+    Core(#[from] CoreError),
+    /// The link plan (time scale, statistics, coupling design, lead-in).
+    #[error("planning the link for the receiver coupling {design} at {fs} Hz")]
+    Plan {
+        design: String,
+        fs: u32,
+        #[source]
+        source: CoreError,
+    },
+    #[error("building the stream header")]
+    Header(#[source] FrameError),
+    #[error("starting the async runtime")]
+    Runtime(#[source] std::io::Error),
+    #[error("writing the report")]
+    Report(#[source] serde_json::Error),
+    /// The stream ended short of its plan (a bug, not a user error).
+    #[error("sent {sent} samples but planned {planned}")]
+    Shortfall { sent: u64, planned: u64 },
+}
+
+impl TxError {
+    /// Shorthand for a [`TxError::Usage`].
+    pub fn usage(msg: impl Into<String>) -> TxError {
+        TxError::Usage(msg.into())
+    }
+}
+
+pub type Result<T, E = TxError> = std::result::Result<T, E>;
