@@ -62,8 +62,9 @@ pub struct AttackArgs {
     #[command(flatten)]
     pub model: ModelArgs,
     /// Controller gain of the legitimate and the fitted-key receivers:
-    /// `auto` (as `rx --beta auto`: designed for the discrete receiver map,
-    /// from each receiver's own key) or a number.
+    /// `auto` (as `rx --beta auto`: the coupling the header names, designed
+    /// for the discrete receiver map from each receiver's own key) or a
+    /// number.
     #[arg(long, default_value = "auto", allow_hyphen_values = true)]
     pub beta: String,
     /// Seed for the receivers' initial state (as `rx --seed`).
@@ -396,9 +397,10 @@ pub fn run(args: &AttackArgs) -> Result<()> {
 
     let mut rows = Vec::new();
     let t0 = Instant::now();
-    // Each receiver's gain is designed from its own key (as `rx --beta`).
+    // Each receiver's gain is designed from its own key, for the coupling
+    // the (public) header names, exactly as `rx --beta` chooses it.
     let gain = |p: &Params| {
-        chaomask_rx::resolve_coupling(&args.beta, chaomask_core::link::DESIGN_SIGMA, p, h.dt)
+        chaomask_rx::coupling_for(&args.beta, None, h.design, p, h.dt).map(|(c, _)| c)
     };
     let beta = gain(&model.params)?;
     let est = receive(&t, model.params, beta, y0)?;

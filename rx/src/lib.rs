@@ -277,14 +277,6 @@ pub fn coupling_for(
     Ok((coupling, mismatch))
 }
 
-/// `--beta`: `auto` designs the coupling on the discrete receiver map at
-/// `dt` (decay rate `sigma`); a number is the paper's held `u = beta e2`.
-/// (The same choice as [`coupling_for`], with no header to compare to.)
-pub fn resolve_coupling(arg: &str, sigma: f64, params: &Params, dt: f64) -> Result<Coupling> {
-    let planned = LinkDesign::Injection { sigma };
-    Ok(coupling_for(arg, Some(sigma), planned, params, dt)?.0)
-}
-
 fn default_threshold(wire: &WireFormat) -> f64 {
     match *wire {
         WireFormat::F64 => 1e-9,
