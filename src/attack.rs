@@ -399,9 +399,8 @@ pub fn run(args: &AttackArgs) -> Result<()> {
     let t0 = Instant::now();
     // Each receiver's gain is designed from its own key, for the coupling
     // the (public) header names, exactly as `rx --beta` chooses it.
-    let gain = |p: &Params| {
-        chaomask_rx::coupling_for(&args.beta, None, h.design, p, h.dt).map(|(c, _)| c)
-    };
+    let gain =
+        |p: &Params| chaomask_rx::coupling_for(&args.beta, None, h.design, p, h.dt).map(|(c, _)| c);
     let beta = gain(&model.params)?;
     let est = receive(&t, model.params, beta, y0)?;
     let mut row = sc.score(

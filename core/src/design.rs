@@ -16,28 +16,7 @@ use crate::system::Gains;
 /// A complex number as `[re, im]` (serialises plainly).
 pub type C64 = [f64; 2];
 
-/// Which matrix: A0 (x >= 0 slope) or A1 (x < 0 slope).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
-pub enum Mode {
-    A0,
-    A1,
-}
-
-impl Mode {
-    pub const BOTH: [Mode; 2] = [Mode::A0, Mode::A1];
-    pub fn slope(&self, p: &Params) -> f64 {
-        match self {
-            Mode::A0 => p.a_pos,
-            Mode::A1 => p.a_neg,
-        }
-    }
-    pub fn label(&self) -> &'static str {
-        match self {
-            Mode::A0 => "A0 (modes I, II)",
-            Mode::A1 => "A1 (modes III, IV)",
-        }
-    }
-}
+pub use crate::params::Mode;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -49,17 +28,11 @@ pub enum Verdict {
 
 /// The closed-loop mode matrix `[[0,1,0],[0,0,1],[slope+alpha, b+beta, c+gamma]]`.
 pub fn mode_matrix(p: &Params, k: &Gains, mode: Mode) -> Matrix3<f64> {
-    Matrix3::new(
-        0.0,
-        1.0,
-        0.0,
-        0.0,
-        0.0,
-        1.0,
-        mode.slope(p) + k.alpha,
-        p.b + k.beta,
-        p.c + k.gamma,
-    )
+    let (mut a, _) = p.mode_system(mode);
+    a[(2, 0)] += k.alpha;
+    a[(2, 1)] += k.beta;
+    a[(2, 2)] += k.gamma;
+    a
 }
 
 /// `det(sI - A) = s^3 + p2 s^2 + p1 s + p0`, returned as `[p2, p1, p0]`.

@@ -26,7 +26,7 @@
 use nalgebra::{Matrix3, SMatrix, SVector};
 
 use crate::error::CoreError;
-use crate::params::Params;
+use crate::params::{Mode, Params};
 use crate::system::ControlLaw;
 
 /// Largest `‖M‖∞ h` accepted for the precomputed step (Taylor sums stay
@@ -50,19 +50,28 @@ fn jerk_rows<const D: usize>(m: &mut SMatrix<f64, D, D>, at: usize) {
     m[(at + 1, at + 2)] = 1.0;
 }
 
+/// Mode `mode` of `p` ([`Params::mode_system`]) into the rows `at..at + 3`
+/// of an augmented matrix whose constant-1 state is column `one`.
+fn put_mode<const D: usize>(
+    m: &mut SMatrix<f64, D, D>,
+    at: usize,
+    one: usize,
+    p: &Params,
+    mode: Mode,
+) {
+    let (a, d) = p.mode_system(mode);
+    m.fixed_view_mut::<3, 3>(at, at).copy_from(&a);
+    m.fixed_view_mut::<3, 1>(at, one).copy_from(&d);
+}
+
 impl Pwa<4> {
-    /// The free oscillator: mode 0 is x1 < 0 (slope a_neg, offset u_neg),
-    /// mode 1 is x1 ≥ 0.
+    /// The free oscillator: mode index = [`Mode::bit`] of x1 (0: A1,
+    /// x1 < 0; 1: A0, x1 ≥ 0).
     pub fn jerk(p: &Params) -> Pwa<4> {
-        let modes = [(p.a_neg, p.u_neg), (p.a_pos, p.u_pos)]
-            .into_iter()
-            .map(|(a, d)| {
+        let modes = (0..2)
+            .map(|bit| {
                 let mut m = SMatrix::<f64, 4, 4>::zeros();
-                jerk_rows(&mut m, 0);
-                m[(2, 0)] = a;
-                m[(2, 1)] = p.b;
-                m[(2, 2)] = p.c;
-                m[(2, 3)] = d;
+                put_mode(&mut m, 0, 3, p, Mode::from_bit(bit));
                 m
             })
             .collect();
@@ -80,30 +89,22 @@ impl Pwa<7> {
     /// uncontrolled pair.
     pub fn coupled(master: &Params, slave: &Params, law: ControlLaw, on: bool) -> Pwa<7> {
         let g = if on { law.gains() } else { Default::default() };
-        let side = |p: &Params, pos: bool| {
-            if pos {
-                (p.a_pos, p.u_pos)
-            } else {
-                (p.a_neg, p.u_neg)
-            }
+        let side = |p: &Params, bit: usize| {
+            let m = Mode::from_bit(bit);
+            (m.slope(p), m.offset(p))
         };
         let modes = (0..4)
             .map(|bits| {
-                let (xa, xd) = side(master, bits & 1 != 0);
-                let (ya, yd) = side(slave, bits & 2 != 0);
+                let (ya, yd) = side(slave, bits >> 1);
                 let mut m = SMatrix::<f64, 7, 7>::zeros();
-                jerk_rows(&mut m, 0);
-                m[(2, 0)] = xa;
-                m[(2, 1)] = master.b;
-                m[(2, 2)] = master.c;
-                m[(2, 6)] = xd;
+                put_mode(&mut m, 0, 6, master, Mode::from_bit(bits));
                 jerk_rows(&mut m, 3);
                 // y3' = f_s(y1) + b y2 + c y3 + K (y - x), or with feedback
                 // linearisation f_s(x1) in place of f_s(y1).
                 let (sa, sd) = match law {
                     ControlLaw::Linear(_) => (ya, yd),
                     ControlLaw::FeedbackLinearization(_) if on => {
-                        let (fa, fd) = side(slave, bits & 1 != 0);
+                        let (fa, fd) = side(slave, bits);
                         m[(5, 0)] += fa;
                         (0.0, fd)
                     }

@@ -35,5 +35,5 @@ pub mod system;
 pub mod text;
 
 pub use error::CoreError;
-pub use params::{Circuit, Key, Params};
+pub use params::{Circuit, Key, Mode, Params};
 pub use system::{ControlLaw, Gains};

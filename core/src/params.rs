@@ -13,7 +13,9 @@ use crate::error::CoreError;
 /// `f(x) = a_neg x + u_neg` for `x < 0` and `a_pos x + u_pos` for `x >= 0`.
 ///
 /// The paper (eq. 2) is the case `a_pos = 0`, `a_neg = a`, `u_neg = u1`,
-/// `u_pos = u0`.
+/// `u_pos = u0`. The two sides are the [`Mode`]s `A1` (`x < 0`) and `A0`
+/// (`x >= 0`); [`Params::mode_system`] is the one constructor of a mode's
+/// matrix.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Params {
     pub a_neg: f64,
@@ -25,10 +27,83 @@ pub struct Params {
     pub c: f64,
 }
 
+/// The two affine pieces of the nonlinearity, in the paper's names: `A0`
+/// is the `x1 >= 0` side (slope `a_pos`, offset `u_pos`, the paper's modes
+/// I and II), `A1` the `x1 < 0` side (`a_neg`, `u_neg`; modes III and IV).
+/// This is the one mode vocabulary of the crate; arrays indexed by mode
+/// use [`Mode::bit`] (the sign bit: 1 on the `x1 >= 0` side), as the
+/// exact flow's mode bits do.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Mode {
+    A0,
+    A1,
+}
+
+impl Mode {
+    /// Both modes, in the paper's order (A0 first).
+    pub const BOTH: [Mode; 2] = [Mode::A0, Mode::A1];
+
+    /// The mode `x1` lies in (`x1 = 0` is A0, as `f(0) = u_pos`).
+    #[inline(always)]
+    pub fn of(x1: f64) -> Mode {
+        if x1 < 0.0 { Mode::A1 } else { Mode::A0 }
+    }
+
+    /// The sign bit: 1 for A0 (`x1 >= 0`), 0 for A1.
+    #[inline(always)]
+    pub fn bit(self) -> usize {
+        match self {
+            Mode::A0 => 1,
+            Mode::A1 => 0,
+        }
+    }
+
+    /// The mode whose [`Mode::bit`] is `bit & 1`.
+    #[inline(always)]
+    pub fn from_bit(bit: usize) -> Mode {
+        if bit & 1 == 1 { Mode::A0 } else { Mode::A1 }
+    }
+
+    /// The slope of `f` in this mode.
+    #[inline(always)]
+    pub fn slope(self, p: &Params) -> f64 {
+        match self {
+            Mode::A0 => p.a_pos,
+            Mode::A1 => p.a_neg,
+        }
+    }
+
+    /// The offset of `f` in this mode.
+    #[inline(always)]
+    pub fn offset(self, p: &Params) -> f64 {
+        match self {
+            Mode::A0 => p.u_pos,
+            Mode::A1 => p.u_neg,
+        }
+    }
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Mode::A0 => "A0 (modes I, II)",
+            Mode::A1 => "A1 (modes III, IV)",
+        }
+    }
+}
+
 /// Names accepted by [`Params::preset`].
 pub const PRESETS: &[&str] = &["default", "paper", "linz-sprott"];
 
 impl Params {
+    /// Mode `m`'s affine system `x' = A x + d`: `A = [[0, 1, 0], [0, 0, 1],
+    /// [slope, b, c]]`, `d = (0, 0, offset)`. Every matrix of the crate
+    /// (the exact flow, the propagator, the designs) is built from it.
+    pub fn mode_system(&self, m: Mode) -> (nalgebra::Matrix3<f64>, nalgebra::Vector3<f64>) {
+        (
+            nalgebra::Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, m.slope(self), self.b, self.c),
+            nalgebra::Vector3::new(0.0, 0.0, m.offset(self)),
+        )
+    }
+
     /// The default key: the paper's circuit with one component changed,
     /// Rv = 80.6 kOhm (E96) instead of 71.1 kOhm, so c = -R/Rv =
     /// -47/80.6 = -0.58313 (a = -5.8, u = +-0.7 as in the paper). The

@@ -5,7 +5,7 @@
 
 use nalgebra::{Matrix4, Vector4};
 
-use crate::params::Params;
+use crate::params::{Mode, Params};
 use crate::system::System;
 
 /// One classical RK4 step of size `h`, in place. State on the stack, no
@@ -66,17 +66,17 @@ pub struct Reference {
 
 impl Reference {
     pub fn new(p: &Params) -> Reference {
-        let aug = |a: f64, u: f64| {
-            Matrix4::new(
-                0.0, 1.0, 0.0, 0.0, //
-                0.0, 0.0, 1.0, 0.0, //
-                a, p.b, p.c, u, //
-                0.0, 0.0, 0.0, 0.0,
-            )
+        // The augmented [[A, d], [0, 0]] of each mode.
+        let aug = |m: Mode| {
+            let (a, d) = p.mode_system(m);
+            let mut g = Matrix4::zeros();
+            g.fixed_view_mut::<3, 3>(0, 0).copy_from(&a);
+            g.fixed_view_mut::<3, 1>(0, 3).copy_from(&d);
+            g
         };
         Reference {
-            m_neg: aug(p.a_neg, p.u_neg),
-            m_pos: aug(p.a_pos, p.u_pos),
+            m_neg: aug(Mode::A1),
+            m_pos: aug(Mode::A0),
             max_dt: 0.01,
             crossings: 0,
         }
@@ -178,7 +178,7 @@ mod tests {
     #[test]
     fn reference_matches_equilibrium_form_in_negative_mode() {
         let p = Params::PAPER;
-        let a1 = nalgebra::Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, p.a_neg, p.b, p.c);
+        let (a1, _) = p.mode_system(Mode::A1);
         let xe = nalgebra::Vector3::new(-p.u_neg / p.a_neg, 0.0, 0.0);
         let x0 = nalgebra::Vector3::new(-0.6, 0.05, 0.1);
         let mut r = Reference::new(&p);

@@ -3,7 +3,7 @@
 
 use super::{Coupling, MasterMap, Propagator, Quant, SlaveMap, coupled_step};
 use crate::error::CoreError;
-use crate::params::Params;
+use crate::params::{Mode, Params};
 
 /// Default decay rate (per time unit) of the designed receiver's error in
 /// mode A1: poles at exp(-s dt), exp(-0.9 s dt), exp(-0.8 s dt).
@@ -28,7 +28,7 @@ pub fn design_coupling(p: &Params, dt: f64, sigma: f64) -> Result<(Coupling, f64
         });
     }
     let prop = Propagator::new(*p, dt);
-    let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, p.a_neg, p.b, p.c) * prop.h();
+    let a = p.mode_system(Mode::A1).0 * prop.h();
     let i = Matrix3::identity();
     let t = i + a + a * a / 2.0 + a * a * a / 6.0 + a * a * a * a / 24.0;
     let mut f = i;
@@ -118,8 +118,8 @@ pub fn discrete_error_spectra(p: &Params, coupling: Coupling, dt: f64) -> [[f64;
     use nalgebra::{Matrix3, RowVector3, Vector3};
     let prop = Propagator::new(*p, dt);
     let mut out = [[0.0; 3]; 2];
-    for (k, slope) in [p.a_pos, p.a_neg].into_iter().enumerate() {
-        let a = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, slope, p.b, p.c) * prop.h();
+    for (k, mode) in Mode::BOTH.into_iter().enumerate() {
+        let a = p.mode_system(mode).0 * prop.h();
         let i = Matrix3::identity();
         let t = i + a + a * a / 2.0 + a * a * a / 6.0 + a * a * a * a / 24.0;
         let s = (i + a / 2.0 + a * a / 6.0 + a * a * a / 24.0) * prop.h();

@@ -1,7 +1,7 @@
 //! The RK4 map both ends step: one sample as RK4 substeps, with the
 //! switching surface located inside any substep whose stages straddle it.
 
-use crate::params::Params;
+use crate::params::{Mode, Params};
 
 /// Longest RK4 substep of the link maps (time units): a sample of `dt`
 /// is cut into `ceil(dt / MAX_SUBSTEP)` substeps, so the map follows the
@@ -44,11 +44,11 @@ impl Propagator {
         let mut t = [[[0.0; 3]; 3]; 2];
         let mut c = [[0.0; 3]; 2];
         let mut r = [[0.0; 3]; 2];
-        for (m, (slope, off)) in [(p.a_neg, p.u_neg), (p.a_pos, p.u_pos)]
-            .into_iter()
-            .enumerate()
-        {
-            let z = Matrix3::new(0.0, 1.0, 0.0, 0.0, 0.0, 1.0, slope, p.b, p.c) * h;
+        for mode in [Mode::A1, Mode::A0] {
+            let m = mode.bit();
+            let (a, d) = p.mode_system(mode);
+            let off = d[2];
+            let z = a * h;
             let i = Matrix3::identity();
             let z2 = z * z;
             let z3 = z2 * z;
@@ -308,11 +308,8 @@ struct ModePoly {
 impl ModePoly {
     #[inline]
     fn new(p: &Params, x: &[f64; 3], u: f64, m: usize) -> ModePoly {
-        let (a, d) = if m == 0 {
-            (p.a_neg, p.u_neg)
-        } else {
-            (p.a_pos, p.u_pos)
-        };
+        let mode = Mode::from_bit(m);
+        let (a, d) = (mode.slope(p), mode.offset(p));
         let av = |w: &[f64; 3]| [w[1], w[2], a * w[0] + p.b * w[1] + p.c * w[2]];
         let v1 = [x[1], x[2], a * x[0] + d + p.b * x[1] + p.c * x[2] + u];
         let v2 = av(&v1);
