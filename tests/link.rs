@@ -302,10 +302,13 @@ fn receiver_post_filter_gains_on_a_noisy_masked_channel() {
 #[test]
 fn text_over_udp_and_over_a_transmission_file_has_no_bit_errors() {
     let text = sample("message.txt");
+    // 115 s of symbols at 100x real time (the default 20x would take 6 s);
+    // the receiver's 4 MiB socket buffer absorbs the bursts, and the test
+    // still demands that no frame is lost.
     let j = send(
         "udp",
         &["--reference", &s(&text)],
-        &["--text-file", &s(&text)],
+        &["--text-file", &s(&text), "--pace", "100"],
     );
     assert_eq!(num(&j, "bit_errors"), 0.0, "{j}");
     assert_eq!(num(&j, "frames_lost"), 0.0, "{j}");

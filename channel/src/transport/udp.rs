@@ -233,6 +233,37 @@ pub struct UdpReceiver {
     stats: UdpStats,
 }
 
+/// The receive buffer a receiver asks the kernel for: about 2 s of a
+/// 48 kHz f32 stream, so that a scheduling hiccup of the receiver does not
+/// drop datagrams. The kernel caps it at `net.core.rmem_max` (Linux: 4 MiB
+/// on most machines; asking is best effort).
+pub const RECV_BUFFER_BYTES: usize = 4 << 20;
+
+/// Bind the first address `addr` resolves to, with a receive buffer of
+/// `recv_buffer` bytes (best effort).
+async fn bind_with_buffer(addr: &str, recv_buffer: usize) -> std::io::Result<UdpSocket> {
+    use socket2::{Domain, Protocol, Socket, Type};
+    let mut last = None;
+    for a in tokio::net::lookup_host(addr).await? {
+        let s = Socket::new(Domain::for_address(a), Type::DGRAM, Some(Protocol::UDP))?;
+        // Best effort: a smaller buffer still works, with more loss.
+        let _ = s.set_recv_buffer_size(recv_buffer);
+        match s.bind(&a.into()) {
+            Ok(()) => {
+                s.set_nonblocking(true)?;
+                return UdpSocket::from_std(s.into());
+            }
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.unwrap_or_else(|| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("{addr} resolves to no address"),
+        )
+    }))
+}
+
 impl UdpReceiver {
     /// Binds `addr` and returns the address actually bound (port 0 works).
     /// As with TCP, prefer loopback unless network senders are intended.
@@ -240,7 +271,7 @@ impl UdpReceiver {
         addr: &str,
         opts: &RecvOptions,
     ) -> Result<(UdpReceiver, SocketAddr), ChannelError> {
-        let socket = UdpSocket::bind(addr)
+        let socket = bind_with_buffer(addr, RECV_BUFFER_BYTES)
             .await
             .map_err(|source| ChannelError::Bind {
                 addr: addr.to_string(),
@@ -454,5 +485,28 @@ impl UdpReceiver {
         self.record_loss(self.next_seq..end.total_frames, end.total_samples);
         self.ready.push_back(Frame::End(end));
         self.done = true;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn the_receive_buffer_is_enlarged_up_to_the_kernels_cap() {
+        let want = 1 << 20;
+        let s = bind_with_buffer("127.0.0.1:0", want).await.unwrap();
+        let got = socket2::SockRef::from(&s).recv_buffer_size().unwrap();
+        // Linux reports twice what it grants, and grants at most rmem_max.
+        let cap = std::fs::read_to_string("/proc/sys/net/core/rmem_max")
+            .ok()
+            .and_then(|t| t.trim().parse::<usize>().ok());
+        if let Some(cap) = cap {
+            assert!(
+                got >= want.min(cap),
+                "buffer {got} B, asked {want}, cap {cap}"
+            );
+        }
+        assert!(bind_with_buffer("not an address", want).await.is_err());
     }
 }
