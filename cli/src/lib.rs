@@ -277,6 +277,19 @@ pub fn parse_gains(s: &str) -> Result<chaomask_core::Gains> {
     Ok(g)
 }
 
+/// Longest timeout a flag accepts (seconds): one week.
+pub const MAX_TIMEOUT_S: f64 = 604_800.0;
+
+/// A timeout flag: positive and at most [`MAX_TIMEOUT_S`], as a duration.
+pub fn timeout(name: &str, v: f64) -> Result<std::time::Duration> {
+    if !(v.is_finite() && v > 0.0 && v <= MAX_TIMEOUT_S) {
+        return Err(CliError::Flag(format!(
+            "{name} = {v} must be positive and at most {MAX_TIMEOUT_S} s (one week)"
+        )));
+    }
+    Ok(std::time::Duration::from_secs_f64(v))
+}
+
 /// A finite-number check for flags, naming the flag.
 pub fn finite(name: &str, v: f64) -> Result<f64> {
     if !v.is_finite() {
@@ -298,6 +311,15 @@ mod tests {
     #[derive(Debug, Error)]
     #[error("opening y")]
     struct Wraps(#[source] std::io::Error);
+
+    #[test]
+    fn timeouts_are_positive_and_bounded() {
+        assert_eq!(timeout("--t", 1.5).unwrap().as_millis(), 1500);
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e20] {
+            let e = timeout("--t", bad).unwrap_err().to_string();
+            assert!(e.contains("--t"), "{e}");
+        }
+    }
 
     #[test]
     fn error_line_names_each_cause_once() {

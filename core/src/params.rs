@@ -17,6 +17,7 @@ use crate::error::CoreError;
 /// (`x >= 0`); [`Params::mode_system`] is the one constructor of a mode's
 /// matrix.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Params {
     pub a_neg: f64,
     pub u_neg: f64,
@@ -348,6 +349,7 @@ pub fn parse_engineering(s: &str) -> Result<f64, String> {
 /// initial = [0.1, 0.0, 0.0]
 /// ```
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Key {
     pub params: Params,
     #[serde(default)]
@@ -430,6 +432,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("c"), "{e}");
+        // A typo is an error naming the field, not a silent a_pos = 0.
+        let e = Key::from_toml_str(
+            "[params]\na_neg=-5.8\nu_neg=0.7\na_pso=0.1\nu_pos=-0.7\nb=-1\nc=-0.6\n",
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("a_pso"), "{e}");
+        let e = Key::from_toml_str(&format!("{s}\nseed = 3\n")).unwrap_err();
+        assert!(e.to_string().contains("seed"), "{e}");
     }
 
     #[test]

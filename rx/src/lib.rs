@@ -197,14 +197,8 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
             )));
         }
     }
-    for (name, v) in [
-        ("--accept-timeout-s", args.accept_timeout_s),
-        ("--read-timeout-s", args.read_timeout_s),
-    ] {
-        if !(v.is_finite() && v > 0.0) {
-            return Err(RxError::usage(format!("{name} = {v} must be positive")));
-        }
-    }
+    chaomask_cli::timeout("--accept-timeout-s", args.accept_timeout_s)?;
+    chaomask_cli::timeout("--read-timeout-s", args.read_timeout_s)?;
     if let Some(t) = args.sync_threshold
         && !(t.is_finite() && t > 0.0)
     {
@@ -390,8 +384,14 @@ async fn receive(
     model: String,
 ) -> Result<RxReport> {
     let opts = RecvOptions {
-        accept_timeout: Some(Duration::from_secs_f64(args.accept_timeout_s)),
-        read_timeout: Some(Duration::from_secs_f64(args.read_timeout_s)),
+        accept_timeout: Some(chaomask_cli::timeout(
+            "--accept-timeout-s",
+            args.accept_timeout_s,
+        )?),
+        read_timeout: Some(chaomask_cli::timeout(
+            "--read-timeout-s",
+            args.read_timeout_s,
+        )?),
         ..RecvOptions::default()
     };
     let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, &opts, &audio::options(args))

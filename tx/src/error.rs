@@ -29,6 +29,25 @@ pub enum TxError {
         #[source]
         source: ChannelError,
     },
+    /// A frame could not be sent.
+    #[error("sending to {endpoint} after {sent} of {total} samples")]
+    Send {
+        endpoint: String,
+        sent: u64,
+        total: u64,
+        #[source]
+        source: ChannelError,
+    },
+    /// The receiver took nothing for `--send-timeout-s`.
+    #[error(
+        "{endpoint} took no data for {after_s} s after {sent} of {total} samples (is the receiver stopped? see --send-timeout-s)"
+    )]
+    SendTimeout {
+        endpoint: String,
+        after_s: f64,
+        sent: u64,
+        total: u64,
+    },
     #[error(transparent)]
     Impair(#[from] ImpairError),
     /// The numerics refused (text too long, a start state that diverged).

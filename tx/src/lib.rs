@@ -102,6 +102,10 @@ pub struct TxArgs {
     /// Give up connecting after this many seconds.
     #[arg(long, default_value_t = 5.0)]
     pub connect_timeout_s: f64,
+    /// Give up when the receiver takes no data for this many seconds (a
+    /// stopped or stalled receiver).
+    #[arg(long, default_value_t = 30.0)]
+    pub send_timeout_s: f64,
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
@@ -173,7 +177,7 @@ async fn stream(
 ) -> Result<TxReport> {
     let opts = SendOptions {
         force: args.force,
-        connect_timeout: Duration::from_secs_f64(args.connect_timeout_s),
+        connect_timeout: chaomask_cli::timeout("--connect-timeout-s", args.connect_timeout_s)?,
     };
     let mut sender = FrameSender::open_with(endpoint, &opts, &audio::options(args, plan))
         .await
@@ -188,7 +192,15 @@ async fn stream(
     {
         u.set_packet_impairments(spec.packet, args.impair_seed)?;
     }
-    sender.send(&Frame::Header(plan.header.clone())).await?;
+    let bound = SendBound {
+        endpoint: &args.to,
+        timeout_s: args.send_timeout_s,
+        timeout: chaomask_cli::timeout("--send-timeout-s", args.send_timeout_s)?,
+        total: plan.total_samples(),
+    };
+    bound
+        .send(&mut sender, &Frame::Header(plan.header.clone()), 0)
+        .await?;
     let kind = plan.header.wire.sample_kind();
     let fs = plan.header.sample_rate as f64;
     let n_frame = args.frame_pairs;
@@ -202,13 +214,6 @@ async fn stream(
         (false, None, Endpoint::Udp { .. }) => Some(20.0),
         _ => None,
     };
-    if let Some(x) = pace
-        && !(x.is_finite() && x > 0.0)
-    {
-        return Err(TxError::usage(format!(
-            "--pace = {x} must be a positive multiple of real time"
-        )));
-    }
     let start = tokio::time::Instant::now();
     loop {
         msg.clear();
@@ -229,7 +234,7 @@ async fn stream(
         };
         crc.update_frame(&data);
         let frame = Frame::Data(data);
-        sender.send(&frame).await?;
+        bound.send(&mut sender, &frame, sent).await?;
         if let Frame::Data(d) = frame {
             pairs = d.pairs;
         }
@@ -244,7 +249,7 @@ async fn stream(
         total_frames: seq,
         crc32: crc.value(),
     };
-    sender.send(&Frame::End(end)).await?;
+    bound.send(&mut sender, &Frame::End(end), sent).await?;
     sender.finish().await.map_err(|source| TxError::Endpoint {
         during: "finishing",
         endpoint: args.to.clone(),
@@ -284,6 +289,35 @@ async fn stream(
         elapsed_s: elapsed,
         realtime_factor: sent as f64 / fs / elapsed,
     })
+}
+
+/// Every send is bounded in time, and a failure names the endpoint and
+/// how far the stream got.
+struct SendBound<'a> {
+    endpoint: &'a str,
+    timeout_s: f64,
+    timeout: Duration,
+    total: u64,
+}
+
+impl SendBound<'_> {
+    async fn send(&self, sender: &mut FrameSender, frame: &Frame, sent: u64) -> Result<()> {
+        match tokio::time::timeout(self.timeout, sender.send(frame)).await {
+            Ok(Ok(())) => Ok(()),
+            Ok(Err(source)) => Err(TxError::Send {
+                endpoint: self.endpoint.to_string(),
+                sent,
+                total: self.total,
+                source,
+            }),
+            Err(_) => Err(TxError::SendTimeout {
+                endpoint: self.endpoint.to_string(),
+                after_s: self.timeout_s,
+                sent,
+                total: self.total,
+            }),
+        }
+    }
 }
 
 fn print_report(r: &TxReport) {

@@ -15,6 +15,11 @@ use crate::{Result, TxArgs, TxError};
 /// Largest text file read (bytes).
 pub const MAX_TEXT_FILE: u64 = chaomask_core::text::MAX_TEXT_BYTES as u64;
 
+/// Slowest `--pace` (times real time): a tenth of real time.
+pub const MIN_PACE: f64 = 0.1;
+/// Fastest `--pace` (times real time).
+pub const MAX_PACE: f64 = 1e6;
+
 /// Where message samples come from.
 pub enum MessageSource {
     /// A WAV, streamed (and resampled when the simulation rate differs).
@@ -104,10 +109,13 @@ impl TxPlan {
                 args.frame_pairs
             )));
         }
-        if !(args.connect_timeout_s.is_finite() && args.connect_timeout_s > 0.0) {
+        chaomask_cli::timeout("--connect-timeout-s", args.connect_timeout_s)?;
+        chaomask_cli::timeout("--send-timeout-s", args.send_timeout_s)?;
+        if let Some(x) = args.pace
+            && !(x.is_finite() && (MIN_PACE..=MAX_PACE).contains(&x))
+        {
             return Err(TxError::usage(format!(
-                "--connect-timeout-s = {} must be positive",
-                args.connect_timeout_s
+                "--pace = {x} must be between {MIN_PACE} and {MAX_PACE} times real time"
             )));
         }
         let mask = MaskState::parse(&args.mask)
