@@ -17,7 +17,7 @@ pub mod sink;
 use std::io::Write;
 use std::net::IpAddr;
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use chaomask_channel::{
     Endpoint, Frame, FrameReceiver, Header, LinkDesign, RecvOptions, WireFormat,
