@@ -1,0 +1,368 @@
+//! The chaomask wire format: one versioned [`Frame`] type with sans-IO
+//! [`Frame::encode`] / [`Frame::decode`] on [`bytes`], shared by the TCP
+//! codec, single UDP datagrams and the WAV file's `cmsk` chunk.
+//!
+//! # Byte layout (version 2, everything little-endian)
+//!
+//! Every frame is a 10-byte prefix followed by a payload:
+//!
+//! | offset | size | field                                   |
+//! |-------:|-----:|-----------------------------------------|
+//! | 0      | 4    | magic `b"CMSK"`                         |
+//! | 4      | 1    | wire version, [`VERSION`]               |
+//! | 5      | 1    | frame type: 1 Header, 2 Data, 3 End     |
+//! | 6      | 4    | payload length `u32` (≤ [`MAX_FRAME_BYTES`]) |
+//! | 10     | len  | payload                                 |
+//!
+//! **Header** payload (80 bytes, or 104 when the wire is `Pcm16`):
+//!
+//! | off | size | field |
+//! |----:|-----:|-------|
+//! | 0  | 4 | `sample_rate` u32 (1..=1 000 000) |
+//! | 4  | 1 | `kind`: 0 Audio, 1 Text |
+//! | 5  | 1 | `masked_state`: 1 or 3 |
+//! | 6  | 1 | wire tag: 0 F32, 1 F64, 2 Pcm16 |
+//! | 7  | 1 | flags: bit 0 `message_len` present, bit 1 `orig_float` (other bits must be 0) |
+//! | 8  | 8 | `lead_in` u64 |
+//! | 16 | 8 | `message_len` u64 (0 when absent) |
+//! | 24 | 8 | `dt` f64 (finite, > 0) |
+//! | 32 | 8 | `msg_gain` f64 (finite, ≠ 0) |
+//! | 40 | 4 | `orig_sample_rate` u32 |
+//! | 44 | 2 | `orig_bits` u16 (0, 8, 16, 24 or 32) |
+//! | 46 | 2 | reserved: written 0, ignored on read |
+//! | 48 | 4 | `symbol_len` u32 |
+//! | 52 | 8 | `text_amplitude` f64 (finite) |
+//! | 60 | 8 | `orig_len` u64: message length in samples at the original rate (audio) or bytes (text) |
+//! | 68 | 1 | `design`: the receiver coupling the lead-in was sized for: 0 designed injection, 1 the paper's held `u = beta e2` |
+//! | 69 | 3 | reserved: written 0, ignored on read |
+//! | 72 | 8 | `design` value f64: sigma (finite, > 0) for 0, beta (finite) for 1 |
+//! | 80 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
+//!
+//! Version 2 added `design` (the contract between the transmitter's
+//! lead-in and the receiver's coupling).
+//!
+//! **Data** payload (24 + count · 2 · width bytes):
+//!
+//! | off | size | field |
+//! |----:|-----:|-------|
+//! | 0  | 8 | `seq` u64 |
+//! | 8  | 8 | `first_sample` u64 |
+//! | 16 | 1 | sample kind: 0 F32 (width 4), 1 F64 (width 8) |
+//! | 17 | 3 | reserved: written 0, ignored on read |
+//! | 20 | 4 | pair count u32 (≤ [`MAX_PAIRS_PER_FRAME`]) |
+//! | 24 | … | `count` pairs, each `sync` then `masked`, as f32 or f64 |
+//!
+//! **End** payload (20 bytes): `total_samples` u64, `total_frames` u64,
+//! `crc32` u32 (see [`Crc`]).
+//!
+//! Decoding checks before it parses (as mini-redis does): the prefix is
+//! validated as soon as its bytes arrive, the length is bounded before
+//! anything waits for or allocates the payload, and the payload length must
+//! match the frame type exactly.
+//!
+//! # Source layout
+//!
+//! `frame/mod.rs` holds the frame types, their bounds and
+//! [`Header::validate`]; `layout.rs` the byte layout above ([`Frame::encode`],
+//! [`Frame::decode`] and each payload's writer and reader); `crc.rs` the
+//! stream [`Crc`]; `tests.rs` the unit and property tests.
+
+use thiserror::Error;
+
+mod crc;
+mod layout;
+#[cfg(test)]
+mod tests;
+
+pub use crc::Crc;
+
+/// The wire version this build speaks.
+pub const VERSION: u8 = 2;
+/// Every frame starts with these four bytes.
+pub const MAGIC: [u8; 4] = *b"CMSK";
+/// Bytes before the payload: magic, version, type, payload length.
+pub const PREFIX_LEN: usize = 10;
+/// Largest payload accepted (1 MiB). Bounds every allocation in `decode`.
+pub const MAX_FRAME_BYTES: usize = 1 << 20;
+/// Largest pair count in one Data frame. F64 frames are further limited by
+/// [`MAX_FRAME_BYTES`]; see [`SampleKind::max_pairs`].
+pub const MAX_PAIRS_PER_FRAME: usize = 65_536;
+/// Accepted range of `Header::sample_rate`, in Hz.
+pub const SAMPLE_RATE_RANGE: std::ops::RangeInclusive<u32> = 1..=1_000_000;
+
+const DATA_FIXED_LEN: usize = 24;
+
+/// Why bytes could not be decoded into a frame (or a frame is not fit to send).
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum FrameError {
+    #[error("not a chaomask frame: expected magic \"CMSK\", got {got:02x?}")]
+    BadMagic { got: Vec<u8> },
+    #[error(
+        "peer speaks wire version {got}, this build speaks {expected}; run the same chaomask version on both ends"
+    )]
+    VersionMismatch { got: u8, expected: u8 },
+    #[error("frame payload of {len} bytes exceeds the limit of {max} bytes")]
+    FrameTooLarge { len: usize, max: usize },
+    #[error("unknown frame type {ty} (known: 1 Header, 2 Data, 3 End)")]
+    UnknownFrameType { ty: u8 },
+    #[error("{frame} frame payload is {len} bytes, expected {expected}")]
+    BadLength {
+        frame: &'static str,
+        len: usize,
+        expected: usize,
+    },
+    #[error("data frame carries {count} pairs, at most {max} fit in one {kind:?} frame")]
+    TooManyPairs {
+        count: usize,
+        max: usize,
+        kind: SampleKind,
+    },
+    #[error("sample rate {rate} Hz is outside 1..=1000000 Hz")]
+    BadSampleRate { rate: u32 },
+    #[error("header field {field} = {value} is invalid: {why}")]
+    BadField {
+        field: &'static str,
+        value: String,
+        why: &'static str,
+    },
+    #[error("malformed frame: {what}")]
+    Malformed { what: String },
+}
+
+/// What the message samples encode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MessageKind {
+    Audio,
+    Text,
+}
+
+/// How a Data frame stores each value.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SampleKind {
+    F32,
+    F64,
+}
+
+impl SampleKind {
+    /// Bytes per value.
+    pub const fn width(self) -> usize {
+        match self {
+            SampleKind::F32 => 4,
+            SampleKind::F64 => 8,
+        }
+    }
+
+    /// Most pairs one Data frame of this kind may carry.
+    pub const fn max_pairs(self) -> usize {
+        let by_bytes = (MAX_FRAME_BYTES - DATA_FIXED_LEN) / (2 * self.width());
+        if by_bytes < MAX_PAIRS_PER_FRAME {
+            by_bytes
+        } else {
+            MAX_PAIRS_PER_FRAME
+        }
+    }
+
+    /// `x` as the receiver will see it after the trip through this kind.
+    #[inline]
+    pub fn round(self, x: f64) -> f64 {
+        match self {
+            SampleKind::F32 => x as f32 as f64,
+            SampleKind::F64 => x,
+        }
+    }
+
+    fn tag(self) -> u8 {
+        match self {
+            SampleKind::F32 => 0,
+            SampleKind::F64 => 1,
+        }
+    }
+}
+
+/// How the two signals are represented on the wire.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WireFormat {
+    F32,
+    F64,
+    /// 16-bit PCM (WAV file transport only); see [`pcm16_quantize`].
+    Pcm16 {
+        sync_scale: f64,
+        masked_center: f64,
+        masked_scale: f64,
+    },
+}
+
+impl WireFormat {
+    /// The sample kind Data frames should use for this wire format.
+    pub fn sample_kind(&self) -> SampleKind {
+        match self {
+            WireFormat::F32 => SampleKind::F32,
+            WireFormat::F64 | WireFormat::Pcm16 { .. } => SampleKind::F64,
+        }
+    }
+}
+
+/// Stream parameters, sent first.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Header {
+    /// Simulation / sample clock in Hz (1..=1 000 000).
+    pub sample_rate: u32,
+    pub kind: MessageKind,
+    /// Which oscillator state carries the message: 1 (x1) or 3 (x3).
+    pub masked_state: u8,
+    /// Samples of pure chaos before the message.
+    pub lead_in: u64,
+    /// Message samples after the lead-in, when known.
+    pub message_len: Option<u64>,
+    /// Oscillator time units per sample (finite, > 0).
+    pub dt: f64,
+    /// Gain the transmitter applied to the message (the receiver divides by it).
+    pub msg_gain: f64,
+    pub wire: WireFormat,
+    /// Original audio rate (for the output WAV); 0 for text.
+    pub orig_sample_rate: u32,
+    /// Original bit depth (8/16/24/32); 0 for text.
+    pub orig_bits: u16,
+    /// The original was 32-bit float.
+    pub orig_float: bool,
+    /// Text: samples per bit symbol; 0 for audio.
+    pub symbol_len: u32,
+    /// Text: symbol amplitude; 0 for audio.
+    pub text_amplitude: f64,
+    /// Message length at the original rate (audio samples) or in bytes
+    /// (text), so the receiver's output has exactly the original length.
+    pub orig_len: u64,
+    /// The receiver coupling the transmitter sized the lead-in for.
+    pub design: LinkDesign,
+}
+
+/// The receiver coupling a transmission's lead-in was sized for: a
+/// receiver with another one may not be locked when the message starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LinkDesign {
+    /// The injection gain designed on the discrete map with error decay
+    /// `sigma` per time unit (`chaomask-rx --sigma`).
+    Injection { sigma: f64 },
+    /// The paper's `u = beta e2`, sampled and held (`chaomask-rx --beta`).
+    Held { beta: f64 },
+}
+
+impl std::fmt::Display for LinkDesign {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            LinkDesign::Injection { sigma } => {
+                write!(f, "the designed injection with sigma = {sigma}")
+            }
+            LinkDesign::Held { beta } => write!(f, "the held u = beta e2 with beta = {beta}"),
+        }
+    }
+}
+
+/// A run of consecutive `[sync, masked]` sample pairs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Data {
+    /// Frame sequence number, from 0.
+    pub seq: u64,
+    /// Index of `pairs[0]` in the whole stream.
+    pub first_sample: u64,
+    pub format: SampleKind,
+    /// `[sync, masked]`.
+    pub pairs: Vec<[f64; 2]>,
+}
+
+/// Stream trailer: totals and a CRC over every pair (see [`Crc`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct End {
+    pub total_samples: u64,
+    pub total_frames: u64,
+    pub crc32: u32,
+}
+
+/// One unit on the wire.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Frame {
+    Header(Header),
+    Data(Data),
+    End(End),
+}
+
+impl Header {
+    /// Checks every field against the bounds `decode` enforces.
+    pub fn validate(&self) -> Result<(), FrameError> {
+        if !SAMPLE_RATE_RANGE.contains(&self.sample_rate) {
+            return Err(FrameError::BadSampleRate {
+                rate: self.sample_rate,
+            });
+        }
+        if self.masked_state != 1 && self.masked_state != 3 {
+            return Err(bad_field(
+                "masked_state",
+                self.masked_state,
+                "must be 1 (x1) or 3 (x3)",
+            ));
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return Err(bad_field("dt", self.dt, "must be finite and > 0"));
+        }
+        if !(self.msg_gain.is_finite() && self.msg_gain != 0.0) {
+            return Err(bad_field(
+                "msg_gain",
+                self.msg_gain,
+                "must be finite and non-zero",
+            ));
+        }
+        if !matches!(self.orig_bits, 0 | 8 | 16 | 24 | 32) {
+            return Err(bad_field(
+                "orig_bits",
+                self.orig_bits,
+                "must be 0, 8, 16, 24 or 32",
+            ));
+        }
+        if !self.text_amplitude.is_finite() {
+            return Err(bad_field(
+                "text_amplitude",
+                self.text_amplitude,
+                "must be finite",
+            ));
+        }
+        match self.design {
+            LinkDesign::Injection { sigma } if !(sigma.is_finite() && sigma > 0.0) => {
+                return Err(bad_field("design sigma", sigma, "must be finite and > 0"));
+            }
+            LinkDesign::Held { beta } if !beta.is_finite() => {
+                return Err(bad_field("design beta", beta, "must be finite"));
+            }
+            _ => {}
+        }
+        if let WireFormat::Pcm16 {
+            sync_scale,
+            masked_center,
+            masked_scale,
+        } = self.wire
+        {
+            for (field, v) in [("sync_scale", sync_scale), ("masked_scale", masked_scale)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(bad_field(field, v, "must be finite and > 0"));
+                }
+            }
+            if !masked_center.is_finite() {
+                return Err(bad_field("masked_center", masked_center, "must be finite"));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn bad_field(field: &'static str, value: impl std::fmt::Display, why: &'static str) -> FrameError {
+    FrameError::BadField {
+        field,
+        value: value.to_string(),
+        why,
+    }
+}
+
+// The 16-bit grid is the one `chaomask-core` defines (its `Quant::Pcm16`
+// uses it inside the oscillator loop), so both sides share one definition:
+// `clamp(round((x - center) / scale * 32767))` to ±32767, NaN to 0, and
+// back as `center + q * scale / 32767`.
+pub use chaomask_core::link::{pcm16_quantize, pcm16_value};
