@@ -3,7 +3,7 @@
 //! libraries, map errors to one line on stderr and a non-zero exit.
 
 mod attack;
-mod chaos_cmd;
+mod chaos;
 mod demo;
 mod design_cmd;
 mod lab;
@@ -35,12 +35,12 @@ enum Cmd {
     /// Classify a key's orbit: equilibrium, periodic (period, Floquet
     /// multipliers), quasi-periodic, chaotic (spectrum, Kaplan–Yorke) or
     /// unbounded, from seeded starts; also the transmitter's map.
-    Orbit(chaos_cmd::OrbitArgs),
+    Orbit(chaos::OrbitArgs),
     /// Bifurcation diagram: Poincaré points and the largest exponent
     /// against one parameter (CSV, SVG, PNG).
-    Bifurcation(chaos_cmd::BifurcationArgs),
+    Bifurcation(chaos::BifurcationArgs),
     /// Heat map of the largest Lyapunov exponent over two parameters.
-    LyapunovMap(chaos_cmd::LyapunovMapArgs),
+    LyapunovMap(chaos::LyapunovMapArgs),
     /// Conditional Lyapunov exponent against a controller gain.
     Scan(lab::ScanArgs),
     /// Receiver and transmitter as two processes over loopback: speech, a
@@ -63,9 +63,9 @@ fn main() {
         Cmd::Design(a) => design_cmd::run(a),
         Cmd::Simulate(lab::SimulateCmd::Phase(a)) => lab::phase(a),
         Cmd::Simulate(lab::SimulateCmd::Sync(a)) => lab::sync(a),
-        Cmd::Orbit(a) => chaos_cmd::orbit(a),
-        Cmd::Bifurcation(a) => chaos_cmd::bifurcation(a),
-        Cmd::LyapunovMap(a) => chaos_cmd::lyapunov_map(a),
+        Cmd::Orbit(a) => chaos::orbit(a),
+        Cmd::Bifurcation(a) => chaos::bifurcation(a),
+        Cmd::LyapunovMap(a) => chaos::lyapunov_map(a),
         Cmd::Scan(a) => lab::scan(a),
         Cmd::Demo(a) => demo::run(a),
         Cmd::Sweep(a) => sweep::run(a),
