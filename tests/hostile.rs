@@ -121,3 +121,39 @@ fn a_key_file_with_a_typo_is_refused_naming_the_field() {
     let e = stderr(&o);
     assert!(e.contains("a_pso") && e.contains("k.toml"), "{e}");
 }
+
+/// A 3-second telephone-band test message (two tones and a sweep).
+fn write_tone_wav(path: &std::path::Path, rate: u32) {
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: rate,
+        bits_per_sample: 16,
+        sample_format: hound::SampleFormat::Int,
+    };
+    let mut w = hound::WavWriter::create(path, spec).unwrap();
+    for i in 0..3 * rate {
+        let t = i as f64 / rate as f64;
+        let tau = std::f64::consts::TAU;
+        let v = 0.3 * (tau * 440.0 * t).sin()
+            + 0.2 * (tau * 1250.0 * t).sin()
+            + 0.2 * (tau * (300.0 + 400.0 * t) * t).sin();
+        w.write_sample((v * 32767.0) as i16).unwrap();
+    }
+    w.finalize().unwrap();
+}
+
+#[test]
+fn telephone_rates_transmit_with_default_flags() {
+    // 1 kHz at 8 kHz is a time step the receiver cannot lock at; the
+    // default carrier follows the rate (fs/16 below 16 kHz).
+    let dir = tempfile::tempdir().unwrap();
+    for rate in [8000, 11_025] {
+        let msg = dir.path().join(format!("tel-{rate}.wav"));
+        write_tone_wav(&msg, rate);
+        let t = dir.path().join(format!("t-{rate}.wav"));
+        tx_to_file(&t, &["--input", &s(&msg)]);
+        let j = rx_from_file(&t, &["--reference", &s(&msg)]);
+        assert!(num(&j, "snr_db") > 50.0, "{rate} Hz: {j}");
+        assert_eq!(j["locked_at_message"], true, "{rate} Hz: {j}");
+    }
+}

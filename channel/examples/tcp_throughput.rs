@@ -34,12 +34,12 @@ async fn main() -> Result<(), Box<dyn std::error::Error>> {
             dt: 1e-3,
             msg_gain: 1.0,
             wire: WireFormat::F32,
-            orig_sample_rate: 48_000,
+            orig_sample_rate: 1_000_000,
             orig_bits: 16,
             orig_float: false,
             symbol_len: 0,
             text_amplitude: 0.0,
-            orig_len: 0,
+            orig_len: total,
             design: chaomask_channel::LinkDesign::Injection { sigma: 2.0 },
         }))
         .await?;

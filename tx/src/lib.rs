@@ -53,9 +53,10 @@ pub struct TxArgs {
     #[arg(long, default_value_t = -30.0, allow_hyphen_values = true)]
     pub level_db: f64,
     /// Where the chaos's spectral peak sits in the audio band (Hz): sets the
-    /// oscillator's time units per sample.
-    #[arg(long, default_value_t = 1000.0)]
-    pub carrier_hz: f64,
+    /// oscillator's time units per sample. Default: 1000, or fs/16 below a
+    /// 16 kHz sample clock (500 Hz for 8 kHz telephone audio).
+    #[arg(long)]
+    pub carrier_hz: Option<f64>,
     /// Simulation sample rate (Hz); default: the WAV's own rate (16000 for text).
     #[arg(long)]
     pub rate: Option<u32>,
@@ -270,7 +271,7 @@ async fn stream(
         mask: args.mask.clone(),
         sample_rate: plan.header.sample_rate,
         dt: plan.header.dt,
-        carrier_hz: args.carrier_hz,
+        carrier_hz: plan.carrier_hz,
         nu_peak: plan.nu_peak,
         level_db: args.level_db,
         msg_gain: plan.header.msg_gain,

@@ -38,6 +38,8 @@ pub struct TxPlan {
     pub tx: Transmitter,
     pub x0: [f64; 3],
     pub nu_peak: f64,
+    /// Where the chaos's spectral peak sits (Hz).
+    pub carrier_hz: f64,
     pub link_cle: f64,
     /// The receiver coupling the lead-in was designed for.
     pub design: chaomask_core::link::Coupling,
@@ -93,7 +95,9 @@ impl TxPlan {
         let model = args.model.resolve()?;
         let mut notes = Vec::new();
         finite("--level-db", args.level_db)?;
-        finite("--carrier-hz", args.carrier_hz)?;
+        if let Some(f) = args.carrier_hz {
+            finite("--carrier-hz", f)?;
+        }
         if let Some(b) = args.design_beta {
             finite("--design-beta", b)?;
         }
@@ -202,12 +206,16 @@ impl TxPlan {
                 sigma: chaomask_core::link::DESIGN_SIGMA,
             },
         };
-        let link = LinkPlan::new(&p, fs as f64, args.carrier_hz, want, base, lead_override)
-            .map_err(|source| TxError::Plan {
+        let carrier_hz = args
+            .carrier_hz
+            .unwrap_or_else(|| chaomask_core::link::default_carrier_hz(fs as f64));
+        let link = LinkPlan::new(&p, fs as f64, carrier_hz, want, base, lead_override).map_err(
+            |source| TxError::Plan {
                 design: format!("{want:?}"),
                 fs,
                 source,
-            })?;
+            },
+        )?;
         let (nu_peak, dt, stats, design, link_cle, lead_in) = (
             link.nu_peak,
             link.dt,
@@ -216,10 +224,10 @@ impl TxPlan {
             link.cle,
             link.lead_in,
         );
-        if args.carrier_hz > fs as f64 / 6.0 {
+        if carrier_hz > fs as f64 / 6.0 {
             notes.push(format!(
                 "carrier {} Hz is above fs/6 = {:.0} Hz: x3's band (up to 3x the peak) folds back above fs/2",
-                args.carrier_hz,
+                carrier_hz,
                 fs as f64 / 6.0
             ));
         }
@@ -357,6 +365,7 @@ impl TxPlan {
             tx,
             x0,
             nu_peak,
+            carrier_hz,
             link_cle,
             design,
             notes,

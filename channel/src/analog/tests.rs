@@ -10,7 +10,8 @@ fn header() -> Header {
         kind: MessageKind::Text,
         masked_state: 3,
         lead_in: 123_456,
-        message_len: Some(9_999),
+        // 17 text bytes + 10 framing bytes, 8 bits of 64 samples each.
+        message_len: Some(13_824),
         dt: 0.0032,
         msg_gain: 0.0123,
         wire: WireFormat::F32,

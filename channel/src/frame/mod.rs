@@ -67,6 +67,7 @@
 //! [`Frame::decode`] and each payload's writer and reader); `crc.rs` the
 //! stream [`Crc`]; `tests.rs` the unit and property tests.
 
+use chaomask_core::link::{MAX_DT, MIN_DT, dt_in_range};
 use thiserror::Error;
 
 mod crc;
@@ -89,6 +90,16 @@ pub const MAX_FRAME_BYTES: usize = 1 << 20;
 pub const MAX_PAIRS_PER_FRAME: usize = 65_536;
 /// Accepted range of `Header::sample_rate`, in Hz.
 pub const SAMPLE_RATE_RANGE: std::ops::RangeInclusive<u32> = 1..=1_000_000;
+/// Longest stream a header may announce (samples, lead-in included): 2^40,
+/// about 260 days at 48 kHz. What a receiver allocates follows what
+/// arrives, not this claim; the cap only keeps the arithmetic finite.
+pub const MAX_STREAM_SAMPLES: u64 = 1 << 40;
+/// Longest text symbol (samples per bit) a header may announce.
+pub const MAX_SYMBOL_LEN: u32 = 1 << 16;
+/// Largest design decay rate a header may name (per time unit).
+pub const MAX_DESIGN_SIGMA: f64 = 100.0;
+/// Largest |beta| of a held design a header may name.
+pub const MAX_DESIGN_BETA: f64 = 1e4;
 
 const DATA_FIXED_LEN: usize = 24;
 
@@ -123,7 +134,7 @@ pub enum FrameError {
     BadField {
         field: &'static str,
         value: String,
-        why: &'static str,
+        why: String,
     },
     #[error("malformed frame: {what}")]
     Malformed { what: String },
@@ -301,9 +312,30 @@ impl Header {
                 "must be 1 (x1) or 3 (x3)",
             ));
         }
-        if !(self.dt.is_finite() && self.dt > 0.0) {
-            return Err(bad_field("dt", self.dt, "must be finite and > 0"));
+        if !dt_in_range(self.dt) {
+            return Err(bad_field(
+                "dt",
+                self.dt,
+                format!("must lie in [{MIN_DT}, {MAX_DT}) time units per sample"),
+            ));
         }
+        if self.lead_in > MAX_STREAM_SAMPLES {
+            return Err(bad_field(
+                "lead_in",
+                self.lead_in,
+                format!("must be at most {MAX_STREAM_SAMPLES} samples"),
+            ));
+        }
+        if let Some(n) = self.message_len
+            && n > MAX_STREAM_SAMPLES - self.lead_in
+        {
+            return Err(bad_field(
+                "message_len",
+                n,
+                format!("lead-in plus message must be at most {MAX_STREAM_SAMPLES} samples"),
+            ));
+        }
+        self.validate_message()?;
         if !(self.msg_gain.is_finite() && self.msg_gain != 0.0) {
             return Err(bad_field(
                 "msg_gain",
@@ -326,11 +358,19 @@ impl Header {
             ));
         }
         match self.design {
-            LinkDesign::Injection { sigma } if !(sigma.is_finite() && sigma > 0.0) => {
-                return Err(bad_field("design sigma", sigma, "must be finite and > 0"));
+            LinkDesign::Injection { sigma } if !(sigma > 0.0 && sigma <= MAX_DESIGN_SIGMA) => {
+                return Err(bad_field(
+                    "design sigma",
+                    sigma,
+                    format!("must lie in (0, {MAX_DESIGN_SIGMA}] per time unit"),
+                ));
             }
-            LinkDesign::Held { beta } if !beta.is_finite() => {
-                return Err(bad_field("design beta", beta, "must be finite"));
+            LinkDesign::Held { beta } if !(beta.is_finite() && beta.abs() <= MAX_DESIGN_BETA) => {
+                return Err(bad_field(
+                    "design beta",
+                    beta,
+                    format!("must be finite, |beta| <= {MAX_DESIGN_BETA}"),
+                ));
             }
             _ => {}
         }
@@ -353,11 +393,92 @@ impl Header {
     }
 }
 
-fn bad_field(field: &'static str, value: impl std::fmt::Display, why: &'static str) -> FrameError {
+impl Header {
+    /// The message fields agree with the kind and with each other: a text's
+    /// length in symbols is what its byte count implies, an audio message's
+    /// length what its original length and rate imply. A receiver sizes
+    /// nothing from a field this has not checked.
+    fn validate_message(&self) -> Result<(), FrameError> {
+        match self.kind {
+            MessageKind::Text => {
+                if !(1..=MAX_SYMBOL_LEN).contains(&self.symbol_len) {
+                    return Err(bad_field(
+                        "symbol_len",
+                        self.symbol_len,
+                        format!("a text needs 1..={MAX_SYMBOL_LEN} samples per bit"),
+                    ));
+                }
+                if self.orig_len > chaomask_core::text::MAX_TEXT_BYTES as u64 {
+                    return Err(bad_field(
+                        "orig_len",
+                        self.orig_len,
+                        format!(
+                            "a text is at most {} bytes",
+                            chaomask_core::text::MAX_TEXT_BYTES
+                        ),
+                    ));
+                }
+                let want = chaomask_core::text::symbols_len(
+                    self.orig_len as usize,
+                    self.symbol_len as usize,
+                ) as u64;
+                if self.message_len.is_some_and(|n| n != want) {
+                    return Err(bad_field(
+                        "message_len",
+                        self.message_len.unwrap_or(0),
+                        format!(
+                            "a text of {} bytes at {} samples per bit is {want} samples",
+                            self.orig_len, self.symbol_len
+                        ),
+                    ));
+                }
+            }
+            MessageKind::Audio => {
+                if !SAMPLE_RATE_RANGE.contains(&self.orig_sample_rate) {
+                    return Err(bad_field(
+                        "orig_sample_rate",
+                        self.orig_sample_rate,
+                        "an audio message needs its original rate in 1..=1000000 Hz",
+                    ));
+                }
+                if self.orig_bits == 0 {
+                    return Err(bad_field(
+                        "orig_bits",
+                        self.orig_bits,
+                        "an audio message needs its original bit depth",
+                    ));
+                }
+                // The transmitter's resampled length, to within rounding.
+                let want = (self.orig_len as f64 * self.sample_rate as f64
+                    / self.orig_sample_rate as f64)
+                    .round();
+                if let Some(n) = self.message_len
+                    && (n as f64 - want).abs() > 1.0
+                {
+                    return Err(bad_field(
+                        "message_len",
+                        n,
+                        format!(
+                            "{} samples at {} Hz are {want} samples at {} Hz",
+                            self.orig_len, self.orig_sample_rate, self.sample_rate
+                        ),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn bad_field(
+    field: &'static str,
+    value: impl std::fmt::Display,
+    why: impl Into<String>,
+) -> FrameError {
     FrameError::BadField {
         field,
         value: value.to_string(),
-        why,
+        why: why.into(),
     }
 }
 

@@ -21,7 +21,8 @@ pub(crate) fn header(wire: WireFormat) -> Header {
         orig_float: false,
         symbol_len: 0,
         text_amplitude: 0.0,
-        orig_len: 0,
+        // 123 456 samples at 48 kHz are 20 576 at 8 kHz.
+        orig_len: 20_576,
         design: LinkDesign::Injection { sigma: 2.0 },
     }
 }
@@ -300,34 +301,40 @@ fn arb_wire() -> impl Strategy<Value = WireFormat> {
 }
 
 fn arb_frame() -> impl Strategy<Value = Frame> {
+    // Valid headers only: the message fields agree with each other (see
+    // `Header::validate`), every other field anywhere in its range.
     let header = (
-        (1u32..=1_000_000, any::<bool>(), any::<bool>(), any::<u64>()),
         (
-            proptest::option::of(any::<u64>()),
-            1e-9..1e3f64,
-            1e-6..1e6f64,
-            arb_wire(),
-        ),
-        (
-            any::<u32>(),
-            prop_oneof![Just(0u16), Just(8), Just(16), Just(24), Just(32)],
+            1u32..=1_000_000,
             any::<bool>(),
-            any::<u32>(),
+            any::<bool>(),
+            0u64..MAX_STREAM_SAMPLES / 2,
+        ),
+        (any::<bool>(), MIN_DT..0.999f64, 1e-6..1e4f64, arb_wire()),
+        (
+            1u32..=1_000_000,
+            prop_oneof![Just(8u16), Just(16), Just(24), Just(32)],
+            any::<bool>(),
+            1u32..=MAX_SYMBOL_LEN,
             -1e3..1e3f64,
+            0u64..=chaomask_core::text::MAX_TEXT_BYTES as u64,
         ),
     )
         .prop_map(
-            |((sr, text, x3, lead), (ml, dt, g, wire), (osr, ob, of, sl, ta))| {
+            |((sr, text, x3, lead), (known, dt, g, wire), (osr, ob, of, sl, ta, n))| {
+                let (kind, orig_len, message_len, osr, ob, sl) = if text {
+                    let m = chaomask_core::text::symbols_len(n as usize, sl as usize) as u64;
+                    (MessageKind::Text, n, m, 0, 0, sl)
+                } else {
+                    let m = (n as f64 * sr as f64 / osr as f64).round() as u64;
+                    (MessageKind::Audio, n, m, osr, ob, 0)
+                };
                 Frame::Header(Header {
                     sample_rate: sr,
-                    kind: if text {
-                        MessageKind::Text
-                    } else {
-                        MessageKind::Audio
-                    },
+                    kind,
                     masked_state: if x3 { 3 } else { 1 },
                     lead_in: lead,
-                    message_len: ml,
+                    message_len: known.then_some(message_len),
                     dt,
                     msg_gain: g,
                     wire,
@@ -336,11 +343,13 @@ fn arb_frame() -> impl Strategy<Value = Frame> {
                     orig_float: of,
                     symbol_len: sl,
                     text_amplitude: ta,
-                    orig_len: sl as u64 * 3,
+                    orig_len,
                     design: if of {
                         LinkDesign::Held { beta: -g }
                     } else {
-                        LinkDesign::Injection { sigma: dt }
+                        LinkDesign::Injection {
+                            sigma: dt * MAX_DESIGN_SIGMA,
+                        }
                     },
                 })
             },
@@ -428,5 +437,124 @@ proptest! {
             prop_assert_eq!(buf.len(), before);
         }
         prop_assert!(buf.capacity() <= PREFIX_LEN + MAX_FRAME_BYTES + before);
+    }
+}
+
+#[test]
+fn header_claims_that_would_cost_cpu_or_memory_are_refused_naming_the_field() {
+    let ok = header(WireFormat::F32);
+    ok.validate().unwrap();
+    let text = Header {
+        kind: MessageKind::Text,
+        orig_sample_rate: 0,
+        orig_bits: 0,
+        symbol_len: 64,
+        orig_len: 5,
+        message_len: Some(chaomask_core::text::symbols_len(5, 64) as u64),
+        ..ok.clone()
+    };
+    text.validate().unwrap();
+    let cases: Vec<(&str, Header)> = vec![
+        // dt = 1e12 pinned the receiver's coupling design forever.
+        (
+            "dt",
+            Header {
+                dt: 1e12,
+                ..ok.clone()
+            },
+        ),
+        (
+            "dt",
+            Header {
+                dt: 1e-9,
+                ..ok.clone()
+            },
+        ),
+        (
+            "lead_in",
+            Header {
+                lead_in: u64::MAX,
+                ..ok.clone()
+            },
+        ),
+        (
+            "message_len",
+            Header {
+                message_len: Some(1 << 40),
+                ..ok.clone()
+            },
+        ),
+        // An audio length its original length does not imply.
+        (
+            "message_len",
+            Header {
+                message_len: Some(1 << 30),
+                ..ok.clone()
+            },
+        ),
+        (
+            "orig_sample_rate",
+            Header {
+                orig_sample_rate: 0,
+                ..ok.clone()
+            },
+        ),
+        (
+            "orig_bits",
+            Header {
+                orig_bits: 0,
+                ..ok.clone()
+            },
+        ),
+        (
+            "design sigma",
+            Header {
+                design: LinkDesign::Injection { sigma: 1e300 },
+                ..ok.clone()
+            },
+        ),
+        (
+            "design beta",
+            Header {
+                design: LinkDesign::Held { beta: f64::NAN },
+                ..ok.clone()
+            },
+        ),
+        // symbol_len 2^32 - 1 aborted the receiver before any data.
+        (
+            "symbol_len",
+            Header {
+                symbol_len: u32::MAX,
+                ..text.clone()
+            },
+        ),
+        (
+            "symbol_len",
+            Header {
+                symbol_len: 0,
+                ..text.clone()
+            },
+        ),
+        (
+            "orig_len",
+            Header {
+                orig_len: 1 << 40,
+                ..text.clone()
+            },
+        ),
+        (
+            "message_len",
+            Header {
+                message_len: Some(1 << 36),
+                ..text.clone()
+            },
+        ),
+    ];
+    for (field, h) in cases {
+        let e = h.validate().unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("header field {field} =")),
+            "{field}: {e}"
+        );
     }
 }

@@ -22,7 +22,8 @@ pub fn header(wire: WireFormat) -> Header {
         orig_float: false,
         symbol_len: 0,
         text_amplitude: 0.0,
-        orig_len: 0,
+        // 1 814 samples at 8 kHz are 10 000 at 44.1 kHz (rounded).
+        orig_len: 1_814,
         design: LinkDesign::Injection { sigma: 2.0 },
     }
 }

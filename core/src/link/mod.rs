@@ -32,9 +32,12 @@ pub use design::{
     link_conditional_lyapunov, lock_samples,
 };
 pub use maps::{Coupling, MasterMap, Receiver, SlaveMap, Transmitter, coupled_step};
-pub use plan::{Design, LinkPlan, master_start, receiver_start};
+pub use plan::{Design, LinkPlan, default_carrier_hz, master_start, receiver_start};
 pub use propagator::{MAX_SUBSTEP, Propagator};
-pub use scale::{AttractorStats, FullScale, HEADROOM, dt_for_carrier, peak_frequency};
+pub use scale::{
+    AttractorStats, FullScale, HEADROOM, MAX_DT, MIN_DT, dt_for_carrier, dt_in_range,
+    peak_frequency,
+};
 
 /// Which state carries the message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]

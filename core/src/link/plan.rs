@@ -33,6 +33,14 @@ pub const LOCK_DECADES: f64 = 10.0;
 /// offset), unless the key file gives one.
 pub const BASE_STATE: [f64; 3] = [0.1, 0.0, 0.0];
 
+/// Where the chaos's spectral peak goes by default (Hz): 1 kHz, or fs/16
+/// below a 16 kHz sample clock (so 8 kHz telephone audio gets 500 Hz, the
+/// same time step as 1 kHz at 16 kHz; 1 kHz at 8 kHz is a time step the
+/// receiver cannot lock at).
+pub fn default_carrier_hz(fs: f64) -> f64 {
+    1000f64.min(fs / 16.0)
+}
+
 /// The receiver coupling a link is planned for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Design {

@@ -136,6 +136,19 @@ pub fn peak_frequency(p: &Params, x0: [f64; 3]) -> Result<f64, CoreError> {
     Ok(best.0)
 }
 
+/// Smallest time step (time units per sample) a link may use: below it
+/// the receiver's design and lock analysis, which run a fixed span of
+/// time units, would cost more than `5e6` steps.
+pub const MIN_DT: f64 = 1e-3;
+/// Time steps must stay below this (the propagator's and the map
+/// classification's range).
+pub const MAX_DT: f64 = 1.0;
+
+/// Whether `dt` is a time step a link may use: `MIN_DT <= dt < MAX_DT`.
+pub fn dt_in_range(dt: f64) -> bool {
+    (MIN_DT..MAX_DT).contains(&dt)
+}
+
 /// Time units per sample that put the chaos's spectral peak (`nu_peak`
 /// cycles per time unit) at `carrier_hz` for a sample clock `fs`: the peak
 /// in Hz is `nu_peak * dt * fs`, so `dt = carrier_hz / (nu_peak * fs)`.
@@ -154,5 +167,16 @@ pub fn dt_for_carrier(nu_peak: f64, carrier_hz: f64, fs: f64) -> Result<f64, Cor
             why: "must be positive".into(),
         });
     }
-    Ok(carrier_hz / (nu_peak * fs))
+    let dt = carrier_hz / (nu_peak * fs);
+    if !dt_in_range(dt) {
+        let (lo, hi) = (MIN_DT * nu_peak * fs, (MAX_DT * nu_peak * fs).min(fs / 2.0));
+        return Err(CoreError::OutOfRange {
+            what: "carrier frequency (Hz)".into(),
+            value: carrier_hz,
+            why: format!(
+                "gives {dt:.3e} time units per sample at {fs} Hz, outside [{MIN_DT}, {MAX_DT}); use a carrier between {lo:.1} and {hi:.1} Hz"
+            ),
+        });
+    }
+    Ok(dt)
 }
