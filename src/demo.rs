@@ -108,6 +108,18 @@ fn finish(child: Child, what: &str, deadline: Instant) -> Result<String> {
     Ok(out)
 }
 
+/// Wait for the receiver: its JSON report, also when its exit code says
+/// the reception failed (3-6, with a report: a wrong key is a row of the
+/// demo); its stderr as the error when it could not run.
+fn finish_rx(child: Child, deadline: Instant) -> Result<String> {
+    let what = "the receiver";
+    let (st, out, err) = wait_bounded(child, what, deadline)?;
+    match st.code() {
+        Some(0 | 3..=6) if !out.trim().is_empty() => Ok(out),
+        _ => bail!("{what} failed: {}", err.trim()),
+    }
+}
+
 /// Start rx on `from` (tcp://127.0.0.1:0 or a file), then tx to where rx
 /// listens (or, for a file, tx first), and collect both reports.
 fn transmit(
@@ -124,7 +136,7 @@ fn transmit(
         let tx = spawn(exe, "tx", tx_args, &["--to", from])?;
         let tx_text = finish(tx, "the transmitter", deadline)?;
         let rx = spawn(exe, "rx", rx_args, &["--from", from, "--json"])?;
-        (tx_text, finish(rx, "the receiver", deadline)?)
+        (tx_text, finish_rx(rx, deadline)?)
     } else {
         let mut rx = spawn(
             exe,
@@ -157,7 +169,7 @@ fn transmit(
             }
         };
         rx.stdout = Some(out.into_inner());
-        (tx_text, finish(rx, "the receiver", deadline)?)
+        (tx_text, finish_rx(rx, deadline)?)
     };
     Ok(Run {
         rx_json: serde_json::from_str(&rx_out).context("reading the receiver's JSON report")?,
@@ -315,7 +327,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
 
     println!();
     println!(
-        "{:<42} {:>9} {:>9} {:>9} {:>9} {:>12} {:>8}",
+        "{:<42} {:>9} {:>9} {:>9} {:>9} {:>12} {:>8}  rx status (exit)",
         "run", "SNR dB", "segSNR", "corr", "sync s", "bit errors", "x rt"
     );
     for (name, j) in &rows {
@@ -326,14 +338,16 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             _ => "-".into(),
         };
         println!(
-            "{:<42} {:>9} {:>9} {:>9} {:>9} {:>12} {:>8}",
+            "{:<42} {:>9} {:>9} {:>9} {:>9} {:>12} {:>8}  {} ({})",
             name,
             f(j, "snr_db"),
             f(j, "seg_snr_db"),
             f(j, "correlation"),
             f4(j, "sync_time_s"),
             be,
-            f(j, "realtime_factor")
+            f(j, "realtime_factor"),
+            j["status"].as_str().unwrap_or("-"),
+            f(j, "exit_code")
         );
     }
     println!();

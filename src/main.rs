@@ -59,6 +59,16 @@ enum Cmd {
 
 fn main() {
     let cli = Cli::parse();
+    // The receiver's exit code says what the reception came to.
+    if let Cmd::Rx(a) = &cli.cmd {
+        match chaomask_rx::run(a) {
+            Ok(r) => std::process::exit(r.exit_code),
+            Err(e) => {
+                eprintln!("error: {}", chaomask_cli::error_line(&e));
+                std::process::exit(e.exit_code());
+            }
+        }
+    }
     let r = match &cli.cmd {
         Cmd::Design(a) => design_cmd::run(a),
         Cmd::Simulate(lab::SimulateCmd::Phase(a)) => lab::phase(a),
@@ -71,7 +81,7 @@ fn main() {
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::Attack(a) => attack::run(a),
         Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()).map_err(Into::into),
-        Cmd::Rx(a) => chaomask_rx::run(a).map(|_| ()).map_err(Into::into),
+        Cmd::Rx(_) => unreachable!("handled above"),
     };
     if let Err(e) = r {
         eprintln!("error: {}", chaomask_cli::error_line(e.as_ref()));

@@ -106,11 +106,23 @@ fn a_wrong_key_does_much_worse_than_the_right_one() {
     let dir = tempfile::tempdir().unwrap();
     let key = write_wrong_key(dir.path());
     let speech = sample("speech-16k-mono-s16.wav");
-    let j = send(
+    // Exit 6: never locked (wrong key?), and the output is not written.
+    let out = dir.path().join("rec.wav");
+    let j = send_expect(
         "tcp",
-        &["--key", &s(&key), "--reference", &s(&speech)],
+        &[
+            "--key",
+            &s(&key),
+            "--reference",
+            &s(&speech),
+            "--output",
+            &s(&out),
+        ],
         &["--input", &s(&speech)],
+        6,
     );
+    assert_eq!(j["status"], "not-locked", "{j}");
+    assert!(!out.exists() && j["output"].is_null(), "{j}");
     let wrong = num(&j, "snr_db");
     // Measured here: 35.1 dB, against 118.0 dB with the right key: at the
     // default -30 dB masking a 1 % key error still recovers the speech.
@@ -134,7 +146,12 @@ fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
         "f64",
     ];
     let right = send("tcp", &["--reference", &s(&speech)], &tx);
-    let wrong = send("tcp", &["--key", &s(&key), "--reference", &s(&speech)], &tx);
+    let wrong = send_expect(
+        "tcp",
+        &["--key", &s(&key), "--reference", &s(&speech)],
+        &tx,
+        6,
+    );
     // Measured here: 245.0 dB against -14.9 dB (correlation 0.18).
     let (r, w) = (num(&right, "snr_db"), num(&wrong, "snr_db"));
     assert!(r >= 100.0, "right key {r} dB");
@@ -148,9 +165,19 @@ fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
 #[test]
 fn udp_with_packet_loss_finishes_reports_loss_and_relocks() {
     let speech = sample("speech-16k-mono-s16.wav");
-    let j = send(
+    // Exit 4: incomplete. The output is kept only under a name that says
+    // so.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec.wav");
+    let j = send_expect(
         "udp",
-        &["--reference", &s(&speech)],
+        &[
+            "--reference",
+            &s(&speech),
+            "--output",
+            &s(&out),
+            "--keep-failed",
+        ],
         &[
             "--input",
             &s(&speech),
@@ -159,7 +186,11 @@ fn udp_with_packet_loss_finishes_reports_loss_and_relocks() {
             "--frame-pairs",
             "1024",
         ],
+        4,
     );
+    assert_eq!(j["status"], "incomplete", "{j}");
+    assert!(!out.exists(), "{j}");
+    assert!(dir.path().join("rec.failed.wav").exists(), "{j}");
     assert!(num(&j, "frames_lost") > 0.0, "{j}");
     assert!(num(&j, "samples_lost") >= 1024.0);
     assert!(
@@ -241,7 +272,8 @@ fn rx_binds_loopback_unless_told_otherwise() {
     assert!(stderr(&o).contains("loopback"), "{}", stderr(&o));
 }
 
-fn raw_client(bytes: &[u8]) -> (bool, String) {
+/// Feed `bytes` to a TCP receiver; its exit code and stderr.
+fn raw_client(bytes: &[u8]) -> (Option<i32>, String) {
     use std::io::Write;
     let rx = start_rx("tcp", &["--read-timeout-s", "5"]);
     let addr = rx.addr.trim_start_matches("tcp://").to_string();
@@ -249,25 +281,29 @@ fn raw_client(bytes: &[u8]) -> (bool, String) {
         let mut c = std::net::TcpStream::connect(&addr).unwrap();
         c.write_all(bytes).unwrap();
     }
-    let (ok, _, err) = rx.finish();
-    (ok, err)
+    let (code, _, err) = rx.finish();
+    (code, err)
 }
 
 #[test]
 fn rx_facing_garbage_wrong_version_or_a_cut_stream_errors_without_panic() {
-    let (ok, err) = raw_client(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n");
-    assert!(!ok);
+    // Malformed input: exit 5 (integrity), one line, no panic.
+    let (code, err) = raw_client(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n");
+    assert_eq!(code, Some(5), "{err}");
     assert!(err.contains("error") && !err.contains("panicked"), "{err}");
-    let (ok, err) = raw_client(b"CMSK\x07\x01\x10\x00\x00\x00");
-    assert!(!ok);
+    let (code, err) = raw_client(b"CMSK\x07\x01\x10\x00\x00\x00");
+    assert_eq!(code, Some(5), "{err}");
     assert!(err.contains('7') && err.contains("version"), "{err}");
-    let (ok, err) = raw_client(b"CMSK\x02\x02\xff\xff\xff\x7f");
-    assert!(!ok && !err.contains("panicked"), "{err}");
-    // A valid header, then the connection closes mid-stream.
+    let (code, err) = raw_client(b"CMSK\x02\x02\xff\xff\xff\x7f");
+    assert_eq!(code, Some(5), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    // A valid header, then the connection closes mid-stream: exit 4
+    // (incomplete), as for a UDP stream that loses its end.
     let mut buf = bytes::BytesMut::new();
     chaomask_channel::Frame::Header(audio_header(1000, 0.01)).encode(&mut buf);
-    let (ok, err) = raw_client(&buf);
-    assert!(!ok && !err.contains("panicked"), "{err}");
+    let (code, err) = raw_client(&buf);
+    assert_eq!(code, Some(4), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
 }
 
 #[test]
@@ -378,7 +414,8 @@ fn the_receiver_follows_the_headers_design_and_names_a_mismatch() {
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(num(&j, "snr_db") > 100.0, "{j}");
     let o = rx(&["--sigma", "1"]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    // Not locked when the message started: exit 6.
+    assert_eq!(o.status.code(), Some(6), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(
         e.contains("sigma = 2") && e.contains("sigma = 1") && e.contains("may not be locked"),
@@ -407,9 +444,19 @@ fn quantize_16_reproduces_the_16_bit_file_wire_exactly() {
     let (a, b) = (dir.path().join("a.wav"), dir.path().join("b.wav"));
     tx_to_file(&t, &["--input", &s(&speech)]);
     let ja = rx_from_file(&t, &["--reference", &s(&speech), "--output", &s(&a)]);
+    // The f64 wire's default lock threshold (1e-9) is far below the 16-bit
+    // grid: judge the lock as the 16-bit file's receiver did.
+    let thr = num(&ja, "sync_threshold").to_string();
     let jb = send(
         "tcp",
-        &["--reference", &s(&speech), "--output", &s(&b)],
+        &[
+            "--reference",
+            &s(&speech),
+            "--output",
+            &s(&b),
+            "--sync-threshold",
+            &thr,
+        ],
         &[
             "--input",
             &s(&speech),
@@ -457,9 +504,9 @@ fn sigterm_mid_stream_stops_rx_and_leaves_no_file() {
         .status()
         .unwrap();
     assert!(k.success());
-    let (ok, _, err) = rx.finish();
+    let (code, _, err) = rx.finish();
     drop(conn);
-    assert!(!ok, "rx exited 0 after SIGTERM");
+    assert_eq!(code, Some(1), "rx after SIGTERM: {err}");
     assert!(err.contains("stopped by SIGTERM"), "{err}");
     let left: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()

@@ -39,37 +39,128 @@ pub fn symbols_len(n_bytes: usize, symbol_len: usize) -> usize {
     (n_bytes + 10) * 8 * symbol_len
 }
 
-/// Symbols (`±amplitude`) for a text.
+/// Symbols (`±amplitude`) for a text, all at once (see [`Symbols`] for the
+/// streamed form a transmitter uses).
 pub fn modulate(text: &[u8], symbol_len: usize, amplitude: f64) -> Result<Vec<f64>, CoreError> {
-    let bytes = frame_bytes(text)?;
-    let mut out = Vec::with_capacity(bytes.len() * 8 * symbol_len);
-    for b in bytes {
-        for k in (0..8).rev() {
-            let v = if (b >> k) & 1 == 1 {
-                amplitude
-            } else {
-                -amplitude
-            };
-            out.extend(std::iter::repeat_n(v, symbol_len));
-        }
+    let mut sym = Symbols::new(text, symbol_len)?;
+    let mut out = Vec::with_capacity(sym.len());
+    sym.fill(&mut out, usize::MAX);
+    if amplitude != 1.0 {
+        out.iter_mut().for_each(|v| *v *= amplitude);
     }
     Ok(out)
 }
 
-/// Hard decisions, one bit per symbol.
-pub fn demodulate_bits(samples: &[f64], symbol_len: usize) -> Vec<u8> {
-    let nbytes = samples.len() / symbol_len / 8;
-    let mut out = vec![0u8; nbytes];
-    for (i, byte) in out.iter_mut().enumerate() {
-        for k in 0..8 {
-            let s = &samples[(i * 8 + k) * symbol_len..(i * 8 + k + 1) * symbol_len];
-            let mean: f64 = s.iter().sum::<f64>() / symbol_len as f64;
-            if mean > 0.0 {
-                *byte |= 1 << (7 - k);
-            }
+/// A text's symbols (`±1`), produced on demand: the memory is the framed
+/// bytes, not 8 x `symbol_len` samples per byte.
+#[derive(Clone, Debug)]
+pub struct Symbols {
+    framed: Vec<u8>,
+    symbol_len: usize,
+    pos: usize,
+}
+
+impl Symbols {
+    pub fn new(text: &[u8], symbol_len: usize) -> Result<Symbols, CoreError> {
+        if symbol_len == 0 {
+            return Err(CoreError::BadText {
+                why: "symbol length is 0".into(),
+            });
+        }
+        Ok(Symbols {
+            framed: frame_bytes(text)?,
+            symbol_len,
+            pos: 0,
+        })
+    }
+
+    /// Samples in all.
+    pub fn len(&self) -> usize {
+        self.framed.len() * 8 * self.symbol_len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Append up to `max` further samples to `out`; returns how many.
+    pub fn fill(&mut self, out: &mut Vec<f64>, max: usize) -> usize {
+        let n = (self.len() - self.pos).min(max);
+        for i in self.pos..self.pos + n {
+            let bit = i / self.symbol_len;
+            let b = (self.framed[bit / 8] >> (7 - bit % 8)) & 1;
+            out.push(if b == 1 { 1.0 } else { -1.0 });
+        }
+        self.pos += n;
+        n
+    }
+}
+
+/// The receiver's side of [`Symbols`]: each symbol's samples summed as
+/// they arrive (8 bytes per bit, not per sample), then decided by sign.
+#[derive(Clone, Debug)]
+pub struct SymbolSums {
+    symbol_len: usize,
+    sums: Vec<f64>,
+    samples: u64,
+}
+
+impl SymbolSums {
+    /// `symbol_len` must be positive.
+    pub fn new(symbol_len: usize) -> SymbolSums {
+        assert!(symbol_len > 0, "symbol length 0");
+        SymbolSums {
+            symbol_len,
+            sums: Vec::new(),
+            samples: 0,
         }
     }
-    out
+
+    /// The next received samples, in order.
+    pub fn push(&mut self, x: &[f64]) {
+        self.push_divided(x, 1.0);
+    }
+
+    /// The next received samples, each divided by `divisor` (the
+    /// transmitter's gain) first.
+    pub fn push_divided(&mut self, x: &[f64], divisor: f64) {
+        for &v in x {
+            let bit = (self.samples / self.symbol_len as u64) as usize;
+            if bit == self.sums.len() {
+                self.sums.push(0.0);
+            }
+            self.sums[bit] += v / divisor;
+            self.samples += 1;
+        }
+    }
+
+    /// Hard decisions for the complete bytes received.
+    pub fn bits(&self) -> Vec<u8> {
+        let complete = (self.samples / self.symbol_len as u64) as usize;
+        let nbytes = complete / 8;
+        let mut out = vec![0u8; nbytes];
+        for (i, byte) in out.iter_mut().enumerate() {
+            for k in 0..8 {
+                // The sign of the sum is the sign of the mean.
+                if self.sums[i * 8 + k] > 0.0 {
+                    *byte |= 1 << (7 - k);
+                }
+            }
+        }
+        out
+    }
+
+    /// Decode the framed text.
+    pub fn demodulate(&self) -> Result<DecodedText, CoreError> {
+        decode_frame(self.bits())
+    }
+}
+
+/// Hard decisions, one bit per symbol.
+pub fn demodulate_bits(samples: &[f64], symbol_len: usize) -> Vec<u8> {
+    let mut s = SymbolSums::new(symbol_len);
+    s.push(samples);
+    s.bits()
 }
 
 #[derive(Clone, Debug, PartialEq)]
@@ -88,7 +179,11 @@ pub fn demodulate(samples: &[f64], symbol_len: usize) -> Result<DecodedText, Cor
             why: "symbol length is 0".into(),
         });
     }
-    let raw = demodulate_bits(samples, symbol_len);
+    decode_frame(demodulate_bits(samples, symbol_len))
+}
+
+/// Decode a framed text from its hard-decided bytes.
+fn decode_frame(raw: Vec<u8>) -> Result<DecodedText, CoreError> {
     if raw.len() < 10 {
         return Err(CoreError::BadText {
             why: format!(
@@ -124,6 +219,33 @@ pub fn demodulate(samples: &[f64], symbol_len: usize) -> Result<DecodedText, Cor
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn streamed_symbols_and_sums_equal_the_whole_forms() {
+        let text = "streamed, in odd chunks".as_bytes();
+        let whole = modulate(text, 7, 1.0).unwrap();
+        let mut sym = Symbols::new(text, 7).unwrap();
+        assert_eq!(sym.len(), whole.len());
+        let mut streamed = Vec::new();
+        while sym.fill(&mut streamed, 13) > 0 {}
+        assert_eq!(streamed, whole);
+        let noisy: Vec<f64> = whole
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v * 0.2 + 0.1 * ((i as f64) * 0.37).sin())
+            .collect();
+        let mut sums = SymbolSums::new(7);
+        for c in noisy.chunks(11) {
+            sums.push(c);
+        }
+        assert_eq!(sums.bits(), demodulate_bits(&noisy, 7));
+        let d = sums.demodulate().unwrap();
+        assert_eq!(d, demodulate(&noisy, 7).unwrap());
+        // A partial last symbol is not decided.
+        let mut part = SymbolSums::new(7);
+        part.push(&whole[..7 * 8 * 3 + 5]);
+        assert_eq!(part.bits().len(), 3);
+    }
 
     #[test]
     fn round_trip_with_noise() {

@@ -45,6 +45,20 @@ pub enum RxError {
     /// The stream said something a receiver cannot use.
     #[error("{0}")]
     Protocol(String),
+    /// No stream arrived (nobody connected, no datagram, an empty file).
+    #[error("no stream arrived")]
+    NoStream(#[source] ChannelError),
+    /// The stream ended before its header.
+    #[error("the stream ended before its header")]
+    EmptyStream,
+    /// The channel failed mid-stream.
+    #[error("the stream broke after {received} of {total} samples")]
+    Broken {
+        received: u64,
+        total: u64,
+        #[source]
+        source: ChannelError,
+    },
     /// The stream closed before its end frame (TCP, files, audio).
     #[error("the stream closed after {received} of {total} samples without an end frame")]
     Truncated { received: u64, total: u64 },
@@ -60,6 +74,22 @@ pub enum RxError {
 }
 
 impl RxError {
+    /// The exit code: the same classes as a reception's
+    /// [`Outcome`](crate::Outcome) (3 nothing, 4 incomplete, 5 integrity),
+    /// 1 when the receiver could not run.
+    pub fn exit_code(&self) -> i32 {
+        use crate::Outcome;
+        match self {
+            RxError::NoStream(source) if is_malformed(source) => Outcome::Integrity.code(),
+            RxError::NoStream(_) | RxError::EmptyStream => Outcome::Nothing.code(),
+            RxError::Truncated { .. } => Outcome::Incomplete.code(),
+            RxError::Broken { source, .. } if is_malformed(source) => Outcome::Integrity.code(),
+            RxError::Broken { .. } => Outcome::Incomplete.code(),
+            RxError::Protocol(_) => Outcome::Integrity.code(),
+            _ => crate::outcome::EXIT_ERROR,
+        }
+    }
+
     /// Shorthand for a [`RxError::Usage`].
     pub fn usage(msg: impl Into<String>) -> RxError {
         RxError::Usage(msg.into())
@@ -69,6 +99,18 @@ impl RxError {
     pub fn protocol(msg: impl Into<String>) -> RxError {
         RxError::Protocol(msg.into())
     }
+}
+
+/// Whether the channel delivered bytes that are not a valid stream (as
+/// opposed to delivering too few).
+fn is_malformed(e: &ChannelError) -> bool {
+    matches!(
+        e,
+        ChannelError::Frame(_)
+            | ChannelError::BadDatagram { .. }
+            | ChannelError::OutOfOrder { .. }
+            | ChannelError::BadWav { .. }
+    )
 }
 
 pub type Result<T, E = RxError> = std::result::Result<T, E>;

@@ -12,6 +12,7 @@
 
 pub mod audio;
 pub mod error;
+pub mod outcome;
 pub mod sink;
 
 use std::io::Write;
@@ -29,6 +30,7 @@ use chaomask_core::metrics::Scores;
 use clap::Parser;
 
 pub use error::{Result, RxError};
+pub use outcome::{Evidence, Outcome, failed_name};
 use sink::Sink;
 
 /// Receive and unmask a message.
@@ -77,6 +79,10 @@ pub struct RxArgs {
     /// Replace existing output files.
     #[arg(long)]
     pub force: bool,
+    /// Write the recovered message even when the reception failed (lost
+    /// data, an integrity failure, no lock), as NAME.failed.EXT.
+    #[arg(long)]
+    pub keep_failed: bool,
     /// Seed for the slave's initial state (printed).
     #[arg(long, default_value_t = 2)]
     pub seed: u64,
@@ -104,6 +110,9 @@ pub struct RxArgs {
 /// The receiver's measurements. JSON keys are stable.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct RxReport {
+    /// What the reception came to (see [`outcome`]); its exit code.
+    pub status: Outcome,
+    pub exit_code: i32,
     pub from: String,
     pub model: String,
     /// The held gain, when `--beta` is a number.
@@ -118,6 +127,8 @@ pub struct RxReport {
     pub wire: String,
     pub lead_in: u64,
     pub samples: u64,
+    /// Samples that arrived with data (`samples` counts gaps too).
+    pub samples_received: u64,
     pub message_samples: u64,
     pub frames: u64,
     pub frames_lost: u64,
@@ -206,7 +217,15 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
             "--sync-threshold = {t} must be positive"
         )));
     }
-    for p in [&args.output, &args.metrics_json].into_iter().flatten() {
+    let kept = args
+        .output
+        .as_ref()
+        .filter(|_| args.keep_failed)
+        .map(|p| failed_name(p));
+    for p in [&args.output, &args.metrics_json, &kept]
+        .into_iter()
+        .flatten()
+    {
         if p.exists() && !args.force {
             return Err(RxError::Exists(p.clone()));
         }
@@ -228,12 +247,12 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
     }
     if !args.quiet {
-        if args.json {
-            let json = serde_json::to_string_pretty(&report).map_err(RxError::Report)?;
-            println!("{json}");
+        let text = if args.json {
+            serde_json::to_string_pretty(&report).map_err(RxError::Report)? + "\n"
         } else {
-            print_report(&report);
-        }
+            format_report(&report)
+        };
+        print_stdout(&text)?;
     }
     Ok(report)
 }
@@ -269,6 +288,21 @@ pub fn coupling_for(
         LinkDesign::Held { beta } => Coupling::Held { beta },
     };
     Ok((coupling, mismatch))
+}
+
+/// Samples that may go missing with nothing at all received: a burst of
+/// lost datagrams at the start of a UDP stream (2^20, 22 s at 48 kHz).
+pub const MISSING_BASE: u64 = 1 << 20;
+/// Beyond [`MISSING_BASE`], samples that may go missing per sample
+/// received.
+pub const MISSING_PER_RECEIVED: u64 = 64;
+
+/// The longest stretch of missing samples the receiver fills with
+/// silence (and free-runs its slave over), given what has arrived: a
+/// claim of a gap (a frame's start, an end frame's total) costs CPU and
+/// disk in proportion to real data, never to the claim.
+pub fn max_gap(received: u64) -> u64 {
+    MISSING_BASE.saturating_add(received.saturating_mul(MISSING_PER_RECEIVED))
 }
 
 fn default_threshold(wire: &WireFormat) -> f64 {
@@ -407,7 +441,7 @@ async fn receive(
             .map_err(RxError::Stdout)?;
     }
     audio::announce(&rxch)?;
-    let header: Header = match rxch.recv().await? {
+    let header: Header = match rxch.recv().await.map_err(RxError::NoStream)? {
         Some(Frame::Header(h)) => h,
         Some(other) => {
             return Err(RxError::protocol(format!(
@@ -415,7 +449,7 @@ async fn receive(
                 frame_name(&other)
             )));
         }
-        None => return Err(RxError::protocol("the stream ended before its header")),
+        None => return Err(RxError::EmptyStream),
     };
     // Timed from the header on: waiting for the sender to connect is not
     // the receiver's work.
@@ -459,12 +493,21 @@ async fn receive(
     };
     let mut crc = Crc32Note::default();
     let mut running_crc = chaomask_channel::Crc::new();
+    let total = header.lead_in + header.message_len.unwrap_or(0);
     let (mut expected, mut frames, mut lost) = (0u64, 0u64, 0u64);
+    // Samples that carried data: what silence, CPU and disk are bounded by.
+    let mut received = 0u64;
     let mut gaps = 0u64;
     let mut out = Vec::new();
     let mut e2 = Vec::new();
     let mut end = None;
-    while let Some(frame) = rxch.recv().await? {
+    loop {
+        let next = rxch.recv().await.map_err(|source| RxError::Broken {
+            received: expected,
+            total,
+            source,
+        })?;
+        let Some(frame) = next else { break };
         match frame {
             Frame::Header(_) => {
                 return Err(RxError::protocol("a second header arrived mid-stream"));
@@ -479,9 +522,10 @@ async fn receive(
                 let mut first = d.first_sample;
                 if first > expected {
                     let gap = first - expected;
-                    if gap > 1 << 32 {
+                    if gap > max_gap(received) || first > total {
                         return Err(RxError::protocol(format!(
-                            "frame claims to start at sample {first}, {gap} samples after the last one"
+                            "frame claims to start at sample {first}, {gap} samples after the last one (at most {} may be missing after {received} received, of {total} planned)",
+                            max_gap(received).min(total.saturating_sub(expected))
                         )));
                     }
                     receiver.skip(gap);
@@ -501,6 +545,7 @@ async fn receive(
                     continue;
                 }
                 running_crc.update(d.format, pairs);
+                received += pairs.len() as u64;
                 out.resize(pairs.len(), 0.0);
                 e2.resize(pairs.len(), 0.0);
                 receiver.process_into(pairs, &mut out, &mut e2);
@@ -510,7 +555,6 @@ async fn receive(
             }
         }
     }
-    let total = header.lead_in + header.message_len.unwrap_or(0);
     let mut notes: Vec<String> = mismatch.into_iter().collect();
     match end {
         Some(e) => {
@@ -520,10 +564,14 @@ async fn receive(
                     e.total_samples
                 ));
             }
-            if expected < e.total_samples {
-                let tail = e.total_samples - expected;
-                sink.gap(expected, tail)?;
+            if expected < total {
+                // A lost tail (or a sender that stopped short of its plan).
+                let tail = total - expected;
+                if tail <= max_gap(received) {
+                    sink.gap(expected, tail)?;
+                }
                 lost += tail;
+                crc.broken = true;
             }
             if !crc.broken && !matches!(endpoint, Endpoint::File { .. } | Endpoint::Audio { .. }) {
                 crc.ok = Some(running_crc.value() == e.crc32);
@@ -535,8 +583,11 @@ async fn receive(
                     "the end frame never arrived (lost); stopped after the idle timeout".into(),
                 );
                 if expected < total {
-                    sink.gap(expected, total - expected)?;
-                    lost += total - expected;
+                    let tail = total - expected;
+                    if tail <= max_gap(received) {
+                        sink.gap(expected, tail)?;
+                    }
+                    lost += tail;
                 }
             } else {
                 return Err(RxError::Truncated {
@@ -550,7 +601,7 @@ async fn receive(
         notes.push("CRC mismatch: the samples were altered in transit".into());
     }
     let udp = rxch.udp_stats();
-    let finished = sink.finish()?;
+    let mut finished = sink.finish(max_gap(received))?;
     let elapsed = t0.elapsed().as_secs_f64();
     let fs = header.sample_rate as f64;
     let sync_time_s = match lock.last_unlocked_lead {
@@ -564,7 +615,44 @@ async fn receive(
         ));
     }
     let resync: Vec<f64> = lock.resyncs.iter().map(|&n| n as f64 / fs).collect();
+    let status = Evidence {
+        received,
+        lost,
+        crc_failed: crc.ok == Some(false),
+        text_failed: finished.scores.text_crc_ok == Some(false),
+        locked: lock.locked_at_message == Some(true),
+    }
+    .outcome();
+    // Only a good reception is written under the name asked for.
+    let written = match (finished.output.take(), &args.output) {
+        (Some(o), Some(path)) if status == Outcome::Ok => {
+            o.commit(path, args.force)?;
+            Some(path.clone())
+        }
+        (Some(o), Some(path)) if args.keep_failed => {
+            let kept = failed_name(path);
+            o.commit(&kept, args.force)?;
+            notes.push(format!(
+                "kept the failed reception as {} (--keep-failed)",
+                kept.display()
+            ));
+            Some(kept)
+        }
+        (_, Some(path)) => {
+            notes.push(format!(
+                "nothing written to {}: the reception failed ({}); --keep-failed keeps it as {}",
+                path.display(),
+                status.describe(),
+                failed_name(path).display()
+            ));
+            None
+        }
+        (_, None) => None,
+    };
     Ok(RxReport {
+        status,
+        exit_code: status.code(),
+        samples_received: received,
         from: args.from.clone(),
         model,
         beta: match coupling {
@@ -601,7 +689,7 @@ async fn receive(
         residual_e2_max: lock.e2_max,
         crc_ok: crc.ok,
         scores: finished.scores,
-        output: finished.output,
+        output: written.map(|p| p.display().to_string()),
         elapsed_s: elapsed,
         realtime_factor: expected as f64 / fs / elapsed.max(1e-9),
         notes: notes.into_iter().chain(finished.notes).collect(),
@@ -621,47 +709,75 @@ fn opt(v: Option<f64>, unit: &str) -> String {
         .unwrap_or_else(|| "-".into())
 }
 
-fn print_report(r: &RxReport) {
-    println!("chaomask-rx <- {}", r.from);
-    println!(
+/// Write `text` to stdout. A closed stdout (`chaomask-rx ... | head -1`,
+/// the usual way a script reads the listening line) is not an error: the
+/// reception and its files are done by now.
+fn print_stdout(text: &str) -> Result<()> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(RxError::Stdout(e)),
+        _ => Ok(()),
+    }
+}
+
+/// The human report.
+fn format_report(r: &RxReport) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(s, "chaomask-rx <- {}", r.from);
+    let _ = writeln!(
+        s,
+        "  status: {} (exit {})",
+        r.status.describe(),
+        r.exit_code
+    );
+    let _ = writeln!(
+        s,
         "  key: {}; coupling: {}; slave seed {}",
         r.model, r.coupling, r.seed
     );
-    println!(
+    let _ = writeln!(
+        s,
         "  {} message under x{}, {} Hz, dt {:.6}, wire {}",
         r.kind, r.masked_state, r.sample_rate, r.dt, r.wire
     );
-    println!(
+    let _ = writeln!(
+        s,
         "  received {} samples in {} frames; lost {} samples ({} frames, {} gaps); duplicates {}, reordered {}",
         r.samples, r.frames, r.samples_lost, r.frames_lost, r.gaps, r.duplicates, r.reordered
     );
-    match r.sync_time_s {
-        Some(t) => println!(
+    let _ = match r.sync_time_s {
+        Some(t) => writeln!(
+            s,
             "  locked after {t:.4} s (|e2| < {:e}); lead-in {:.4} s",
             r.sync_threshold,
             r.lead_in as f64 / r.sample_rate as f64
         ),
-        None => println!(
+        None => writeln!(
+            s,
             "  NOT locked when the message started (|e2| threshold {:e})",
             r.sync_threshold
         ),
-    }
+    };
     if r.gaps > 0 {
-        println!(
+        let _ = writeln!(
+            s,
             "  re-locked after gaps: mean {}, max {}",
             opt(r.resync_mean_s, " s"),
             opt(r.resync_max_s, " s")
         );
     }
-    println!(
+    let _ = writeln!(
+        s,
         "  residual |e2| after lock: rms {:.3e}, max {:.3e}",
         r.residual_e2_rms, r.residual_e2_max
     );
     if let Some(ok) = r.crc_ok {
-        println!("  stream CRC: {}", if ok { "ok" } else { "MISMATCH" });
+        let _ = writeln!(s, "  stream CRC: {}", if ok { "ok" } else { "MISMATCH" });
     }
     if r.scores.snr_db.is_some() {
-        println!(
+        let _ = writeln!(
+            s,
             "  recovered SNR {} , segmental SNR {}, correlation {}",
             opt(r.scores.snr_db, " dB"),
             opt(r.scores.seg_snr_db, " dB"),
@@ -672,7 +788,8 @@ fn print_report(r: &RxReport) {
         );
     }
     if let Some(b) = r.scores.bits {
-        println!(
+        let _ = writeln!(
+            s,
             "  text: {} bit errors out of {b}; CRC {}",
             r.scores.bit_errors.unwrap_or(0),
             match r.scores.text_crc_ok {
@@ -682,16 +799,18 @@ fn print_report(r: &RxReport) {
             }
         );
     } else if let Some(ok) = r.scores.text_crc_ok {
-        println!("  text CRC {}", if ok { "passed" } else { "FAILED" });
+        let _ = writeln!(s, "  text CRC {}", if ok { "passed" } else { "FAILED" });
     }
     if let Some(o) = &r.output {
-        println!("  wrote {o}");
+        let _ = writeln!(s, "  wrote {o}");
     }
     for n in &r.notes {
-        println!("  note: {n}");
+        let _ = writeln!(s, "  note: {n}");
     }
-    println!(
+    let _ = writeln!(
+        s,
         "  {:.3} s wall from the header to the end, {:.1}x real time",
         r.elapsed_s, r.realtime_factor
     );
+    s
 }

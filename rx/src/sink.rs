@@ -14,12 +14,39 @@ use chaomask_core::text;
 
 use crate::{Result, RxError};
 
-/// What the sink measured once finished.
+/// What the sink measured once finished, and its output, complete but not
+/// yet in place.
 #[derive(Default)]
 pub struct Finished {
     pub scores: Scores,
-    pub output: Option<String>,
     pub notes: Vec<String>,
+    /// Message samples (at the original rate) padded with silence at the
+    /// end because they never arrived.
+    pub padded: u64,
+    pub output: Option<Output>,
+}
+
+/// A recovered message ready to be put in place. The receiver decides
+/// where: its name on success, a `.failed` name when asked to keep a
+/// failed reception, or nowhere (dropping it removes the temporary).
+pub enum Output {
+    Audio(MessageWriter),
+    Text(Vec<u8>),
+}
+
+impl Output {
+    /// Put the output at `path`.
+    pub fn commit(self, path: &Path, force: bool) -> Result<()> {
+        match self {
+            Output::Audio(w) => {
+                w.finish_as(path)?;
+            }
+            Output::Text(bytes) => {
+                chaomask_channel::atomic::write_atomic(path, &bytes, force)?;
+            }
+        }
+        Ok(())
+    }
 }
 
 pub enum Sink {
@@ -36,7 +63,6 @@ pub struct AudioSink {
     filtered: Vec<f64>,
     resampler: Option<Resampler>,
     writer: Option<MessageWriter>,
-    output: Option<String>,
     reference: Option<MessageReader>,
     ref_buf: Vec<f64>,
     metrics: StreamMetrics,
@@ -48,13 +74,13 @@ pub struct AudioSink {
 
 pub struct TextSink {
     lead_in: u64,
-    symbols: Vec<f64>,
+    /// Each symbol's recovered samples summed as they arrive: memory by
+    /// what arrived, 8 bytes per bit.
+    sums: text::SymbolSums,
     msg_len: u64,
-    symbol_len: usize,
     gain: f64,
-    output: Option<std::path::PathBuf>,
+    wants_output: bool,
     reference: Option<Vec<u8>>,
-    force: bool,
 }
 
 /// Parse `LOW-HIGH` (Hz) into the receiver's post-filter.
@@ -137,7 +163,6 @@ impl Sink {
                     filtered: Vec::new(),
                     resampler,
                     writer,
-                    output: output.map(|p| p.display().to_string()),
                     reference,
                     ref_buf: Vec::new(),
                     metrics: StreamMetrics::default(),
@@ -170,13 +195,11 @@ impl Sink {
                 };
                 Ok(Sink::Text(TextSink {
                     lead_in: h.lead_in,
-                    symbols: Vec::with_capacity(msg_len as usize),
+                    sums: text::SymbolSums::new(sl),
                     msg_len,
-                    symbol_len: sl,
                     gain: h.msg_gain,
-                    output: output.map(Path::to_path_buf),
+                    wants_output: output.is_some(),
                     reference,
-                    force,
                 }))
             }
         }
@@ -198,7 +221,7 @@ impl Sink {
         match self {
             Sink::Audio(a) => a.push(part),
             Sink::Text(t) => {
-                t.symbols.extend(part.iter().map(|v| v / t.gain));
+                t.sums.push_divided(part, t.gain);
                 Ok(())
             }
         }
@@ -217,9 +240,12 @@ impl Sink {
         Ok(())
     }
 
-    pub fn finish(self) -> Result<Finished> {
+    /// The end of the stream. A missing end of the message is padded with
+    /// silence only up to `pad_limit` samples (the receiver's bound on
+    /// missing data, see `max_gap`).
+    pub fn finish(self, pad_limit: u64) -> Result<Finished> {
         match self {
-            Sink::Audio(a) => a.finish(),
+            Sink::Audio(a) => a.finish(pad_limit),
             Sink::Text(t) => t.finish(),
         }
     }
@@ -286,7 +312,7 @@ impl AudioSink {
         Ok(())
     }
 
-    fn finish(mut self) -> Result<Finished> {
+    fn finish(mut self, pad_limit: u64) -> Result<Finished> {
         self.flush_post()?;
         if let Some(mut r) = self.resampler.take() {
             let mut tail = Vec::new();
@@ -294,24 +320,30 @@ impl AudioSink {
             self.emit(&tail)?;
         }
         let mut notes = Vec::new();
-        if self.done < self.orig_len {
-            let pad = vec![0.0; (self.orig_len - self.done) as usize];
+        let missing = self.orig_len.saturating_sub(self.done);
+        let padded = if missing <= pad_limit { missing } else { 0 };
+        if missing > pad_limit {
             notes.push(format!(
-                "padded {} missing samples at the end with silence",
-                pad.len()
+                "{missing} samples missing at the end, more than the {pad_limit} filled with silence: the output is short"
             ));
-            self.emit(&pad)?;
-        }
-        if let Some(w) = self.writer.take() {
-            w.finish()?;
+        } else if padded > 0 {
+            notes.push(format!(
+                "padded {padded} missing samples at the end with silence"
+            ));
+            let zeros = vec![0.0; padded.min(1 << 16) as usize];
+            while self.done < self.orig_len && padded > 0 {
+                let k = (self.orig_len - self.done).min(zeros.len() as u64) as usize;
+                self.emit(&zeros[..k])?;
+            }
         }
         Ok(Finished {
             scores: match self.reference {
                 Some(_) => self.metrics.scores(),
                 None => Scores::default(),
             },
-            output: self.output,
             notes,
+            padded,
+            output: self.writer.take().map(Output::Audio),
         })
     }
 }
@@ -319,7 +351,7 @@ impl AudioSink {
 impl TextSink {
     fn finish(self) -> Result<Finished> {
         let mut f = Finished::default();
-        match text::demodulate(&self.symbols, self.symbol_len) {
+        match self.sums.demodulate() {
             Ok(d) => {
                 f.scores.text_crc_ok = Some(d.crc_ok);
                 if let Some(r) = &self.reference {
@@ -327,12 +359,8 @@ impl TextSink {
                     f.scores.bits = Some(want.len() as u64 * 8);
                     f.scores.bit_errors = Some(bit_errors(&d.raw, &want));
                 }
-                if let Some(p) = &self.output {
-                    if p.exists() && !self.force {
-                        return Err(RxError::Exists(p.clone()));
-                    }
-                    chaomask_channel::atomic::write_atomic(p, &d.payload, self.force)?;
-                    f.output = Some(p.display().to_string());
+                if self.wants_output {
+                    f.output = Some(Output::Text(d.payload));
                 }
                 if !d.crc_ok {
                     f.notes
@@ -344,7 +372,7 @@ impl TextSink {
                 f.notes.push(format!("text could not be decoded: {e}"));
                 if let Some(r) = &self.reference {
                     let want = text::frame_bytes(r)?;
-                    let got = text::demodulate_bits(&self.symbols, self.symbol_len);
+                    let got = self.sums.bits();
                     f.scores.bits = Some(want.len() as u64 * 8);
                     f.scores.bit_errors =
                         Some(bit_errors(&got[..got.len().min(want.len())], &want));

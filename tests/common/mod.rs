@@ -109,13 +109,14 @@ pub fn start_rx(scheme: &str, args: &[&str]) -> Listening {
 }
 
 impl Listening {
-    /// Wait for the receiver; returns (exit ok, JSON report or Null, stderr).
-    pub fn finish(mut self) -> (bool, serde_json::Value, String) {
+    /// Wait for the receiver; returns (exit code, JSON report or Null,
+    /// stderr).
+    pub fn finish(mut self) -> (Option<i32>, serde_json::Value, String) {
         self.child.stdout = Some(self.stdout.into_inner());
         let out = wait(self.child, Duration::from_secs(120));
         let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
         (
-            out.status.success(),
+            out.status.code(),
             json,
             String::from_utf8_lossy(&out.stderr).into_owned(),
         )
@@ -124,6 +125,18 @@ impl Listening {
 
 /// tx to a listening rx; returns the rx report (asserting both succeeded).
 pub fn send(scheme: &str, rx_args: &[&str], tx_args: &[&str]) -> serde_json::Value {
+    send_expect(scheme, rx_args, tx_args, 0)
+}
+
+/// tx to a listening rx; returns the rx report, asserting tx succeeded and
+/// rx exited with `code` (see `chaomask_rx::outcome`) with a report whose
+/// status says the same.
+pub fn send_expect(
+    scheme: &str,
+    rx_args: &[&str],
+    tx_args: &[&str],
+    code: i32,
+) -> serde_json::Value {
     let rx = start_rx(scheme, rx_args);
     let mut a = vec!["tx", "--to", rx.addr.as_str(), "--quiet"];
     a.extend_from_slice(tx_args);
@@ -133,8 +146,9 @@ pub fn send(scheme: &str, rx_args: &[&str], tx_args: &[&str]) -> serde_json::Val
         "tx failed: {}",
         String::from_utf8_lossy(&tx.stderr)
     );
-    let (ok, json, err) = rx.finish();
-    assert!(ok, "rx failed: {err}");
+    let (got, json, err) = rx.finish();
+    assert_eq!(got, Some(code), "rx exit code: {err}\n{json}");
+    assert_eq!(json["exit_code"], code, "{json}");
     json
 }
 
@@ -160,10 +174,15 @@ pub fn tx_to_file(path: &Path, args: &[&str]) {
 /// `chaomask rx --from file:PATH --json ARGS`, asserting it succeeds; its
 /// JSON report.
 pub fn rx_from_file(path: &Path, args: &[&str]) -> serde_json::Value {
+    rx_from_file_expect(path, args, 0)
+}
+
+/// [`rx_from_file`], asserting the exit code `code`.
+pub fn rx_from_file_expect(path: &Path, args: &[&str], code: i32) -> serde_json::Value {
     let from = format!("file:{}", s(path));
     let mut a = vec!["rx", "--from", &from, "--json"];
     a.extend_from_slice(args);
     let o = run(&a);
-    assert!(o.status.success(), "rx failed: {}", stderr(&o));
+    assert_eq!(o.status.code(), Some(code), "rx: {}", stderr(&o));
     serde_json::from_slice(&o.stdout).expect("rx JSON")
 }

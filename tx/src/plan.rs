@@ -28,8 +28,8 @@ pub enum MessageSource {
         resampler: Option<Resampler>,
         done: bool,
     },
-    /// Text symbols, already modulated (texts are small).
-    Text { symbols: Vec<f64>, pos: usize },
+    /// Text symbols, produced as they are sent.
+    Text(text::Symbols),
 }
 
 pub struct TxPlan {
@@ -293,10 +293,10 @@ impl TxPlan {
                 }
                 let amp = level * state_rms;
                 // Symbols of ±1, scaled by the gain like audio.
-                let symbols = text::modulate(&bytes, args.symbol_len as usize, 1.0)?;
+                let symbols = text::Symbols::new(&bytes, args.symbol_len as usize)?;
                 let n = symbols.len() as u64;
                 (
-                    MessageSource::Text { symbols, pos: 0 },
+                    MessageSource::Text(symbols),
                     amp,
                     n,
                     bytes.len() as u64,
@@ -448,10 +448,8 @@ impl TxPlan {
 
     fn refill(&mut self) -> Result<()> {
         match &mut self.source {
-            MessageSource::Text { symbols, pos } => {
-                let k = (symbols.len() - *pos).min(1 << 15);
-                self.pending.extend_from_slice(&symbols[*pos..*pos + k]);
-                *pos += k;
+            MessageSource::Text(symbols) => {
+                symbols.fill(&mut self.pending, 1 << 15);
             }
             MessageSource::Audio {
                 reader,

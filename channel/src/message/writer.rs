@@ -114,8 +114,16 @@ impl MessageWriter {
     /// Patches the RIFF sizes, renames the file into place and returns the
     /// frames written.
     pub fn finish(self) -> Result<u64, ChannelError> {
+        let path = self.path.clone();
+        self.finish_as(&path)
+    }
+
+    /// [`MessageWriter::finish`] under another name in the same folder
+    /// (for example `NAME.failed.wav` for a reception kept although it
+    /// failed). Dropping the writer instead leaves nothing behind.
+    pub fn finish_as(self, path: &Path) -> Result<u64, ChannelError> {
         let MessageWriter {
-            path,
+            path: _,
             force,
             out,
             encoding,
@@ -126,7 +134,7 @@ impl MessageWriter {
             ..
         } = self;
         let file_err = |source| ChannelError::File {
-            path: path.clone(),
+            path: path.to_path_buf(),
             source,
         };
         let data_bytes = frames * encoding.width() as u64;
@@ -151,7 +159,7 @@ impl MessageWriter {
             Ok(tmp)
         };
         let tmp = patch().map_err(file_err)?;
-        crate::atomic::persist(tmp, &path, force)?;
+        crate::atomic::persist(tmp, path, force)?;
         Ok(frames)
     }
 }

@@ -149,6 +149,11 @@ pub struct Receiver {
     pub mask: MaskState,
 }
 
+/// Most samples [`Receiver::skip`] free-runs the slave over (2^16: at the
+/// default time step about 22 000 time units, hundreds of error
+/// doublings).
+pub const SKIP_FREE_RUN: u64 = 1 << 16;
+
 impl Receiver {
     /// Allocation-free. `out[i] = masked - y_k` and `e2[i] = |y2 - x2|`
     /// (the synchronisation error the receiver can see), both before the
@@ -164,9 +169,13 @@ impl Receiver {
     }
 
     /// Advance through `n` samples that never arrived: no sync signal, so
-    /// the slave runs free (u = 0) and must re-lock afterwards.
+    /// the slave runs free (u = 0) and must re-lock afterwards. At most
+    /// [`SKIP_FREE_RUN`] steps are taken, whatever `n` claims.
     pub fn skip(&mut self, n: u64) {
-        for _ in 0..n {
+        // Beyond a few thousand samples the free-running slave has
+        // forgotten where it was (its error grows at the positive
+        // exponent), so a longer gap costs no more than this.
+        for _ in 0..n.min(SKIP_FREE_RUN) {
             let y2 = self.slave.y[1];
             self.slave.step(y2);
         }

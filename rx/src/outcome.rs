@@ -1,0 +1,190 @@
+//! What a reception came to, and the exit code that says so. The same on
+//! every transport: a script can tell a good reception from a failed one
+//! by the code alone.
+//!
+//! | code | status | meaning |
+//! |---|---|---|
+//! | 0 | `ok` | the message arrived whole, the receiver was locked when it started, and every check that the channel carries passed |
+//! | 1 | (error) | the receiver could not run: a flag, a file, the key |
+//! | 2 | (usage) | the command line did not parse (clap) |
+//! | 3 | `nothing` | no stream arrived, or a stream with no samples |
+//! | 4 | `incomplete` | samples or the end of the stream were lost |
+//! | 5 | `integrity` | what arrived was altered or malformed: a stream CRC or a text CRC failed, a frame broke the protocol |
+//! | 6 | `not-locked` | the receiver never locked before the message (wrong key?) |
+//!
+//! On any status but `ok` the recovered message is not written (it would
+//! look like a success); `--keep-failed` writes it as `NAME.failed.EXT`.
+//! The report (stdout, `--metrics-json`) is always written, with its
+//! status.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+/// The status of a reception that ran to its end.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Outcome {
+    #[default]
+    Ok,
+    Nothing,
+    Incomplete,
+    Integrity,
+    NotLocked,
+}
+
+/// Exit code of a receiver that could not run (flags, files, key).
+pub const EXIT_ERROR: i32 = 1;
+
+impl Outcome {
+    pub fn code(self) -> i32 {
+        match self {
+            Outcome::Ok => 0,
+            Outcome::Nothing => 3,
+            Outcome::Incomplete => 4,
+            Outcome::Integrity => 5,
+            Outcome::NotLocked => 6,
+        }
+    }
+
+    pub fn describe(self) -> &'static str {
+        match self {
+            Outcome::Ok => "ok",
+            Outcome::Nothing => "nothing received",
+            Outcome::Incomplete => "incomplete: samples were lost",
+            Outcome::Integrity => "integrity failure: what arrived was altered",
+            Outcome::NotLocked => "never locked before the message (wrong key?)",
+        }
+    }
+}
+
+/// What decides the outcome, gathered by the receive loop.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Evidence {
+    /// Samples that carried data.
+    pub received: u64,
+    /// Samples missing (gaps, a lost tail, an end frame short of the plan).
+    pub lost: u64,
+    /// The stream CRC was checked and failed.
+    pub crc_failed: bool,
+    /// The text's own CRC failed (or it could not be decoded).
+    pub text_failed: bool,
+    /// Locked when the message started.
+    pub locked: bool,
+}
+
+impl Evidence {
+    /// The first failure in order of cause: no data, lost data, altered
+    /// data, no lock, a text that does not check (a wrong key also fails
+    /// the text CRC; the lock is the cause named).
+    pub fn outcome(&self) -> Outcome {
+        if self.received == 0 {
+            Outcome::Nothing
+        } else if self.lost > 0 {
+            Outcome::Incomplete
+        } else if self.crc_failed {
+            Outcome::Integrity
+        } else if !self.locked {
+            Outcome::NotLocked
+        } else if self.text_failed {
+            Outcome::Integrity
+        } else {
+            Outcome::Ok
+        }
+    }
+}
+
+/// `rec.wav` -> `rec.failed.wav`, `out` -> `out.failed`: the name a failed
+/// reception is kept under with `--keep-failed`.
+pub fn failed_name(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.failed.{}", ext.to_string_lossy()),
+        None => format!("{stem}.failed"),
+    };
+    path.with_file_name(name)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_first_cause_decides_and_codes_are_distinct() {
+        let good = Evidence {
+            received: 10,
+            locked: true,
+            ..Evidence::default()
+        };
+        assert_eq!(good.outcome(), Outcome::Ok);
+        let cases = [
+            (
+                Evidence {
+                    received: 0,
+                    ..good
+                },
+                Outcome::Nothing,
+            ),
+            (
+                Evidence {
+                    lost: 1,
+                    crc_failed: true,
+                    ..good
+                },
+                Outcome::Incomplete,
+            ),
+            (
+                Evidence {
+                    crc_failed: true,
+                    locked: false,
+                    ..good
+                },
+                Outcome::Integrity,
+            ),
+            (
+                Evidence {
+                    locked: false,
+                    text_failed: true,
+                    ..good
+                },
+                Outcome::NotLocked,
+            ),
+            (
+                Evidence {
+                    text_failed: true,
+                    ..good
+                },
+                Outcome::Integrity,
+            ),
+        ];
+        for (e, want) in cases {
+            assert_eq!(e.outcome(), want, "{e:?}");
+        }
+        let mut codes: Vec<i32> = [
+            Outcome::Ok,
+            Outcome::Nothing,
+            Outcome::Incomplete,
+            Outcome::Integrity,
+            Outcome::NotLocked,
+        ]
+        .iter()
+        .map(|o| o.code())
+        .chain([EXIT_ERROR, 2])
+        .collect();
+        codes.sort();
+        codes.dedup();
+        assert_eq!(codes.len(), 7);
+    }
+
+    #[test]
+    fn failed_names_keep_the_folder_and_the_extension() {
+        assert_eq!(
+            failed_name(Path::new("out/rec.wav")),
+            Path::new("out/rec.failed.wav")
+        );
+        assert_eq!(failed_name(Path::new("msg")), Path::new("msg.failed"));
+    }
+}
