@@ -1,0 +1,138 @@
+//! The exponent estimators: the QR spectrum of a flow's tangent block (free
+//! and conditional), the two-trajectory estimate of the largest exponent,
+//! and the Kaplan–Yorke dimension of a spectrum.
+
+use nalgebra::Matrix3;
+
+use super::SpectrumConfig;
+use crate::error::CoreError;
+use crate::flow::{Flow, Pwa};
+use crate::lyapunov::DIVERGENCE_NORM;
+use crate::params::Params;
+use crate::system::ControlLaw;
+
+/// Gram–Schmidt QR of the tangent: add `ln|R_ii|`, keep `Q`.
+pub(super) fn qr_step(t: &mut Matrix3<f64>, sums: &mut [f64; 3]) -> bool {
+    let qr = t.qr();
+    let r = qr.r();
+    let mut q = qr.q();
+    for i in 0..3 {
+        let d = r[(i, i)];
+        if !(d.is_finite() && d != 0.0) {
+            return false;
+        }
+        sums[i] += d.abs().ln();
+        if d < 0.0 {
+            for k in 0..3 {
+                q[(k, i)] = -q[(k, i)];
+            }
+        }
+    }
+    *t = q;
+    true
+}
+
+pub(super) fn norm(x: &[f64]) -> f64 {
+    x.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
+/// The QR spectrum of a flow's tangent block over `duration`, calling
+/// `each` with every located crossing. The flow must carry a block.
+pub fn flow_spectrum<const D: usize>(
+    flow: &mut Flow<D>,
+    duration: f64,
+    renorm: f64,
+    each: &mut impl FnMut(&crate::flow::Crossing<D>),
+) -> Result<[f64; 3], CoreError> {
+    let blocks = (duration / renorm).round().max(1.0) as usize;
+    let mut sums = [0.0; 3];
+    *flow.tangent_mut() = Matrix3::identity();
+    for _ in 0..blocks {
+        flow.advance(renorm, None, each);
+        let r = norm(flow.state());
+        if !r.is_finite() || r >= DIVERGENCE_NORM {
+            return Err(CoreError::Diverged {
+                t: flow.t(),
+                norm: r,
+            });
+        }
+        if !qr_step(flow.tangent_mut(), &mut sums) {
+            return Err(CoreError::Diverged {
+                t: flow.t(),
+                norm: f64::INFINITY,
+            });
+        }
+    }
+    let total = blocks as f64 * renorm;
+    Ok(sums.map(|s| s / total))
+}
+
+/// Lyapunov spectrum (three exponents, largest first, per time unit) of
+/// the free oscillator from `x0`, after the transient.
+pub fn lyapunov_spectrum(
+    p: &Params,
+    x0: [f64; 3],
+    cfg: &SpectrumConfig,
+) -> Result<[f64; 3], CoreError> {
+    let mut f = Flow::new(Pwa::jerk(p), &x0, cfg.h, Some(0))?;
+    crate::flow::settle_flow(&mut f, cfg.transient)?;
+    flow_spectrum(&mut f, cfg.duration, cfg.renorm, &mut |_| {})
+}
+
+/// Conditional Lyapunov spectrum (Pecora & Carroll) of the slave driven
+/// through `law`, on the synchronised state (slave = master at the start
+/// of the average), continuous-time coupling: all three negative means the
+/// synchronised state is locally stable.
+pub fn conditional_spectrum(
+    p: &Params,
+    law: ControlLaw,
+    x0: [f64; 3],
+    cfg: &SpectrumConfig,
+) -> Result<[f64; 3], CoreError> {
+    let mut m = Flow::new(Pwa::jerk(p), &x0, cfg.h, None)?;
+    crate::flow::settle_flow(&mut m, cfg.transient)?;
+    let x = m.state();
+    let s = [x[0], x[1], x[2], x[0], x[1], x[2]];
+    let mut f = Flow::new(Pwa::coupled(p, p, law, true), &s, cfg.h, Some(3))?;
+    flow_spectrum(&mut f, cfg.duration, cfg.renorm, &mut |_| {})
+}
+
+/// Two-trajectory (Benettin) estimate of the largest exponent on the exact
+/// flow: a second trajectory `d0` away, pulled back every `cfg.renorm`.
+pub fn two_trajectory_exponent(
+    p: &Params,
+    x0: [f64; 3],
+    cfg: &SpectrumConfig,
+    d0: f64,
+) -> Result<f64, CoreError> {
+    let mut a = Flow::new(Pwa::jerk(p), &x0, cfg.h, None)?;
+    crate::flow::settle_flow(&mut a, cfg.transient)?;
+    let x = a.state();
+    let mut b = Flow::new(Pwa::jerk(p), &[x[0] + d0, x[1], x[2]], cfg.h, None)?;
+    let blocks = (cfg.duration / cfg.renorm).round().max(1.0) as usize;
+    let mut sum = 0.0;
+    for _ in 0..blocks {
+        a.advance(cfg.renorm, None, &mut |_| {});
+        b.advance(cfg.renorm, None, &mut |_| {});
+        let (xa, xb) = (a.state(), b.state());
+        let mut yb = [xb[0], xb[1], xb[2]];
+        match crate::lyapunov::renormalize(xa, &mut yb, d0) {
+            Some(l) => sum += l,
+            None => return Ok(f64::INFINITY),
+        }
+        b.set_state(&yb);
+    }
+    Ok(sum / (blocks as f64 * cfg.renorm))
+}
+
+/// Kaplan–Yorke dimension of a spectrum sorted largest first.
+pub fn kaplan_yorke(l: &[f64; 3]) -> f64 {
+    let mut sum = 0.0;
+    for (j, &v) in l.iter().enumerate() {
+        if sum + v < 0.0 {
+            return j as f64 + sum / v.abs();
+        }
+        sum += v;
+    }
+    3.0
+}
