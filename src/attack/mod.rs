@@ -22,32 +22,40 @@
 //!
 //! Beside them: the legitimate receiver with the right key, and "no
 //! attack" (s / gain itself) for scale.
+//!
+//! Layout: `read.rs` reads the transmission file, `score.rs` scores an
+//! estimate and writes it out, `report.rs` holds the report and prints it;
+//! the command and its flags are here.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use chaomask_channel::message::{MessageWriter, read_message, resample_all};
-use chaomask_channel::transport::FileReceiver;
-use chaomask_channel::{Endpoint, Frame, Header, MessageKind, WireFormat};
+use chaomask_channel::message::read_message;
+use chaomask_channel::{Endpoint, Header, MessageKind};
 use chaomask_core::Params;
-use chaomask_core::eavesdrop::search::{max_abs_error, to_vec6};
+use chaomask_core::eavesdrop::search::max_abs_error;
 use chaomask_core::eavesdrop::{
-    MultiStart, Recording, chaos_band_edge, comb_attack, differentiation_attack, fit_params,
-    highpass, integration_attack, integration6_attack, multi_start, no_attack, polish, receive,
-    spectral_attack, sync_error,
+    chaos_band_edge, comb_attack, differentiation_attack, fit_params, highpass, integration_attack,
+    integration6_attack, multi_start, no_attack, polish, receive, spectral_attack, sync_error,
 };
 use chaomask_core::link::MaskState;
-use chaomask_core::metrics::{Scores, StreamMetrics, bit_errors, correlation, snr_db};
+use chaomask_core::metrics::snr_db;
 use chaomask_core::text;
 use clap::Args;
 
 use crate::model::ModelArgs;
 use crate::out::OutDir;
 
-/// Most samples a transmission may hold (about 17 min at 16 kHz); the
-/// attacks keep several full-length f64 signals in memory.
-pub const MAX_SAMPLES: u64 = 1 << 24;
+mod read;
+mod report;
+mod score;
+
+use read::read_transmission;
+pub use report::{AttackReport, FitReport};
+use report::{print_report, wire_name};
+pub use score::Row;
+use score::{Reference, Scorer, to_original};
 
 #[derive(Args, Debug)]
 pub struct AttackArgs {
@@ -104,233 +112,7 @@ pub struct AttackArgs {
     pub json: bool,
 }
 
-/// What the eavesdropper has: the header (for the message's format) and
-/// the public samples with the header's numbers ([`Recording`], which the
-/// attacks take).
-pub struct Transmission {
-    pub header: Header,
-    pub rec: Recording,
-}
-
-impl std::ops::Deref for Transmission {
-    type Target = Recording;
-    fn deref(&self) -> &Recording {
-        &self.rec
-    }
-}
-
-/// Reads a whole transmission file into memory (bounded by [`MAX_SAMPLES`]).
-pub fn read_transmission(path: &Path) -> Result<Transmission> {
-    let mut rx = FileReceiver::open(path).with_context(|| format!("opening {}", path.display()))?;
-    let header = match rx.recv()? {
-        Some(Frame::Header(h)) => h,
-        _ => bail!("{} does not start with a stream header", path.display()),
-    };
-    let planned = header
-        .lead_in
-        .saturating_add(header.message_len.unwrap_or(0));
-    if planned > MAX_SAMPLES {
-        bail!(
-            "{} plans {planned} samples; the attack holds at most {MAX_SAMPLES} in memory (cut the message shorter)",
-            path.display()
-        );
-    }
-    let mut sync = Vec::with_capacity(planned as usize);
-    let mut masked = Vec::with_capacity(planned as usize);
-    while let Some(f) = rx.recv()? {
-        match f {
-            Frame::Header(_) => bail!("{}: a second header mid-stream", path.display()),
-            Frame::End(_) => break,
-            Frame::Data(d) => {
-                if sync.len() as u64 + d.pairs.len() as u64 > MAX_SAMPLES {
-                    bail!(
-                        "{} holds more than {MAX_SAMPLES} samples, the most the attack keeps in memory",
-                        path.display()
-                    );
-                }
-                for p in &d.pairs {
-                    sync.push(p[0]);
-                    masked.push(p[1]);
-                }
-            }
-        }
-    }
-    if sync.len() < 64 {
-        bail!(
-            "{} holds only {} samples; the attacks need at least 64",
-            path.display(),
-            sync.len()
-        );
-    }
-    let mask = MaskState::from_number(header.masked_state).ok_or_else(|| {
-        anyhow::anyhow!(
-            "header names masked state {} (expected 1 or 3)",
-            header.masked_state
-        )
-    })?;
-    let rec = Recording {
-        dt: header.dt,
-        sample_rate: header.sample_rate as f64,
-        lead_in: header.lead_in,
-        message_len: header.message_len.unwrap_or(0),
-        msg_gain: header.msg_gain,
-        mask,
-        sync,
-        masked,
-    };
-    Ok(Transmission { header, rec })
-}
-
 // ---------------------------------------------------------------- command
-
-/// One row of the report. JSON keys are stable.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct Row {
-    /// Stable short id (also the output file's stem).
-    pub name: String,
-    /// Whether this row uses the legitimate key (only the legitimate
-    /// receiver does; every attack is key-free).
-    pub needs_key: bool,
-    pub attack: String,
-    #[serde(flatten)]
-    pub scores: Scores,
-    pub output: Option<String>,
-    pub elapsed_s: f64,
-    pub notes: Vec<String>,
-}
-
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct FitReport {
-    /// Least squares on the sync signal.
-    pub fitted: Params,
-    /// The fit after minimising the receiver's sync error.
-    pub polished: Params,
-    /// The legitimate key (`--key`/`--preset`), for comparison only.
-    pub legitimate: Params,
-    /// The integration constant found: x1 = ∫x2 dt + offset.
-    pub offset: f64,
-    pub rms_residual: f64,
-    pub segments: usize,
-    pub max_abs_error_fitted: f64,
-    pub max_abs_error_polished: f64,
-    /// RMS of y2 − x2 for a receiver holding each key.
-    pub sync_error_fitted: f64,
-    pub sync_error_polished: f64,
-    pub sync_error_legitimate: f64,
-}
-
-#[derive(Debug, Clone, serde::Serialize)]
-pub struct AttackReport {
-    pub from: String,
-    pub kind: String,
-    pub masked_state: u8,
-    pub wire: String,
-    pub sample_rate: u32,
-    pub orig_sample_rate: u32,
-    pub dt: f64,
-    pub lead_in: u64,
-    pub message_len: u64,
-    pub msg_gain: f64,
-    pub reference: Option<String>,
-    pub legitimate_key: String,
-    pub coupling: String,
-    pub seed: u64,
-    pub spectral_cut_hz: f64,
-    pub spectral_margin_db: f64,
-    pub detrend_hz: f64,
-    pub fit: Option<FitReport>,
-    pub multi_start: Option<MultiStart>,
-    pub rows: Vec<Row>,
-}
-
-/// What the estimates are scored against.
-enum Reference {
-    None,
-    Audio(Vec<f64>),
-    Text(Vec<u8>),
-}
-
-fn wire_name(w: &WireFormat) -> &'static str {
-    match w {
-        WireFormat::F32 => "f32",
-        WireFormat::F64 => "f64",
-        WireFormat::Pcm16 { .. } => "pcm16",
-    }
-}
-
-fn opt_f(v: Option<f64>) -> Option<f64> {
-    v.filter(|x| !x.is_nan())
-}
-
-/// An estimate at the simulation rate, as audio at the original rate and
-/// length.
-fn to_original(t: &Transmission, est: &[f64]) -> Result<Vec<f64>> {
-    let h = &t.header;
-    let mut y = if h.orig_sample_rate != 0 && h.orig_sample_rate != h.sample_rate {
-        resample_all(est, h.sample_rate, h.orig_sample_rate)?
-    } else {
-        est.to_vec()
-    };
-    y.resize(h.orig_len as usize, 0.0);
-    Ok(y)
-}
-
-struct Scorer<'a> {
-    t: &'a Transmission,
-    reference: Reference,
-    out: OutDir,
-}
-
-impl Scorer<'_> {
-    fn score(&self, name: &str, file: &str, est: &[f64], t0: Instant) -> Result<Row> {
-        let mut row = Row {
-            name: file.to_string(),
-            needs_key: file == "legitimate",
-            attack: name.to_string(),
-            ..Row::default()
-        };
-        match self.t.header.kind {
-            MessageKind::Audio => {
-                let y = to_original(self.t, est)?;
-                if let Reference::Audio(r) = &self.reference {
-                    row.scores = StreamMetrics::of(r, &y).scores();
-                }
-                let path = self.out.file(&format!("{file}.wav"));
-                let rate = self.t.header.orig_sample_rate.max(1);
-                let mut w = MessageWriter::create(&path, rate, 16, false, true)?;
-                w.write(&y)?;
-                w.finish()?;
-                row.output = Some(path.display().to_string());
-            }
-            MessageKind::Text => {
-                let sl = self.t.header.symbol_len as usize;
-                if let Reference::Text(r) = &self.reference {
-                    let want = text::frame_bytes(r)?;
-                    let ideal = text::modulate(r, sl, 1.0)?;
-                    row.scores.snr_db = opt_f(Some(snr_db(&ideal, est)));
-                    row.scores.correlation = opt_f(Some(correlation(&ideal, est)));
-                    let got = text::demodulate_bits(est, sl);
-                    row.scores.bits = Some(want.len() as u64 * 8);
-                    row.scores.bit_errors =
-                        Some(bit_errors(&got[..got.len().min(want.len())], &want));
-                }
-                match text::demodulate(est, sl) {
-                    Ok(d) => {
-                        row.scores.text_crc_ok = Some(d.crc_ok);
-                        let p = self.out.write(&format!("{file}.txt"), &d.payload)?;
-                        row.output = Some(p.display().to_string());
-                    }
-                    Err(e) => {
-                        row.scores.text_crc_ok = Some(false);
-                        row.notes.push(format!("not decodable: {e}"));
-                    }
-                }
-            }
-        }
-        row.elapsed_s = t0.elapsed().as_secs_f64();
-        Ok(row)
-    }
-}
 
 /// Sync samples the polish looks at: past the lead-in's lock, bounded.
 fn polish_samples(h: &Header, len: usize) -> usize {
@@ -631,87 +413,4 @@ pub fn run(args: &AttackArgs) -> Result<()> {
         print_report(&report, &sc.out.path);
     }
     Ok(())
-}
-
-fn cell(v: Option<f64>, prec: usize) -> String {
-    match v {
-        Some(x) if x.is_finite() => format!("{x:.prec$}"),
-        Some(x) => format!("{x}"),
-        None => "-".into(),
-    }
-}
-
-fn print_report(r: &AttackReport, out: &Path) {
-    println!("chaomask attack <- {}", r.from);
-    println!(
-        "  {} under x{}, wire {}, {} Hz, dt {:.6}, lead-in {} samples, message {} samples, gain {:.4e}",
-        r.kind, r.masked_state, r.wire, r.sample_rate, r.dt, r.lead_in, r.message_len, r.msg_gain
-    );
-    if r.reference.is_none() {
-        println!("  no --reference: no scores, only the recovered messages");
-    }
-    println!(
-        "{:<44} {:>9} {:>9} {:>8} {:>13}  notes",
-        "attack", "SNR dB", "segSNR", "corr", "bit errors"
-    );
-    for row in &r.rows {
-        let bits = match (row.scores.bit_errors, row.scores.bits) {
-            (Some(e), Some(b)) => format!("{e}/{b}"),
-            _ => "-".into(),
-        };
-        println!(
-            "{:<44} {:>9} {:>9} {:>8} {:>13}  {}",
-            row.attack,
-            cell(row.scores.snr_db, 2),
-            cell(row.scores.seg_snr_db, 2),
-            cell(row.scores.correlation, 4),
-            bits,
-            row.notes.join("; ")
-        );
-    }
-    if let Some(f) = &r.fit {
-        println!(
-            "  fitted key (integration constant {:.6}, residual rms {:.2e}, {} segments); receiver sync error rms: fitted {:.2e}, polished {:.2e}, legitimate {:.2e}",
-            f.offset,
-            f.rms_residual,
-            f.segments,
-            f.sync_error_fitted,
-            f.sync_error_polished,
-            f.sync_error_legitimate
-        );
-        println!(
-            "    {:<6} {:>14} {:>14} {:>11}",
-            "", "fitted", "polished", "legitimate"
-        );
-        let names = ["a_neg", "u_neg", "a_pos", "u_pos", "b", "c"];
-        let (a, p, b) = (
-            to_vec6(&f.fitted),
-            to_vec6(&f.polished),
-            to_vec6(&f.legitimate),
-        );
-        for j in 0..6 {
-            println!(
-                "    {:<6} {:>14.8} {:>14.8} {:>11.6}",
-                names[j], a[j], p[j], b[j]
-            );
-        }
-    }
-    if let Some(m) = &r.multi_start {
-        let v = to_vec6(&m.params);
-        println!(
-            "  multi-start key (seed {}, {} draws, {:.2} s, {}): a_neg {:.8} u_neg {:.8} a_pos {:.8} u_pos {:.8} b {:.8} c {:.8}; sync error rms {:.2e}",
-            m.seed,
-            m.starts,
-            m.elapsed_s,
-            if m.found { "found" } else { "not found" },
-            v[0],
-            v[1],
-            v[2],
-            v[3],
-            v[4],
-            v[5],
-            m.sync_error
-        );
-    }
-    println!("  recovered messages in {}", out.display());
 }
