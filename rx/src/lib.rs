@@ -8,11 +8,16 @@
 //! - [`RxArgs`]: the flags (clap).
 //! - [`sink`]: where recovered samples go: a WAV at the original rate and
 //!   depth (streamed), or decoded text; scoring against a reference.
-//! - [`run`]: the receive loop (tokio, one thread) and the report.
+//! - [`run`]: the receive loop (tokio, one thread).
+//! - [`outcome`]: what a reception came to and its exit code.
+//! - [`report`]: the measurements and the human summary.
+//! - [`error`]: why a reception could not run or broke off.
 
 pub mod audio;
 pub mod error;
+mod lock;
 pub mod outcome;
+pub mod report;
 pub mod sink;
 
 use std::io::Write;
@@ -26,11 +31,13 @@ use chaomask_channel::{
 use chaomask_cli::ModelArgs;
 use chaomask_core::Params;
 use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
-use chaomask_core::metrics::Scores;
 use clap::Parser;
 
 pub use error::{Result, RxError};
+use lock::{Crc32Note, LockTracker};
 pub use outcome::{Evidence, Outcome, failed_name};
+pub use report::RxReport;
+use report::{format_report, print_stdout};
 use sink::Sink;
 
 /// Receive and unmask a message.
@@ -105,51 +112,6 @@ pub struct RxArgs {
     /// Print nothing but the listening line and errors.
     #[arg(long)]
     pub quiet: bool,
-}
-
-/// The receiver's measurements. JSON keys are stable.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct RxReport {
-    /// What the reception came to (see [`outcome`]); its exit code.
-    pub status: Outcome,
-    pub exit_code: i32,
-    pub from: String,
-    pub model: String,
-    /// The held gain, when `--beta` is a number.
-    pub beta: Option<f64>,
-    /// The coupling used, in words.
-    pub coupling: String,
-    pub seed: u64,
-    pub kind: String,
-    pub masked_state: u8,
-    pub sample_rate: u32,
-    pub dt: f64,
-    pub wire: String,
-    pub lead_in: u64,
-    pub samples: u64,
-    /// Samples that arrived with data (`samples` counts gaps too).
-    pub samples_received: u64,
-    pub message_samples: u64,
-    pub frames: u64,
-    pub frames_lost: u64,
-    pub samples_lost: u64,
-    pub duplicates: u64,
-    pub reordered: u64,
-    pub gaps: u64,
-    pub resync_max_s: Option<f64>,
-    pub resync_mean_s: Option<f64>,
-    pub sync_threshold: f64,
-    pub sync_time_s: Option<f64>,
-    pub locked_at_message: bool,
-    pub residual_e2_rms: f64,
-    pub residual_e2_max: f64,
-    pub crc_ok: Option<bool>,
-    #[serde(flatten)]
-    pub scores: Scores,
-    pub output: Option<String>,
-    pub elapsed_s: f64,
-    pub realtime_factor: f64,
-    pub notes: Vec<String>,
 }
 
 fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
@@ -310,63 +272,6 @@ fn default_threshold(wire: &WireFormat) -> f64 {
         WireFormat::F64 => 1e-9,
         WireFormat::F32 => 1e-5,
         WireFormat::Pcm16 { sync_scale, .. } => 8.0 * sync_scale / 32767.0,
-    }
-}
-
-/// Whether the stream CRC can be checked, and its result.
-#[derive(Default)]
-struct Crc32Note {
-    /// Samples were skipped or overlapped, so the CRC cannot match.
-    broken: bool,
-    ok: Option<bool>,
-}
-
-/// Tracks locking: sync time in the lead-in, resync after gaps, residual.
-#[derive(Default)]
-struct LockTracker {
-    thr: f64,
-    lead_in: u64,
-    last_unlocked_lead: Option<u64>,
-    locked_at_message: Option<bool>,
-    e2_sum2: f64,
-    e2_n: u64,
-    e2_max: f64,
-    gap_start: Option<u64>,
-    resyncs: Vec<u64>,
-}
-
-impl LockTracker {
-    fn push(&mut self, first: u64, e2: &[f64]) {
-        // The lead-in part (lock time), then the message part (residual),
-        // as two plain loops: this runs for every sample.
-        let n_lead = (self.lead_in.saturating_sub(first) as usize).min(e2.len());
-        for (i, &e) in e2[..n_lead].iter().enumerate() {
-            if e >= self.thr {
-                self.last_unlocked_lead = Some(first + i as u64);
-            }
-        }
-        if n_lead > 0 && first + n_lead as u64 == self.lead_in {
-            self.locked_at_message = Some(e2[n_lead - 1] < self.thr);
-        }
-        let (mut s2, mut mx) = (0.0f64, self.e2_max);
-        for &e in &e2[n_lead..] {
-            s2 += e * e;
-            mx = mx.max(e);
-        }
-        self.e2_sum2 += s2;
-        self.e2_n += (e2.len() - n_lead) as u64;
-        self.e2_max = mx;
-        if let Some(g) = self.gap_start
-            && let Some(i) = e2.iter().position(|&e| e < self.thr)
-        {
-            self.resyncs.push(first + i as u64 - g);
-            self.gap_start = None;
-        }
-    }
-    fn gap(&mut self, resume_at: u64) {
-        if self.gap_start.is_none() {
-            self.gap_start = Some(resume_at);
-        }
     }
 }
 
@@ -702,115 +607,4 @@ fn frame_name(f: &Frame) -> &'static str {
         Frame::Data(_) => "a data frame",
         Frame::End(_) => "an end frame",
     }
-}
-
-fn opt(v: Option<f64>, unit: &str) -> String {
-    v.map(|x| format!("{x:.2}{unit}"))
-        .unwrap_or_else(|| "-".into())
-}
-
-/// Write `text` to stdout. A closed stdout (`chaomask-rx ... | head -1`,
-/// the usual way a script reads the listening line) is not an error: the
-/// reception and its files are done by now.
-fn print_stdout(text: &str) -> Result<()> {
-    let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(RxError::Stdout(e)),
-        _ => Ok(()),
-    }
-}
-
-/// The human report.
-fn format_report(r: &RxReport) -> String {
-    use std::fmt::Write as _;
-    let mut s = String::new();
-    let _ = writeln!(s, "chaomask-rx <- {}", r.from);
-    let _ = writeln!(
-        s,
-        "  status: {} (exit {})",
-        r.status.describe(),
-        r.exit_code
-    );
-    let _ = writeln!(
-        s,
-        "  key: {}; coupling: {}; slave seed {}",
-        r.model, r.coupling, r.seed
-    );
-    let _ = writeln!(
-        s,
-        "  {} message under x{}, {} Hz, dt {:.6}, wire {}",
-        r.kind, r.masked_state, r.sample_rate, r.dt, r.wire
-    );
-    let _ = writeln!(
-        s,
-        "  received {} samples in {} frames; lost {} samples ({} frames, {} gaps); duplicates {}, reordered {}",
-        r.samples, r.frames, r.samples_lost, r.frames_lost, r.gaps, r.duplicates, r.reordered
-    );
-    let _ = match r.sync_time_s {
-        Some(t) => writeln!(
-            s,
-            "  locked after {t:.4} s (|e2| < {:e}); lead-in {:.4} s",
-            r.sync_threshold,
-            r.lead_in as f64 / r.sample_rate as f64
-        ),
-        None => writeln!(
-            s,
-            "  NOT locked when the message started (|e2| threshold {:e})",
-            r.sync_threshold
-        ),
-    };
-    if r.gaps > 0 {
-        let _ = writeln!(
-            s,
-            "  re-locked after gaps: mean {}, max {}",
-            opt(r.resync_mean_s, " s"),
-            opt(r.resync_max_s, " s")
-        );
-    }
-    let _ = writeln!(
-        s,
-        "  residual |e2| after lock: rms {:.3e}, max {:.3e}",
-        r.residual_e2_rms, r.residual_e2_max
-    );
-    if let Some(ok) = r.crc_ok {
-        let _ = writeln!(s, "  stream CRC: {}", if ok { "ok" } else { "MISMATCH" });
-    }
-    if r.scores.snr_db.is_some() {
-        let _ = writeln!(
-            s,
-            "  recovered SNR {} , segmental SNR {}, correlation {}",
-            opt(r.scores.snr_db, " dB"),
-            opt(r.scores.seg_snr_db, " dB"),
-            r.scores
-                .correlation
-                .map(|c| format!("{c:.6}"))
-                .unwrap_or_else(|| "-".into())
-        );
-    }
-    if let Some(b) = r.scores.bits {
-        let _ = writeln!(
-            s,
-            "  text: {} bit errors out of {b}; CRC {}",
-            r.scores.bit_errors.unwrap_or(0),
-            match r.scores.text_crc_ok {
-                Some(true) => "passed",
-                Some(false) => "FAILED",
-                None => "-",
-            }
-        );
-    } else if let Some(ok) = r.scores.text_crc_ok {
-        let _ = writeln!(s, "  text CRC {}", if ok { "passed" } else { "FAILED" });
-    }
-    if let Some(o) = &r.output {
-        let _ = writeln!(s, "  wrote {o}");
-    }
-    for n in &r.notes {
-        let _ = writeln!(s, "  note: {n}");
-    }
-    let _ = writeln!(
-        s,
-        "  {:.3} s wall from the header to the end, {:.1}x real time",
-        r.elapsed_s, r.realtime_factor
-    );
-    s
 }
