@@ -10,7 +10,7 @@ use crate::{Outcome, Result, RxError};
 /// The receiver's measurements. JSON keys are stable.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct RxReport {
-    /// What the reception came to (see [`outcome`]); its exit code.
+    /// What the reception came to (see [`crate::outcome`]); its exit code.
     pub status: Outcome,
     pub exit_code: i32,
     pub from: String,
