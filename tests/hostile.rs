@@ -157,3 +157,165 @@ fn telephone_rates_transmit_with_default_flags() {
         assert_eq!(j["locked_at_message"], true, "{rate} Hz: {j}");
     }
 }
+
+use chaomask_channel::{Data, End, Frame, Header, LinkDesign, MessageKind, SampleKind, WireFormat};
+
+/// A valid 16 kHz audio header announcing `len` message samples.
+fn claim(len: u64) -> Header {
+    Header {
+        sample_rate: 16_000,
+        kind: MessageKind::Audio,
+        masked_state: 1,
+        lead_in: 100,
+        message_len: Some(len),
+        dt: 0.3357,
+        msg_gain: 0.01,
+        wire: WireFormat::F32,
+        orig_sample_rate: 16_000,
+        orig_bits: 16,
+        orig_float: false,
+        symbol_len: 0,
+        text_amplitude: 0.0,
+        orig_len: len,
+        design: LinkDesign::Injection { sigma: 2.0 },
+    }
+}
+
+fn end(total: u64) -> Frame {
+    Frame::End(End {
+        total_samples: total,
+        total_frames: 1,
+        crc32: 0,
+    })
+}
+
+fn data(first: u64, n: usize) -> Frame {
+    Frame::Data(Data {
+        seq: 0,
+        first_sample: first,
+        format: SampleKind::F32,
+        pairs: vec![[0.1, 0.2]; n],
+    })
+}
+
+/// Frames encoded raw, bypassing validation (as a hostile peer would).
+fn raw(frames: &[Frame]) -> Vec<u8> {
+    let mut buf = bytes::BytesMut::new();
+    for f in frames {
+        f.encode(&mut buf);
+    }
+    buf.to_vec()
+}
+
+/// Feed `bytes` to a TCP receiver writing to DIR/out.wav; its exit code,
+/// stderr, report, how long it took, and what it left in DIR.
+fn feed(
+    bytes: &[u8],
+) -> (
+    Option<i32>,
+    String,
+    serde_json::Value,
+    Duration,
+    Vec<String>,
+) {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out.wav");
+    let rx = start_rx("tcp", &["--read-timeout-s", "5", "--output", &s(&out)]);
+    let t0 = Instant::now();
+    {
+        let addr = rx.addr.trim_start_matches("tcp://").to_string();
+        let mut c = std::net::TcpStream::connect(&addr).unwrap();
+        c.write_all(bytes).unwrap();
+    }
+    let (code, json, err) = rx.finish();
+    let left = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    (code, err, json, t0.elapsed(), left)
+}
+
+#[test]
+fn header_claims_cost_nothing_until_data_backs_them() {
+    // 2^39 samples claimed, then an end frame and no data: it used to abort
+    // on a 8.8 TB allocation, or write a 1 GB silent WAV and exit 0.
+    let (code, err, j, took, left) =
+        feed(&raw(&[Frame::Header(claim(1 << 39)), end(100 + (1 << 39))]));
+    assert_eq!(code, Some(3), "{err}\n{j}");
+    assert_eq!(j["status"], "nothing", "{j}");
+    assert!(left.is_empty(), "left {left:?}");
+    assert!(took < Duration::from_secs(10), "{took:?}");
+    // One real frame, then the same claim: incomplete, nothing written.
+    let (code, err, j, took, left) = feed(&raw(&[
+        Frame::Header(claim(1 << 39)),
+        data(0, 4096),
+        end(100 + (1 << 39)),
+    ]));
+    assert_eq!(code, Some(4), "{err}\n{j}");
+    assert!(left.is_empty(), "left {left:?}");
+    assert!(took < Duration::from_secs(10), "{took:?}");
+    let notes = j["notes"].to_string();
+    assert!(notes.contains("nothing written"), "{notes}");
+}
+
+#[test]
+fn a_frame_that_jumps_ahead_is_refused_not_free_run() {
+    // first_sample 2^32 after 4096 received: minutes of CPU per frame before.
+    let (code, err, _, took, left) = feed(&raw(&[
+        Frame::Header(claim(1 << 36)),
+        data(0, 4096),
+        data(1 << 32, 16),
+        end(100 + (1 << 36)),
+    ]));
+    assert_eq!(code, Some(5), "{err}");
+    assert!(
+        err.contains("frame claims to start at sample 4294967296"),
+        "{err}"
+    );
+    assert!(took < Duration::from_secs(10), "{took:?}");
+    assert!(left.is_empty(), "left {left:?}");
+}
+
+#[test]
+fn headers_that_would_pin_the_cpu_or_the_memory_are_refused() {
+    let text = Header {
+        kind: MessageKind::Text,
+        orig_sample_rate: 0,
+        orig_bits: 0,
+        symbol_len: u32::MAX,
+        orig_len: 5,
+        message_len: Some(15 * 8 * u32::MAX as u64),
+        ..claim(0)
+    };
+    for (h, field) in [
+        (
+            Header {
+                dt: 1e12,
+                ..claim(1000)
+            },
+            "dt",
+        ),
+        (text, "symbol_len"),
+    ] {
+        let (code, err, _, took, left) = feed(&raw(&[Frame::Header(h), end(0)]));
+        assert_eq!(code, Some(5), "{err}");
+        assert!(err.contains(&format!("header field {field} =")), "{err}");
+        assert!(took < Duration::from_secs(10), "{field}: {took:?}");
+        assert!(left.is_empty(), "left {left:?}");
+    }
+    // The largest legal text, declared and not sent: bounded, quick.
+    let n = chaomask_core::text::MAX_TEXT_BYTES;
+    let big = Header {
+        kind: MessageKind::Text,
+        orig_sample_rate: 0,
+        orig_bits: 0,
+        symbol_len: 1 << 16,
+        orig_len: n as u64,
+        message_len: Some(chaomask_core::text::symbols_len(n, 1 << 16) as u64),
+        ..claim(0)
+    };
+    let (code, err, _, took, _) = feed(&raw(&[Frame::Header(big), data(0, 4096), end(0)]));
+    assert_eq!(code, Some(4), "{err}");
+    assert!(took < Duration::from_secs(10), "{took:?}");
+}
