@@ -319,3 +319,48 @@ fn headers_that_would_pin_the_cpu_or_the_memory_are_refused() {
     assert_eq!(code, Some(4), "{err}");
     assert!(took < Duration::from_secs(10), "{took:?}");
 }
+
+#[test]
+fn an_altered_transmission_file_is_an_integrity_failure_naming_the_block() {
+    let dir = tempfile::tempdir().unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&speech)]);
+    let mut b = std::fs::read(&t).unwrap();
+    let data = b.windows(4).position(|w| w == b"data").unwrap() + 8;
+    // One flipped byte in the 10th block of 4096 pairs (4 bytes each).
+    b[data + 4 * (9 * 4096 + 17)] ^= 0x01;
+    std::fs::write(&t, &b).unwrap();
+    let out = dir.path().join("rec.wav");
+    let j = rx_from_file_expect(&t, &["--reference", &s(&speech), "--output", &s(&out)], 5);
+    assert_eq!(j["status"], "integrity", "{j}");
+    let notes = j["notes"].to_string();
+    assert!(
+        notes.contains("1 of 39 blocks") && notes.contains("36864..40960"),
+        "{notes}"
+    );
+    assert!(!out.exists());
+}
+
+#[test]
+fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("huge.wav");
+    let t0 = Instant::now();
+    // An hour of lead-in at 1 MHz: 14.4 GB of 16-bit pairs.
+    let o = run(&[
+        "tx",
+        "--text",
+        "hi",
+        "--to",
+        &format!("file:{}", s(&t)),
+        "--rate",
+        "1000000",
+        "--lead-in-s",
+        "3600",
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("4 GiB"), "{}", stderr(&o));
+    assert!(t0.elapsed() < Duration::from_secs(30));
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}

@@ -62,6 +62,8 @@ pub enum ChannelError {
         declared: u64,
         available: u64,
     },
+    #[error("{}: {what}", path.display())]
+    Checksum { path: PathBuf, what: String },
     #[error("{path}: WAV data would reach {bytes} bytes, beyond the 4 GiB RIFF limit")]
     WavTooLarge { path: PathBuf, bytes: u64 },
     #[error("{transport} cannot carry {what}")]

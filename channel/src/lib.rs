@@ -70,6 +70,7 @@ pub use message::{
     resample_all,
 };
 pub use transport::{
-    AudioDeviceInfo, AudioOptions, FrameReceiver, FrameSender, MeterFn, RecvOptions, SendOptions,
-    UdpStats, format_audio_devices, list_audio_devices, negotiate_audio_rate, stderr_meter,
+    AudioDeviceInfo, AudioOptions, FileIntegrity, FrameReceiver, FrameSender, MeterFn, RecvOptions,
+    SendOptions, UdpStats, format_audio_devices, list_audio_devices, negotiate_audio_rate,
+    stderr_meter,
 };

@@ -210,7 +210,10 @@ fn broken_and_foreign_files_are_rejected() {
     );
     let err = open_bytes(d, "short.wav", &good[..20]);
     assert!(matches!(err, ChannelError::BadWav { .. }), "{err}");
-    let err = open_bytes(d, "trunc.wav", &good[..good.len() - 10]);
+    // The csum chunk (8 + 20 + 4 per 4096-pair block) follows the data:
+    // cut into the data itself.
+    let csum = 8 + 24;
+    let err = open_bytes(d, "trunc.wav", &good[..good.len() - csum - 10]);
     assert!(
         matches!(
             err,
@@ -242,11 +245,16 @@ fn broken_and_foreign_files_are_rejected() {
     huge[cmsk_at + 4..cmsk_at + 8].copy_from_slice(&u32::MAX.to_le_bytes());
     let err = open_bytes(d, "huge.wav", &huge);
     assert!(err.to_string().contains("declares"), "{err}");
-    // A corrupt header frame inside cmsk.
+    // A corrupt header frame inside cmsk fails its checksum before a field
+    // of it is read.
     let mut bad_ver = good.clone();
     bad_ver[cmsk_at + 8 + 4] = 9;
     let err = open_bytes(d, "ver.wav", &bad_ver);
-    assert!(err.to_string().contains("wire version 9"), "{err}");
+    assert!(matches!(err, ChannelError::Checksum { .. }), "{err}");
+    assert!(err.to_string().contains("header chunk (cmsk)"), "{err}");
+    // A cut csum chunk.
+    let err = open_bytes(d, "cut.wav", &good[..good.len() - 3]);
+    assert!(matches!(err, ChannelError::Checksum { .. }), "{err}");
 
     // A plain WAV from another program has no cmsk chunk.
     let plain = d.join("plain.wav");
@@ -266,4 +274,44 @@ fn broken_and_foreign_files_are_rejected() {
 
     let err = FileReceiver::open(&d.join("missing.wav")).unwrap_err();
     assert!(matches!(err, ChannelError::File { .. }), "{err}");
+}
+
+#[test]
+fn every_flipped_bit_of_the_header_and_every_damaged_block_is_caught() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let good = good_file(d);
+    let cmsk_at = good.windows(4).position(|w| w == b"cmsk").unwrap();
+    let len = u32::from_le_bytes(good[cmsk_at + 4..cmsk_at + 8].try_into().unwrap()) as usize;
+    // Each bit of the header frame: refused at open, none decoded.
+    for bit in 0..len * 8 {
+        let mut b = good.clone();
+        b[cmsk_at + 8 + bit / 8] ^= 1 << (bit % 8);
+        let err = open_bytes(d, "flip.wav", &b);
+        assert!(
+            matches!(err, ChannelError::Checksum { .. }),
+            "bit {bit}: {err}"
+        );
+    }
+    // One flipped data byte: every sample still read, the block named.
+    let data_at = good.windows(4).position(|w| w == b"data").unwrap() + 8;
+    let mut b = good.clone();
+    b[data_at + 4 * 700] ^= 0x40;
+    let path = d.join("data.wav");
+    std::fs::write(&path, &b).unwrap();
+    let mut r = FileReceiver::open(&path).unwrap();
+    while r.recv().unwrap().is_some() {}
+    let i = r.integrity();
+    assert!(i.verified);
+    assert_eq!(
+        (i.blocks, i.bad_blocks, i.first_bad),
+        (1, 1, Some((0, 1000)))
+    );
+    // The undamaged file verifies.
+    let path = d.join("ok.wav");
+    std::fs::write(&path, &good).unwrap();
+    let mut r = FileReceiver::open(&path).unwrap();
+    while r.recv().unwrap().is_some() {}
+    assert_eq!(r.integrity().bad_blocks, 0);
+    assert!(r.integrity().verified);
 }

@@ -110,6 +110,7 @@ fn is_malformed(e: &ChannelError) -> bool {
             | ChannelError::BadDatagram { .. }
             | ChannelError::OutOfOrder { .. }
             | ChannelError::BadWav { .. }
+            | ChannelError::Checksum { .. }
     )
 }
 

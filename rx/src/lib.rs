@@ -505,6 +505,22 @@ async fn receive(
     if crc.ok == Some(false) {
         notes.push("CRC mismatch: the samples were altered in transit".into());
     }
+    // A transmission file's own checksums, per block.
+    let mut file_failed = false;
+    if let Some(fi) = rxch.file_integrity() {
+        if !fi.verified {
+            file_failed = true;
+            notes.push(
+                "the file carries no checksums (written before they existed, or rewritten by another program): its samples cannot be verified".into(),
+            );
+        } else if let Some((from, to)) = fi.first_bad {
+            file_failed = true;
+            notes.push(format!(
+                "{} of {} blocks fail their checksum, the first at samples {from}..{to}: the file was altered",
+                fi.bad_blocks, fi.blocks
+            ));
+        }
+    }
     let udp = rxch.udp_stats();
     let mut finished = sink.finish(max_gap(received))?;
     let elapsed = t0.elapsed().as_secs_f64();
@@ -523,7 +539,7 @@ async fn receive(
     let status = Evidence {
         received,
         lost,
-        crc_failed: crc.ok == Some(false),
+        crc_failed: crc.ok == Some(false) || file_failed,
         text_failed: finished.scores.text_crc_ok == Some(false),
         locked: lock.locked_at_message == Some(true),
     }

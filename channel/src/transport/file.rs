@@ -9,6 +9,8 @@
 //!   fact 4 bytes: frames per channel            (float files only)
 //!   cmsk the encoded Header frame (CMSK prefix + payload), padded to even
 //!   data interleaved little-endian samples: sync, masked, sync, masked, ...
+//!   csum CRC-32 of the cmsk chunk and of every 4096-pair data block
+//!        (see [`super::checksum`])
 //! ```
 //!
 //! `WireFormat::Pcm16` writes 16-bit PCM codes from
@@ -21,9 +23,13 @@
 //! The writer streams to a temporary file in the target directory and
 //! renames it into place on `finish`, so no half-written output remains; it
 //! refuses to replace an existing file unless forced. The reader validates
-//! every size against the file length before allocating, yields the Header,
-//! Data frames of at most [`FILE_FRAME_PAIRS`] pairs, and a synthesised End
-//! whose CRC covers exactly the values it yielded.
+//! every size against the file length before allocating, checks the header
+//! chunk against its checksum before trusting a field of it, yields the
+//! Header, Data frames of at most [`FILE_FRAME_PAIRS`] pairs (each checked
+//! against its block's checksum: [`FileReceiver::integrity`] says what
+//! failed, to the sample), and a synthesised End whose CRC covers exactly
+//! the values it yielded. The writer knows the file's size from the header
+//! and refuses one beyond the 4 GiB RIFF limit before writing a sample.
 //!
 //! File I/O here is blocking std I/O in bounded chunks; a caller that
 //! cares can run it under `spawn_blocking`.
@@ -41,6 +47,7 @@ use crate::frame::{
     pcm16_quantize, pcm16_value,
 };
 use crate::riff::{self, Chunks};
+use crate::transport::checksum::{self, BlockCrcs, CSUM_CHUNK, CSUM_FIXED, FileIntegrity};
 
 /// Pairs per Data frame yielded by the reader.
 pub const FILE_FRAME_PAIRS: usize = 4096;
@@ -63,6 +70,13 @@ pub struct FileSender {
     data_bytes: u64,
     bytes_per_pair: u64,
     scratch: Vec<u8>,
+    header_crc: u32,
+    blocks: Option<BlockCrcs>,
+}
+
+/// Bytes of the `csum` chunk (header included) for `pairs` sample pairs.
+fn csum_chunk_bytes(pairs: u64) -> u64 {
+    8 + CSUM_FIXED as u64 + 4 * pairs.div_ceil(FILE_FRAME_PAIRS as u64)
 }
 
 impl FileSender {
@@ -81,7 +95,15 @@ impl FileSender {
             data_bytes: 0,
             bytes_per_pair: 0,
             scratch: Vec::new(),
+            header_crc: 0,
+            blocks: None,
         })
+    }
+
+    /// The RIFF size field's value for a file of `pairs` pairs, which must
+    /// fit in a u32.
+    fn riff_size(&self, pairs: u64) -> u64 {
+        self.data_len_at + 4 + pairs * self.bytes_per_pair + csum_chunk_bytes(pairs) - 8
     }
 
     /// Writes the Header (first, exactly once) or Data; End is accepted and
@@ -171,6 +193,19 @@ impl FileSender {
         self.data_len_at = put(out, &0u32.to_le_bytes())?;
         self.bytes_per_pair = u64::from(block);
         self.wire = Some(h.wire);
+        self.header_crc = crc32fast::hash(&cmsk);
+        self.blocks = Some(BlockCrcs::new(FILE_FRAME_PAIRS * usize::from(block)));
+        // The header says how long the stream is: refuse a file beyond the
+        // RIFF limit now, not after 4 GB are written.
+        if let Some(n) = h.message_len {
+            let pairs = h.lead_in.saturating_add(n);
+            if self.riff_size(pairs) > u64::from(u32::MAX) {
+                return Ok(Err(ChannelError::WavTooLarge {
+                    path: self.path.clone(),
+                    bytes: pairs.saturating_mul(self.bytes_per_pair),
+                }));
+            }
+        }
         Ok(Ok(()))
     }
 
@@ -182,7 +217,8 @@ impl FileSender {
         };
         let add = d.pairs.len() as u64 * self.bytes_per_pair;
         // The RIFF size field must hold everything after its own 8 bytes.
-        if self.data_len_at + 4 + self.data_bytes + add > u64::from(u32::MAX) {
+        let pairs = (self.data_bytes + add) / self.bytes_per_pair;
+        if self.riff_size(pairs) > u64::from(u32::MAX) {
             return Ok(Err(ChannelError::WavTooLarge {
                 path: self.path.clone(),
                 bytes: self.data_bytes + add,
@@ -211,14 +247,28 @@ impl FileSender {
             WireFormat::F64 => unreachable!("refused in write_header"),
         }
         self.out.as_mut().expect("open").write_all(&self.scratch)?;
+        if let Some(b) = self.blocks.as_mut() {
+            b.update(&self.scratch);
+        }
         self.data_bytes += add;
         Ok(Ok(()))
     }
 
-    fn patch(&self, out: BufWriter<NamedTempFile>) -> io::Result<NamedTempFile> {
+    fn patch(&mut self, mut out: BufWriter<NamedTempFile>) -> io::Result<NamedTempFile> {
+        // The checksums after the data (whose length is a multiple of 4,
+        // so no pad byte comes between).
+        let crcs = self
+            .blocks
+            .take()
+            .map(BlockCrcs::finish)
+            .unwrap_or_default();
+        let body = checksum::encode(self.header_crc, FILE_FRAME_PAIRS as u32, &crcs);
+        out.write_all(&CSUM_CHUNK)?;
+        out.write_all(&(body.len() as u32).to_le_bytes())?;
+        out.write_all(&body)?;
         let mut tmp = out.into_inner().map_err(|e| e.into_error())?;
         let f = tmp.as_file_mut();
-        let end = self.data_len_at + 4 + self.data_bytes;
+        let end = self.data_len_at + 4 + self.data_bytes + 8 + body.len() as u64;
         let riff = (end - 8) as u32;
         let mut at = |pos: u64, v: u32| -> io::Result<()> {
             f.seek(SeekFrom::Start(pos))?;
@@ -247,6 +297,9 @@ pub struct FileReceiver {
     crc: Crc,
     done: bool,
     raw: Vec<u8>,
+    /// The per-block checksums, when the file has them.
+    table: Option<checksum::Table>,
+    integrity: FileIntegrity,
 }
 
 impl FileReceiver {
@@ -281,8 +334,19 @@ impl FileReceiver {
                 available,
             });
         }
-        let wire = layout.header.wire;
-        let block = bytes_per_pair(wire);
+        let bad_wav = |why: String| ChannelError::BadWav {
+            path: path.to_path_buf(),
+            why,
+        };
+        // The frame size from fmt (checked against the header below): 4 or
+        // 8 bytes per stereo pair.
+        let block = usize::from(layout.fmt.channels) * usize::from(layout.fmt.bits / 8);
+        if !matches!(block, 4 | 8) {
+            return Err(bad_wav(format!(
+                "unsupported sample format ({} channels of {} bits); a chaomask file is stereo 16-bit PCM or 32-bit float",
+                layout.fmt.channels, layout.fmt.bits
+            )));
+        }
         if !(layout.data_len as usize).is_multiple_of(block) {
             return Err(ChannelError::BadWav {
                 path: path.to_path_buf(),
@@ -292,18 +356,58 @@ impl FileReceiver {
                 ),
             });
         }
+        let pairs = u64::from(layout.data_len) / block as u64;
+        let checksum_err = |what: String| ChannelError::Checksum {
+            path: path.to_path_buf(),
+            what,
+        };
+        let table = read_csum(&mut input, &layout, file_len, pairs)
+            .map_err(file_err)?
+            .map_err(checksum_err)?;
+        if let Some(t) = &table {
+            if t.header_crc != crc32fast::hash(&layout.cmsk) {
+                return Err(checksum_err(
+                    "the header chunk (cmsk) fails its checksum: the file was altered".into(),
+                ));
+            }
+            let blocks = pairs.div_ceil(FILE_FRAME_PAIRS as u64);
+            if t.block_pairs as usize != FILE_FRAME_PAIRS || t.crcs.len() as u64 != blocks {
+                return Err(checksum_err(format!(
+                    "the csum chunk lists {} blocks of {} pairs; the data holds {blocks} blocks of {FILE_FRAME_PAIRS}",
+                    t.crcs.len(),
+                    t.block_pairs
+                )));
+            }
+        }
+        // Only now is a field of the header trusted.
+        let header = decode_cmsk(&layout.cmsk).map_err(bad_wav)?;
+        check_fmt(&layout.fmt, &header).map_err(bad_wav)?;
+        let wire = header.wire;
+        input
+            .seek(SeekFrom::Start(layout.data_start))
+            .map_err(file_err)?;
         Ok(FileReceiver {
             path: path.to_path_buf(),
             input,
-            pending_header: Some(layout.header),
+            pending_header: Some(header),
             wire,
-            pairs_left: u64::from(layout.data_len) / block as u64,
+            pairs_left: pairs,
             next_sample: 0,
             seq: 0,
             crc: Crc::new(),
             done: false,
             raw: Vec::with_capacity(FILE_FRAME_PAIRS * block),
+            integrity: FileIntegrity {
+                verified: table.is_some(),
+                ..FileIntegrity::default()
+            },
+            table,
         })
+    }
+
+    /// What the checksums found so far.
+    pub fn integrity(&self) -> FileIntegrity {
+        self.integrity
     }
 
     /// Header, then Data frames of ≤ [`FILE_FRAME_PAIRS`] pairs, then an End
@@ -338,6 +442,15 @@ impl FileReceiver {
                     source,
                 }
             });
+        }
+        if let Some(t) = &self.table {
+            let i = &mut self.integrity;
+            i.blocks += 1;
+            if crc32fast::hash(&self.raw) != t.crcs[self.seq as usize] {
+                i.bad_blocks += 1;
+                i.first_bad
+                    .get_or_insert((self.next_sample, self.next_sample + n as u64));
+            }
         }
         let (format, pairs): (SampleKind, Vec<[f64; 2]>) = match self.wire {
             WireFormat::F32 => (
@@ -396,9 +509,56 @@ fn bytes_per_pair(wire: WireFormat) -> usize {
 }
 
 struct Layout {
-    header: Header,
+    /// The cmsk chunk's body: the encoded Header, decoded only once its
+    /// checksum passed.
+    cmsk: Vec<u8>,
+    fmt: Fmt,
     data_start: u64,
     data_len: u32,
+}
+
+/// The Header frame a cmsk chunk holds.
+fn decode_cmsk(b: &[u8]) -> Result<Header, String> {
+    let mut bytes = BytesMut::from(b);
+    match Frame::decode(&mut bytes) {
+        Ok(Some(Frame::Header(h))) if bytes.is_empty() => Ok(h),
+        Ok(Some(_)) => Err("cmsk chunk does not hold exactly one Header frame".into()),
+        Ok(None) => Err("cmsk chunk holds a truncated frame".into()),
+        Err(e) => Err(format!("cmsk chunk: {e}")),
+    }
+}
+
+/// The `csum` chunk right after the data chunk, if there is one. The
+/// outer `io::Result` is for read failures, the inner `Err` says why the
+/// chunk is unusable.
+fn read_csum<R: Read + Seek>(
+    r: &mut R,
+    layout: &Layout,
+    file_len: u64,
+    pairs: u64,
+) -> io::Result<Result<Option<checksum::Table>, String>> {
+    let at = layout.data_start + u64::from(layout.data_len) + u64::from(layout.data_len % 2);
+    if at + 8 > file_len {
+        return Ok(Ok(None));
+    }
+    r.seek(SeekFrom::Start(at))?;
+    let mut h = [0u8; 8];
+    r.read_exact(&mut h)?;
+    if h[..4] != CSUM_CHUNK {
+        return Ok(Ok(None));
+    }
+    let len = u64::from(u32::from_le_bytes([h[4], h[5], h[6], h[7]]));
+    // Bounded by what the data implies, and by the file, before allocating.
+    let want = CSUM_FIXED as u64 + 4 * pairs.div_ceil(FILE_FRAME_PAIRS as u64);
+    if len != want || at + 8 + len > file_len {
+        return Ok(Err(format!(
+            "the csum chunk declares {len} bytes; {want} expected for {pairs} pairs, {} left in the file",
+            file_len.saturating_sub(at + 8)
+        )));
+    }
+    let mut body = vec![0u8; len as usize];
+    r.read_exact(&mut body)?;
+    Ok(checksum::decode(&body).map(Some))
 }
 
 struct Fmt {
@@ -416,7 +576,7 @@ fn parse_until_data<R: Read + Seek>(
 ) -> io::Result<Result<Layout, String>> {
     let mut chunks = Chunks::new(r, file_len);
     let mut fmt: Option<Fmt> = None;
-    let mut header: Option<Header> = None;
+    let mut cmsk: Option<Vec<u8>> = None;
     loop {
         let chunk = match chunks.next_chunk()? {
             Ok(chunk) => chunk,
@@ -428,16 +588,14 @@ fn parse_until_data<R: Read + Seek>(
                 let Some(fmt) = fmt else {
                     return Ok(Err("data chunk before the fmt chunk".into()));
                 };
-                let Some(header) = header else {
+                let Some(cmsk) = cmsk else {
                     return Ok(Err(
                         "no cmsk chunk before the data chunk: not written by chaomask".into(),
                     ));
                 };
-                if let Err(why) = check_fmt(&fmt, &header) {
-                    return Ok(Err(why));
-                }
                 return Ok(Ok(Layout {
-                    header,
+                    cmsk,
+                    fmt,
                     data_start: file_len - chunk.available,
                     data_len: len,
                 }));
@@ -468,17 +626,7 @@ fn parse_until_data<R: Read + Seek>(
                     Ok(b) => b,
                     Err(why) => return Ok(Err(why)),
                 };
-                let mut bytes = BytesMut::from(&b[..]);
-                match Frame::decode(&mut bytes) {
-                    Ok(Some(Frame::Header(h))) if bytes.is_empty() => header = Some(h),
-                    Ok(Some(_)) => {
-                        return Ok(Err(
-                            "cmsk chunk does not hold exactly one Header frame".into()
-                        ));
-                    }
-                    Ok(None) => return Ok(Err("cmsk chunk holds a truncated frame".into())),
-                    Err(e) => return Ok(Err(format!("cmsk chunk: {e}"))),
-                }
+                cmsk = Some(b);
             }
             _ => {}
         }

@@ -11,6 +11,7 @@
 
 #[cfg(feature = "audio")]
 pub mod audio;
+pub mod checksum;
 pub mod file;
 pub mod tcp;
 pub mod udp;
@@ -25,6 +26,7 @@ use crate::endpoint::Endpoint;
 use crate::error::ChannelError;
 use crate::frame::Frame;
 
+pub use checksum::FileIntegrity;
 pub use file::{FileReceiver, FileSender};
 pub use tcp::{TcpReceiver, TcpSender};
 pub use udp::{UdpReceiver, UdpSender, UdpStats};
@@ -344,6 +346,14 @@ impl FrameReceiver {
         match self {
             #[cfg(feature = "audio")]
             FrameReceiver::Audio(r) => Some((r.device_name().to_string(), r.sample_rate())),
+            _ => None,
+        }
+    }
+
+    /// What a transmission file's checksums found, for the file transport.
+    pub fn file_integrity(&self) -> Option<FileIntegrity> {
+        match self {
+            FrameReceiver::File(r) => Some(r.integrity()),
             _ => None,
         }
     }
