@@ -364,3 +364,107 @@ fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
     assert!(t0.elapsed() < Duration::from_secs(30));
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+#[test]
+fn an_output_that_is_also_an_input_is_refused_and_the_input_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&speech)]);
+    let before = std::fs::read(&t).unwrap();
+    let from = format!("file:{}", s(&t));
+    let o = run(&["rx", "--from", &from, "--output", &s(&t), "--force"]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("would overwrite its own input"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(&t).unwrap(), before);
+    // The same file under another name (a hard link) is the same file.
+    let link = dir.path().join("link.wav");
+    std::fs::hard_link(&t, &link).unwrap();
+    let o = run(&["tx", "--input", &s(&link), "--to", &from, "--force"]);
+    assert!(
+        stderr(&o).contains("would overwrite its own input"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read(&t).unwrap(), before);
+}
+
+/// Send `sig` to a process once `ready` holds (bounded wait).
+#[cfg(unix)]
+fn signal_when(child: &std::process::Child, sig: &str, ready: impl Fn() -> bool) {
+    let t0 = Instant::now();
+    while !ready() {
+        assert!(t0.elapsed() < Duration::from_secs(20), "never ready");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let k = std::process::Command::new("sh")
+        .args(["-c", &format!("kill -{sig} {}", child.id())])
+        .status()
+        .unwrap();
+    assert!(k.success());
+}
+
+/// A hidden `.NAME.XXXX.part` temporary in `dir`.
+fn has_part(dir: &std::path::Path) -> bool {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .any(|e| e.unwrap().file_name().to_string_lossy().ends_with(".part"))
+}
+
+#[cfg(unix)]
+#[test]
+fn signals_stop_tx_and_rx_and_leave_no_temporary_file() {
+    use std::process::{Command, Stdio};
+    let text = sample("message.txt");
+    for sig in ["INT", "TERM", "HUP"] {
+        // tx writing a transmission file in real time.
+        let dir = tempfile::tempdir().unwrap();
+        let t = dir.path().join("t.wav");
+        let child = Command::new(exe())
+            .args(["tx", "--text-file", &s(&text), "--realtime", "--quiet"])
+            .args(["--to", &format!("file:{}", s(&t))])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        signal_when(&child, sig, || has_part(dir.path()));
+        let o = wait(child, Duration::from_secs(20));
+        assert!(!o.status.success(), "tx after SIG{sig}");
+        assert!(
+            stderr(&o).contains("stopped by"),
+            "SIG{sig}: {}",
+            stderr(&o)
+        );
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            0,
+            "tx SIG{sig}"
+        );
+        // rx writing its output, mid-stream.
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("rec.txt");
+        let rx = start_rx("tcp", &["--output", &s(&out)]);
+        let tx = Command::new(exe())
+            .args(["tx", "--text-file", &s(&text), "--realtime", "--quiet"])
+            .args(["--to", &rx.addr])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        signal_when(&rx.child, sig, || true);
+        let (code, _, err) = rx.finish();
+        assert_eq!(code, Some(1), "rx SIG{sig}: {err}");
+        assert!(err.contains(&format!("SIG{sig}")), "{err}");
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            0,
+            "rx SIG{sig}"
+        );
+        let _ = wait(tx, Duration::from_secs(20));
+    }
+}

@@ -28,14 +28,20 @@ pub fn part_file(path: &Path, force: bool) -> Result<NamedTempFile, ChannelError
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    tempfile::Builder::new()
-        .prefix(&format!(".{name}."))
-        .suffix(".part")
-        .tempfile_in(dir)
-        .map_err(|source| ChannelError::File {
-            path: path.to_path_buf(),
-            source,
-        })
+    let prefix = format!(".{name}.");
+    let mut b = tempfile::Builder::new();
+    b.prefix(&prefix).suffix(".part");
+    // An output is created as any file is, 0666 less the umask (tempfile's
+    // own default, 0600, would ignore the user's umask).
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        b.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    b.tempfile_in(dir).map_err(|source| ChannelError::File {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Renames a finished temporary into place: replacing `path` with `force`,
@@ -82,6 +88,22 @@ pub fn write_atomic(path: &Path, bytes: &[u8], force: bool) -> Result<(), Channe
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(unix)]
+    #[test]
+    fn outputs_get_the_permissions_of_any_new_file() {
+        use std::os::unix::fs::PermissionsExt;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("out.wav");
+        write_atomic(&p, b"x", false).unwrap();
+        let mode = std::fs::metadata(&p).unwrap().permissions().mode() & 0o777;
+        // Whatever the umask, as a plain create would do: group and others
+        // get what the umask leaves of 0666 (not always 0600).
+        let plain = dir.path().join("plain");
+        std::fs::write(&plain, b"x").unwrap();
+        let want = std::fs::metadata(&plain).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, want, "{mode:o} vs {want:o}");
+    }
 
     #[test]
     fn replaces_only_with_force_and_leaves_no_temporary() {

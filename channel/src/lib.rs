@@ -51,6 +51,7 @@ pub mod frame;
 pub mod impair;
 pub mod message;
 mod riff;
+pub mod shutdown;
 pub mod transport;
 
 pub use analog::{AnalogDecoder, AnalogEncoder, AnalogScale, LevelMeter, Levels};

@@ -277,6 +277,47 @@ pub fn parse_gains(s: &str) -> Result<chaomask_core::Gains> {
     Ok(g)
 }
 
+/// Whether `a` and `b` name one existing file (the same inode on Unix,
+/// the same canonical path elsewhere): an output that is also an input
+/// is refused before anything is read or written.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::MetadataExt;
+        match (std::fs::metadata(a), std::fs::metadata(b)) {
+            (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+            _ => false,
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        match (a.canonicalize(), b.canonicalize()) {
+            (Ok(x), Ok(y)) => x == y,
+            _ => false,
+        }
+    }
+}
+
+/// Refuse an output that is one of the inputs, naming both flags.
+pub fn refuse_overwriting_inputs(
+    outputs: &[(&str, Option<&Path>)],
+    inputs: &[(&str, Option<&Path>)],
+) -> Result<()> {
+    for (oname, o) in outputs {
+        for (iname, i) in inputs {
+            if let (Some(o), Some(i)) = (o, i)
+                && same_file(o, i)
+            {
+                return Err(CliError::Flag(format!(
+                    "{oname} {} is also {iname}: the output would overwrite its own input",
+                    o.display()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Longest timeout a flag accepts (seconds): one week.
 pub const MAX_TIMEOUT_S: f64 = 604_800.0;
 

@@ -33,6 +33,7 @@ use chaomask_core::Params;
 use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
 use clap::Parser;
 
+pub use chaomask_channel::shutdown::os_shutdown;
 pub use error::{Result, RxError};
 use lock::{Crc32Note, LockTracker};
 pub use outcome::{Evidence, Outcome, failed_name};
@@ -192,6 +193,22 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
             return Err(RxError::Exists(p.clone()));
         }
     }
+    let from_file = match &endpoint {
+        Endpoint::File { path } => Some(path.as_path()),
+        _ => None,
+    };
+    chaomask_cli::refuse_overwriting_inputs(
+        &[
+            ("--output", args.output.as_deref()),
+            ("--metrics-json", args.metrics_json.as_deref()),
+            ("--output (as .failed)", kept.as_deref()),
+        ],
+        &[
+            ("--from", from_file),
+            ("--reference", args.reference.as_deref()),
+            ("--key", args.model.key.as_deref()),
+        ],
+    )?;
     let model = args.model.resolve()?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -272,29 +289,6 @@ fn default_threshold(wire: &WireFormat) -> f64 {
         WireFormat::F64 => 1e-9,
         WireFormat::F32 => 1e-5,
         WireFormat::Pcm16 { sync_scale, .. } => 8.0 * sync_scale / 32767.0,
-    }
-}
-
-/// Ctrl-C (SIGINT) or SIGTERM, whichever comes first; its name.
-pub async fn os_shutdown() -> String {
-    #[cfg(unix)]
-    {
-        use tokio::signal::unix::{SignalKind, signal};
-        match signal(SignalKind::terminate()) {
-            Ok(mut term) => tokio::select! {
-                _ = tokio::signal::ctrl_c() => "Ctrl-C (SIGINT)".to_string(),
-                _ = term.recv() => "SIGTERM".to_string(),
-            },
-            Err(_) => {
-                let _ = tokio::signal::ctrl_c().await;
-                "Ctrl-C (SIGINT)".to_string()
-            }
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-        "Ctrl-C".to_string()
     }
 }
 

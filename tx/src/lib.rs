@@ -158,7 +158,14 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
         .enable_all()
         .build()
         .map_err(TxError::Runtime)?;
-    let report = rt.block_on(stream(args, &endpoint, &mut plan, t0))?;
+    // A signal drops the stream where it stands: a transmission file's
+    // temporary is removed with it.
+    let report = rt.block_on(async {
+        tokio::select! {
+            r = stream(args, &endpoint, &mut plan, t0) => r,
+            why = chaomask_channel::shutdown::os_shutdown() => Err(TxError::Stopped(why)),
+        }
+    })?;
     if !args.quiet {
         if args.json {
             let json = serde_json::to_string_pretty(&report).map_err(TxError::Report)?;

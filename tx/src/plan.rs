@@ -92,6 +92,16 @@ fn scan_audio(path: &std::path::Path) -> Result<AudioScan> {
 
 impl TxPlan {
     pub fn new(args: &TxArgs, endpoint: &Endpoint) -> Result<TxPlan> {
+        if let Endpoint::File { path } = endpoint {
+            chaomask_cli::refuse_overwriting_inputs(
+                &[("--to", Some(path.as_path()))],
+                &[
+                    ("--input", args.input.as_deref()),
+                    ("--text-file", args.text_file.as_deref()),
+                    ("--key", args.model.key.as_deref()),
+                ],
+            )?;
+        }
         let model = args.model.resolve()?;
         let mut notes = Vec::new();
         finite("--level-db", args.level_db)?;
