@@ -468,3 +468,41 @@ fn signals_stop_tx_and_rx_and_leave_no_temporary_file() {
         let _ = wait(tx, Duration::from_secs(20));
     }
 }
+
+#[test]
+fn a_udp_spoofer_sending_first_captures_nothing_and_strays_are_ignored() {
+    let speech = sample("speech-16k-mono-s16.wav");
+    let rx = start_rx("udp", &["--reference", &s(&speech)]);
+    let to = rx.addr.trim_start_matches("udp://").to_string();
+    // A spoofed header (another stream id) and a stray datagram first.
+    let spoof = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let mut dgram = 666u64.to_le_bytes().to_vec();
+    dgram.extend(raw(&[Frame::Header(claim(1000))]));
+    spoof.send_to(&dgram, &to).unwrap();
+    spoof.send_to(b"hello", &to).unwrap();
+    let tx = run(&["tx", "--to", &rx.addr, "--input", &s(&speech), "--quiet"]);
+    assert!(tx.status.success(), "{}", stderr(&tx));
+    let (code, j, err) = rx.finish();
+    assert_eq!(code, Some(0), "{err}\n{j}");
+    assert!(num(&j, "snr_db") > 100.0, "{j}");
+    assert!(num(&j, "ignored_datagrams") >= 2.0, "{j}");
+}
+
+#[test]
+fn a_receiver_given_a_stream_id_accepts_no_other() {
+    let rx = start_rx_waiting("udp", 2, &["--stream-id", "00000000000000aa"]);
+    let tx = run(&[
+        "tx",
+        "--to",
+        &rx.addr,
+        "--text",
+        "hi",
+        "--quiet",
+        "--stream-id",
+        "bb",
+    ]);
+    assert!(tx.status.success(), "{}", stderr(&tx));
+    let (code, _, err) = rx.finish();
+    assert_eq!(code, Some(3), "{err}");
+    assert!(err.contains("another stream (id 00000000000000bb"), "{err}");
+}

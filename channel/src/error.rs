@@ -33,6 +33,14 @@ pub enum ChannelError {
         #[source]
         source: io::Error,
     },
+    #[error(
+        "no UDP stream arrived in {after:?}: {ignored} datagrams were ignored, the last because {last}"
+    )]
+    NoUdpStream {
+        after: Duration,
+        ignored: u64,
+        last: String,
+    },
     #[error("timed out after {after:?} while {during}")]
     Timeout {
         during: &'static str,

@@ -11,7 +11,7 @@ use bytes::BytesMut;
 use chaomask_channel::transport::udp::udp_max_pairs;
 use chaomask_channel::transport::{UdpReceiver, UdpSender};
 use chaomask_channel::{
-    ChannelError, Crc, Data, End, Frame, FrameError, RecvOptions, SampleKind, UdpStats, WireFormat,
+    ChannelError, Crc, Data, End, Frame, RecvOptions, SampleKind, UdpStats, WireFormat,
 };
 use tokio::net::UdpSocket;
 use tokio::time::timeout;
@@ -24,6 +24,7 @@ fn opts(idle_ms: u64, window: usize) -> RecvOptions {
         read_timeout: None,
         udp_idle_timeout: Duration::from_millis(idle_ms),
         udp_reorder_window: window,
+        udp_stream_id: None,
     }
 }
 
@@ -62,12 +63,22 @@ fn header() -> Frame {
     Frame::Header(common::header(WireFormat::F32))
 }
 
-/// Sends each frame as one datagram, exactly in the order given.
+/// The stream id of the hand-made streams below.
+const ID: u64 = 0x5eed_0000_0000_0001;
+
+/// Sends each frame as one datagram (stream [`ID`]), exactly in the order
+/// given.
 async fn send_raw(to: SocketAddr, frames: &[Frame]) {
     let s = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    send_from(&s, to, ID, frames).await;
+}
+
+/// Sends each frame as one datagram of stream `id` from socket `s`.
+async fn send_from(s: &UdpSocket, to: SocketAddr, id: u64, frames: &[Frame]) {
     let mut buf = BytesMut::new();
     for f in frames {
         buf.clear();
+        buf.extend_from_slice(&id.to_le_bytes());
         f.encode(&mut buf);
         s.send_to(&buf, to).await.unwrap();
     }
@@ -92,7 +103,7 @@ async fn a_stream_round_trips_and_big_frames_are_split() {
     let frames = common::stream(WireFormat::F64, 5 * 4096 + 17, 4096);
     let to_send = frames.clone();
     let sender = tokio::spawn(async move {
-        let mut tx = UdpSender::connect(&addr.to_string()).await?;
+        let mut tx = UdpSender::connect(&addr.to_string(), None).await?;
         for f in &to_send {
             tx.send(f).await?;
             // Give the receiver a moment so loopback buffers never overflow.
@@ -239,43 +250,77 @@ async fn a_lost_end_frame_ends_the_stream_after_the_idle_timeout() {
 }
 
 #[tokio::test]
-async fn garbage_wrong_versions_and_partial_datagrams_are_errors() {
-    let (mut rx, addr) = UdpReceiver::bind("127.0.0.1:0", &opts(200, 256))
-        .await
-        .unwrap();
+async fn garbage_wrong_versions_and_partial_datagrams_are_ignored_and_counted() {
     let s = UdpSocket::bind("127.0.0.1:0").await.unwrap();
-    s.send_to(b"hello there", addr).await.unwrap();
-    let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();
-    assert!(
-        matches!(err, ChannelError::Frame(FrameError::BadMagic { .. })),
-        "{err}"
-    );
-
-    let (mut rx, addr) = UdpReceiver::bind("127.0.0.1:0", &opts(200, 256))
-        .await
-        .unwrap();
-    let mut buf = BytesMut::new();
-    header().encode(&mut buf);
-    buf[4] = chaomask_channel::VERSION + 1;
-    s.send_to(&buf, addr).await.unwrap();
-    let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();
-    assert!(
-        matches!(
-            err,
-            ChannelError::Frame(FrameError::VersionMismatch {
-                got: 3,
-                expected: 2
-            })
-        ),
-        "{err}"
-    );
-
-    let (mut rx, addr) = UdpReceiver::bind("127.0.0.1:0", &opts(200, 256))
-        .await
-        .unwrap();
+    let mut wrong_version = BytesMut::new();
+    wrong_version.extend_from_slice(&ID.to_le_bytes());
+    header().encode(&mut wrong_version);
+    wrong_version[8 + 4] = chaomask_channel::VERSION + 1;
     let mut short = BytesMut::new();
+    short.extend_from_slice(&ID.to_le_bytes());
     header().encode(&mut short);
+    // Strays before, between and after a real stream: none is fatal.
+    let (mut rx, addr) = UdpReceiver::bind("127.0.0.1:0", &opts(200, 256))
+        .await
+        .unwrap();
+    s.send_to(b"hello", addr).await.unwrap();
+    s.send_to(&wrong_version, addr).await.unwrap();
+    send_from(&s, addr, ID, &[header(), data(0)]).await;
     s.send_to(&short[..20], addr).await.unwrap();
+    send_from(&s, addr, ID, &[data(1), end(2)]).await;
+    let got = drain(&mut rx).await.unwrap();
+    assert_eq!(seqs(&got), vec![0, 1]);
+    assert_eq!(rx.stats().strays, 3, "{:?}", rx.stats());
+    // Only strays: the error says why they were ignored.
+    let (mut rx, addr) = UdpReceiver::bind(
+        "127.0.0.1:0",
+        &RecvOptions {
+            accept_timeout: Some(Duration::from_millis(300)),
+            ..opts(200, 256)
+        },
+    )
+    .await
+    .unwrap();
+    s.send_to(&wrong_version, addr).await.unwrap();
     let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();
-    assert!(matches!(err, ChannelError::BadDatagram { .. }), "{err}");
+    assert!(
+        matches!(err, ChannelError::NoUdpStream { ignored: 1, .. }),
+        "{err}"
+    );
+    assert!(err.to_string().contains("version 3"), "{err}");
+}
+
+#[tokio::test]
+async fn a_spoofed_header_sent_first_does_not_capture_the_receiver() {
+    let (mut rx, addr) = UdpReceiver::bind("127.0.0.1:0", &opts(200, 256))
+        .await
+        .unwrap();
+    let spoofer = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let real = UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    send_from(&spoofer, addr, 666, &[header()]).await;
+    send_from(&real, addr, ID, &[header(), data(0)]).await;
+    // Once bound, the spoofer's data (and a second stream id from the real
+    // peer) are foreign.
+    send_from(&spoofer, addr, 666, &[data(1)]).await;
+    send_from(&real, addr, 777, &[data(1)]).await;
+    send_from(&real, addr, ID, &[data(1), end(2)]).await;
+    let got = drain(&mut rx).await.unwrap();
+    assert_eq!(seqs(&got), vec![0, 1]);
+    assert_eq!(rx.peer(), Some(real.local_addr().unwrap()));
+    assert_eq!(rx.stats().foreign, 3, "{:?}", rx.stats());
+    // With the stream id given, another id is never a candidate.
+    let (mut rx, addr) = UdpReceiver::bind(
+        "127.0.0.1:0",
+        &RecvOptions {
+            udp_stream_id: Some(ID),
+            ..opts(200, 256)
+        },
+    )
+    .await
+    .unwrap();
+    send_from(&spoofer, addr, 666, &[header(), data(0), end(1)]).await;
+    send_from(&real, addr, ID, &[header(), data(0), data(1), end(2)]).await;
+    let got = drain(&mut rx).await.unwrap();
+    assert_eq!(seqs(&got), vec![0, 1]);
+    assert_eq!(rx.stats().foreign, 3);
 }

@@ -318,6 +318,15 @@ pub fn refuse_overwriting_inputs(
     Ok(())
 }
 
+/// A UDP stream id flag: 16 hex digits (as the transmitter prints it).
+pub fn stream_id(name: &str, s: &str) -> Result<u64> {
+    u64::from_str_radix(s.trim_start_matches("0x"), 16).map_err(|_| {
+        CliError::Flag(format!(
+            "{name} `{s}` is not a stream id (up to 16 hex digits, as chaomask-tx prints it)"
+        ))
+    })
+}
+
 /// Longest timeout a flag accepts (seconds): one week.
 pub const MAX_TIMEOUT_S: f64 = 604_800.0;
 

@@ -104,6 +104,11 @@ pub struct RxArgs {
     /// Seconds to wait for the sender (network endpoints).
     #[arg(long, default_value_t = 60.0)]
     pub accept_timeout_s: f64,
+    /// UDP: accept only this stream id (16 hex digits, as chaomask-tx
+    /// prints it). Default: the first stream that sends a header and then
+    /// data.
+    #[arg(long)]
+    pub stream_id: Option<String>,
     /// Seconds of silence mid-stream before giving up.
     #[arg(long, default_value_t = 10.0)]
     pub read_timeout_s: f64,
@@ -325,6 +330,11 @@ async fn receive(
             "--read-timeout-s",
             args.read_timeout_s,
         )?),
+        udp_stream_id: args
+            .stream_id
+            .as_deref()
+            .map(|s| chaomask_cli::stream_id("--stream-id", s))
+            .transpose()?,
         ..RecvOptions::default()
     };
     let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, &opts, &audio::options(args))
@@ -589,6 +599,7 @@ async fn receive(
         samples_lost: lost,
         duplicates: udp.map(|u| u.duplicates).unwrap_or(0),
         reordered: udp.map(|u| u.reordered).unwrap_or(0),
+        ignored_datagrams: udp.map(|u| u.foreign + u.strays).unwrap_or(0),
         gaps,
         resync_max_s: resync.iter().copied().reduce(f64::max),
         resync_mean_s: (!resync.is_empty())

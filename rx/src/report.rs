@@ -35,6 +35,8 @@ pub struct RxReport {
     pub samples_lost: u64,
     pub duplicates: u64,
     pub reordered: u64,
+    /// UDP datagrams ignored: another stream, another peer, not a frame.
+    pub ignored_datagrams: u64,
     pub gaps: u64,
     pub resync_max_s: Option<f64>,
     pub resync_mean_s: Option<f64>,
@@ -94,6 +96,13 @@ pub(crate) fn format_report(r: &RxReport) -> String {
         "  received {} samples in {} frames; lost {} samples ({} frames, {} gaps); duplicates {}, reordered {}",
         r.samples, r.frames, r.samples_lost, r.frames_lost, r.gaps, r.duplicates, r.reordered
     );
+    if r.ignored_datagrams > 0 {
+        let _ = writeln!(
+            s,
+            "  ignored {} datagrams (another stream or peer, or not a frame)",
+            r.ignored_datagrams
+        );
+    }
     let _ = match r.sync_time_s {
         Some(t) => writeln!(
             s,

@@ -78,6 +78,11 @@ pub struct Listening {
 }
 
 pub fn start_rx(scheme: &str, args: &[&str]) -> Listening {
+    start_rx_waiting(scheme, 30, args)
+}
+
+/// [`start_rx`] waiting at most `accept_s` seconds for a sender.
+pub fn start_rx_waiting(scheme: &str, accept_s: u32, args: &[&str]) -> Listening {
     let mut child = Command::new(exe())
         .arg("rx")
         .args([
@@ -85,7 +90,7 @@ pub fn start_rx(scheme: &str, args: &[&str]) -> Listening {
             &format!("{scheme}://127.0.0.1:0"),
             "--json",
             "--accept-timeout-s",
-            "30",
+            &accept_s.to_string(),
         ])
         .args(args)
         .stdin(Stdio::null())

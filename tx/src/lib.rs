@@ -103,6 +103,11 @@ pub struct TxArgs {
     /// Give up connecting after this many seconds.
     #[arg(long, default_value_t = 5.0)]
     pub connect_timeout_s: f64,
+    /// UDP: send under this stream id (16 hex digits; default: drawn at
+    /// random and printed, so that `chaomask-rx --stream-id` can insist on
+    /// it).
+    #[arg(long)]
+    pub stream_id: Option<String>,
     /// Give up when the receiver takes no data for this many seconds (a
     /// stopped or stalled receiver).
     #[arg(long, default_value_t = 30.0)]
@@ -138,6 +143,8 @@ pub struct TxReport {
     pub frames: u64,
     pub crc32: u32,
     pub wire: String,
+    /// The UDP session's stream id (16 hex digits).
+    pub stream_id: Option<String>,
     pub impair: Option<String>,
     pub impair_seed: u64,
     pub notes: Vec<String>,
@@ -186,6 +193,11 @@ async fn stream(
     let opts = SendOptions {
         force: args.force,
         connect_timeout: chaomask_cli::timeout("--connect-timeout-s", args.connect_timeout_s)?,
+        udp_stream_id: args
+            .stream_id
+            .as_deref()
+            .map(|s| chaomask_cli::stream_id("--stream-id", s))
+            .transpose()?,
     };
     let mut sender = FrameSender::open_with(endpoint, &opts, &audio::options(args, plan))
         .await
@@ -195,6 +207,7 @@ async fn stream(
             source,
         })?;
     let mut impair = plan.impairments(args)?;
+    let stream_id = sender.udp_stream_id();
     if let (Some(spec), FrameSender::Udp(u)) = (&plan.impair_spec, &mut sender)
         && !spec.packet.is_none()
     {
@@ -291,6 +304,7 @@ async fn stream(
         frames: seq,
         crc32: end.crc32,
         wire: format!("{:?}", plan.header.wire),
+        stream_id: stream_id.map(|id| format!("{id:016x}")),
         impair: plan.impair_spec.as_ref().map(|s| s.to_string()),
         impair_seed: args.impair_seed,
         notes: plan.notes.clone(),
@@ -350,6 +364,9 @@ fn print_report(r: &TxReport) {
         "  sent {} samples ({} message) in {} frames, wire {}, crc32 {:08x}",
         r.total_samples, r.message_samples, r.frames, r.wire, r.crc32
     );
+    if let Some(id) = &r.stream_id {
+        println!("  UDP stream id {id} (chaomask-rx --stream-id {id} accepts only it)");
+    }
     for n in &r.notes {
         println!("  note: {n}");
     }

@@ -38,6 +38,8 @@ pub struct SendOptions {
     pub force: bool,
     /// Give up connecting after this long (TCP).
     pub connect_timeout: Duration,
+    /// UDP: the stream id to send under (default: drawn at random).
+    pub udp_stream_id: Option<u64>,
 }
 
 impl Default for SendOptions {
@@ -45,6 +47,7 @@ impl Default for SendOptions {
         SendOptions {
             force: false,
             connect_timeout: Duration::from_secs(5),
+            udp_stream_id: None,
         }
     }
 }
@@ -199,6 +202,9 @@ pub struct RecvOptions {
     pub udp_idle_timeout: Duration,
     /// UDP: most out-of-order frames held while waiting for a gap to fill.
     pub udp_reorder_window: usize,
+    /// UDP: accept only this stream id (the transmitter prints its own);
+    /// `None` binds to the first stream that sends a header and then data.
+    pub udp_stream_id: Option<u64>,
 }
 
 impl Default for RecvOptions {
@@ -208,6 +214,7 @@ impl Default for RecvOptions {
             read_timeout: Some(Duration::from_secs(10)),
             udp_idle_timeout: Duration::from_secs(2),
             udp_reorder_window: 256,
+            udp_stream_id: None,
         }
     }
 }
@@ -241,7 +248,9 @@ impl FrameSender {
             Endpoint::Tcp { addr } => {
                 FrameSender::Tcp(TcpSender::connect(addr, opts.connect_timeout).await?)
             }
-            Endpoint::Udp { addr } => FrameSender::Udp(UdpSender::connect(addr).await?),
+            Endpoint::Udp { addr } => {
+                FrameSender::Udp(UdpSender::connect(addr, opts.udp_stream_id).await?)
+            }
             Endpoint::File { path } => FrameSender::File(FileSender::create(path, opts.force)?),
             #[cfg(feature = "audio")]
             Endpoint::Audio { device } => {
@@ -253,6 +262,14 @@ impl FrameSender {
     }
 
     /// Sends one frame. Frames are validated first (see [`Frame::validate`]).
+    /// The UDP stream id this sender uses (UDP only).
+    pub fn udp_stream_id(&self) -> Option<u64> {
+        match self {
+            FrameSender::Udp(u) => Some(u.stream_id()),
+            _ => None,
+        }
+    }
+
     pub async fn send(&mut self, frame: &Frame) -> Result<(), ChannelError> {
         match self {
             FrameSender::Tcp(s) => s.send(frame).await,

@@ -1,13 +1,23 @@
-//! UDP transport: one frame per datagram.
+//! UDP transport: one frame per datagram, in a session envelope.
 //!
-//! The sender re-chunks Data frames so each datagram stays under
-//! [`UDP_MAX_DATAGRAM`] bytes and numbers the datagrams itself (`seq` from
-//! 0, `first_sample` kept exact); Header and End go out
-//! [`UDP_REPEAT`] times, and End's `total_frames` counts datagrams. The
-//! receiver locks onto the first peer it hears, puts Data frames back in
-//! order through a bounded reorder buffer, drops duplicates, and declares a
-//! gap lost once the buffer is full or the sender falls silent for the idle
-//! timeout, keeping score in [`UdpStats`].
+//! Every datagram is `[stream id: u64 LE][one encoded frame]`. The sender
+//! picks the stream id at random (or is given one) and re-chunks Data
+//! frames so each datagram stays under [`UDP_MAX_DATAGRAM`] bytes, numbering
+//! the datagrams itself (`seq` from 0, `first_sample` kept exact); Header
+//! and End go out [`UDP_REPEAT`] times, and End's `total_frames` counts
+//! datagrams.
+//!
+//! The receiver binds to one stream: a (source address, stream id) whose
+//! Header arrived *and* that then sends data (or its End). A header alone
+//! binds nothing, so one spoofed header datagram sent first no longer
+//! captures a reception; with [`RecvOptions::udp_stream_id`] only that id
+//! is accepted at all. Once bound, datagrams from another source or with
+//! another id, and datagrams that are not one well-formed frame, are
+//! ignored and counted ([`UdpStats::foreign`], [`UdpStats::strays`]), never
+//! fatal. It puts Data frames back in order through a bounded reorder
+//! buffer, drops duplicates, and declares a gap lost once the buffer is
+//! full or the sender falls silent for the idle timeout, keeping score in
+//! [`UdpStats`].
 
 use std::collections::{BTreeMap, VecDeque};
 use std::io;
@@ -24,6 +34,11 @@ use crate::transport::RecvOptions;
 
 /// Upper bound on one datagram, well under the 65 507-byte UDP limit.
 pub const UDP_MAX_DATAGRAM: usize = 60_000;
+/// Bytes of the session envelope before each frame: the stream id.
+pub const UDP_ENVELOPE: usize = 8;
+/// Most streams a receiver keeps as candidates (a header seen, no data
+/// yet) before it binds to one.
+pub const UDP_MAX_CANDIDATES: usize = 8;
 /// Header and End frames are sent this many times.
 pub const UDP_REPEAT: usize = 3;
 /// How many recently skipped gaps are remembered to tell late frames from duplicates.
@@ -38,7 +53,7 @@ const AFTER_END_GRACE: Duration = Duration::from_millis(100);
 
 /// Most pairs one datagram carries for `kind`: 7496 (F32) or 3748 (F64).
 pub const fn udp_max_pairs(kind: SampleKind) -> usize {
-    (UDP_MAX_DATAGRAM - PREFIX_LEN - 24) / (2 * kind.width())
+    (UDP_MAX_DATAGRAM - UDP_ENVELOPE - PREFIX_LEN - 24) / (2 * kind.width())
 }
 
 /// Sends frames to one UDP peer.
@@ -48,6 +63,7 @@ pub struct UdpSender {
     addr: String,
     buf: BytesMut,
     seq: u64,
+    stream_id: u64,
     /// Seeded datagram loss, reordering and duplication (experiments only).
     impair: Option<crate::impair::PacketScheduler<bytes::Bytes>>,
     outgoing: Vec<bytes::Bytes>,
@@ -55,8 +71,10 @@ pub struct UdpSender {
 
 impl UdpSender {
     /// Binds an ephemeral local port of the right family and connects it to
-    /// `addr`, so ICMP "port unreachable" surfaces as an error.
-    pub async fn connect(addr: &str) -> Result<UdpSender, ChannelError> {
+    /// `addr`, so ICMP "port unreachable" surfaces as an error. The stream
+    /// id is `stream_id`, or drawn from the operating system's random
+    /// source (deliberately not seeded: it must not be guessable).
+    pub async fn connect(addr: &str, stream_id: Option<u64>) -> Result<UdpSender, ChannelError> {
         let target = tokio::net::lookup_host(addr)
             .await
             .map_err(|source| ChannelError::Connect {
@@ -91,9 +109,15 @@ impl UdpSender {
             addr: addr.to_string(),
             buf: BytesMut::with_capacity(UDP_MAX_DATAGRAM),
             seq: 0,
+            stream_id: stream_id.unwrap_or_else(rand::random),
             impair: None,
             outgoing: Vec::new(),
         })
+    }
+
+    /// This stream's id (in every datagram's envelope).
+    pub fn stream_id(&self) -> u64 {
+        self.stream_id
     }
 
     /// Apply seeded loss, reordering and duplication to Data datagrams from
@@ -140,6 +164,7 @@ impl UdpSender {
                     self.seq += 1;
                     if self.impair.is_some() {
                         self.buf.clear();
+                        self.buf.extend_from_slice(&self.stream_id.to_le_bytes());
                         piece.encode(&mut self.buf);
                         let dgram = self.buf.split().freeze();
                         let mut out = std::mem::take(&mut self.outgoing);
@@ -173,6 +198,7 @@ impl UdpSender {
 
     async fn send_one(&mut self, frame: &Frame) -> Result<(), ChannelError> {
         self.buf.clear();
+        self.buf.extend_from_slice(&self.stream_id.to_le_bytes());
         frame.encode(&mut self.buf);
         let b = std::mem::take(&mut self.buf);
         let r = self.send_bytes(&b).await;
@@ -208,8 +234,11 @@ pub struct UdpStats {
     pub lost_samples: u64,
     /// Data frames that arrived after their gap had been declared lost.
     pub late: u64,
-    /// Datagrams ignored because they came from another peer.
+    /// Datagrams ignored because they came from another peer or carried
+    /// another stream id.
     pub foreign: u64,
+    /// Datagrams ignored because they were not one well-formed frame.
+    pub strays: u64,
 }
 
 /// Receives one UDP stream and yields its frames in order.
@@ -218,6 +247,14 @@ pub struct UdpReceiver {
     socket: UdpSocket,
     buf: Vec<u8>,
     peer: Option<SocketAddr>,
+    /// The bound stream's id (with `peer`), or the only one accepted.
+    stream_id: Option<u64>,
+    /// Streams whose Header arrived, not yet bound (at most
+    /// [`UDP_MAX_CANDIDATES`]).
+    candidates: VecDeque<(SocketAddr, u64, crate::frame::Header)>,
+    /// Why the last datagram was ignored (for the error when no stream
+    /// ever arrives).
+    last_ignored: Option<String>,
     accept_timeout: Option<Duration>,
     idle_timeout: Duration,
     window: usize,
@@ -238,6 +275,21 @@ pub struct UdpReceiver {
 /// drop datagrams. The kernel caps it at `net.core.rmem_max` (Linux: 4 MiB
 /// on most machines; asking is best effort).
 pub const RECV_BUFFER_BYTES: usize = 4 << 20;
+
+/// A datagram's stream id and its one frame; `Err` says why it is not.
+fn parse_datagram(b: &[u8]) -> Result<(u64, Frame), String> {
+    if b.len() < UDP_ENVELOPE {
+        return Err("shorter than the session envelope".into());
+    }
+    let id = u64::from_le_bytes(b[..UDP_ENVELOPE].try_into().expect("8 bytes"));
+    let mut bytes = BytesMut::from(&b[UDP_ENVELOPE..]);
+    match Frame::decode(&mut bytes) {
+        Ok(Some(f)) if bytes.is_empty() => Ok((id, f)),
+        Ok(Some(_)) => Err(format!("{} stray bytes after the frame", bytes.len())),
+        Ok(None) => Err("only part of a frame".into()),
+        Err(e) => Err(e.to_string()),
+    }
+}
 
 /// Bind the first address `addr` resolves to, with a receive buffer of
 /// `recv_buffer` bytes (best effort).
@@ -283,6 +335,9 @@ impl UdpReceiver {
                 socket,
                 buf: vec![0; 65_536],
                 peer: None,
+                stream_id: opts.udp_stream_id,
+                candidates: VecDeque::new(),
+                last_ignored: None,
                 accept_timeout: opts.accept_timeout,
                 idle_timeout: opts.udp_idle_timeout,
                 window: opts.udp_reorder_window.max(1),
@@ -357,9 +412,17 @@ impl UdpReceiver {
             };
             match got {
                 None if self.peer.is_none() => {
-                    return Err(ChannelError::Timeout {
-                        during: "waiting for a UDP sender",
-                        after: wait.unwrap_or_default(),
+                    let after = wait.unwrap_or_default();
+                    return Err(match self.last_ignored.take() {
+                        Some(last) => ChannelError::NoUdpStream {
+                            after,
+                            ignored: self.stats.strays + self.stats.foreign,
+                            last,
+                        },
+                        None => ChannelError::Timeout {
+                            during: "waiting for a UDP sender",
+                            after,
+                        },
                     });
                 }
                 None => self.on_idle()?,
@@ -370,37 +433,28 @@ impl UdpReceiver {
     }
 
     fn on_datagram(&mut self, n: usize, from: SocketAddr) -> Result<(), ChannelError> {
-        match self.peer {
-            None => self.peer = Some(from),
-            Some(p) if p != from => {
-                self.stats.foreign += 1;
+        // The envelope and exactly one well-formed frame, or a stray.
+        let (id, frame) = match parse_datagram(&self.buf[..n]) {
+            Ok(p) => p,
+            Err(why) => {
+                self.stats.strays += 1;
+                self.last_ignored =
+                    Some(format!("it was not a frame ({n} bytes from {from}: {why})"));
                 return Ok(());
             }
-            Some(_) => {}
-        }
-        let mut bytes = BytesMut::from(&self.buf[..n]);
-        let frame = match Frame::decode(&mut bytes)? {
-            None => {
-                return Err(ChannelError::BadDatagram {
-                    from,
-                    why: format!("{n} bytes hold only part of a frame"),
-                });
-            }
-            Some(_) if !bytes.is_empty() => {
-                return Err(ChannelError::BadDatagram {
-                    from,
-                    why: format!("{} stray bytes after the frame", bytes.len()),
-                });
-            }
-            Some(f) => f,
         };
+        if self.stream_id.is_some_and(|want| want != id) || self.peer.is_some_and(|p| p != from) {
+            self.stats.foreign += 1;
+            self.last_ignored = Some(format!(
+                "it belonged to another stream (id {id:016x} from {from})"
+            ));
+            return Ok(());
+        }
+        if self.peer.is_none() && !self.bind_stream(from, id, &frame) {
+            return Ok(());
+        }
         match frame {
-            Frame::Header(h) => {
-                if !self.header_seen {
-                    self.header_seen = true;
-                    self.ready.push_back(Frame::Header(h));
-                }
-            }
+            Frame::Header(_) => {}
             Frame::End(e) => {
                 if self.end.is_none() {
                     self.end = Some(e);
@@ -409,6 +463,48 @@ impl UdpReceiver {
             Frame::Data(d) => self.on_data(d),
         }
         Ok(())
+    }
+
+    /// Before the receiver is bound: a Header makes (`from`, `id`) a
+    /// candidate; Data or End from a candidate binds to it (its Header is
+    /// delivered first). Returns whether the frame belongs to the bound
+    /// stream.
+    fn bind_stream(&mut self, from: SocketAddr, id: u64, frame: &Frame) -> bool {
+        let known = self
+            .candidates
+            .iter()
+            .position(|(a, i, _)| *a == from && *i == id);
+        match (frame, known) {
+            (Frame::Header(h), None) => {
+                if self.candidates.len() == UDP_MAX_CANDIDATES {
+                    self.candidates.pop_front();
+                }
+                self.candidates.push_back((from, id, h.clone()));
+                self.last_ignored = Some(format!(
+                    "stream {id:016x} from {from} sent a header but no data after it"
+                ));
+                false
+            }
+            (Frame::Header(_), Some(_)) => false,
+            (_, Some(k)) => {
+                let (_, _, h) = self.candidates.remove(k).expect("index from position");
+                self.stats.foreign += self.candidates.len() as u64;
+                self.candidates.clear();
+                self.peer = Some(from);
+                self.stream_id = Some(id);
+                self.header_seen = true;
+                self.ready.push_back(Frame::Header(h));
+                true
+            }
+            // Data before any Header of its stream: nothing to bind to.
+            (_, None) => {
+                self.stats.foreign += 1;
+                self.last_ignored = Some(format!(
+                    "stream {id:016x} from {from} sent data before any header"
+                ));
+                false
+            }
+        }
     }
 
     fn on_data(&mut self, d: Data) {
