@@ -506,3 +506,35 @@ fn a_receiver_given_a_stream_id_accepts_no_other() {
     assert_eq!(code, Some(3), "{err}");
     assert!(err.contains("another stream (id 00000000000000bb"), "{err}");
 }
+
+#[test]
+fn a_float_message_beyond_full_scale_comes_back_unclipped() {
+    // +6 dBFS float speech-like tones: legal in a float WAV. It used to be
+    // clipped on reading, and scored against an equally clipped reference.
+    let dir = tempfile::tempdir().unwrap();
+    let msg = dir.path().join("hot.wav");
+    let spec = hound::WavSpec {
+        channels: 1,
+        sample_rate: 16_000,
+        bits_per_sample: 32,
+        sample_format: hound::SampleFormat::Float,
+    };
+    let mut w = hound::WavWriter::create(&msg, spec).unwrap();
+    for i in 0..32_000 {
+        let t = i as f32 / 16_000.0;
+        w.write_sample(2.0 * (std::f32::consts::TAU * 440.0 * t).sin())
+            .unwrap();
+    }
+    w.finalize().unwrap();
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&msg), "--format", "f32"]);
+    let out = dir.path().join("rec.wav");
+    let j = rx_from_file(&t, &["--reference", &s(&msg), "--output", &s(&out)]);
+    assert!(num(&j, "snr_db") > 100.0, "{j}");
+    let peak = hound::WavReader::open(&out)
+        .unwrap()
+        .samples::<f32>()
+        .map(|v| v.unwrap().abs())
+        .fold(0.0f32, f32::max);
+    assert!((peak - 2.0).abs() < 1e-3, "peak {peak}");
+}

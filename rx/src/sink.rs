@@ -336,6 +336,14 @@ impl AudioSink {
                 self.emit(&zeros[..k])?;
             }
         }
+        if let Some(w) = &self.writer
+            && w.clipped() > 0
+        {
+            notes.push(format!(
+                "{} samples were clipped to full scale in the output (its format is integer PCM)",
+                w.clipped()
+            ));
+        }
         Ok(Finished {
             scores: match self.reference {
                 Some(_) => self.metrics.scores(),

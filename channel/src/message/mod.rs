@@ -119,7 +119,9 @@ impl Encoding {
         }
     }
 
-    /// One little-endian sample (`b.len() == width`) to `[-1, 1]`.
+    /// One little-endian sample (`b.len() == width`): integers to
+    /// `[-1, 1)`, floats as they are (a float WAV may legally exceed full
+    /// scale; a non-finite one is the reader's to refuse).
     #[inline]
     fn decode(self, b: &[u8]) -> f64 {
         match self {
@@ -127,17 +129,29 @@ impl Encoding {
             Encoding::I16 => f64::from(i16::from_le_bytes([b[0], b[1]])) / 32768.0,
             Encoding::I24 => f64::from(i32::from_le_bytes([0, b[0], b[1], b[2]]) >> 8) / 8388608.0,
             Encoding::I32 => f64::from(i32::from_le_bytes([b[0], b[1], b[2], b[3]])) / 2147483648.0,
-            Encoding::F32 => {
-                let v = f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-                if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) }
-            }
+            Encoding::F32 => f64::from(f32::from_le_bytes([b[0], b[1], b[2], b[3]])),
         }
     }
 
-    /// Appends one sample, clamped to `[-1, 1]` (NaN as 0) and rounded to
-    /// the nearest code for integer formats.
+    /// Appends one sample: for integer formats clamped to `[-1, 1]` and
+    /// rounded to the nearest code, for float as it is (beyond full scale
+    /// too, as a float WAV may be); NaN is written as 0. Returns whether
+    /// the sample had to be clipped (or was NaN).
     #[inline]
-    fn encode(self, x: f64, out: &mut Vec<u8>) {
+    fn encode(self, x: f64, out: &mut Vec<u8>) -> bool {
+        if self == Encoding::F32 {
+            let finite = x.is_finite() && (x as f32).is_finite();
+            let v = if finite {
+                x as f32
+            } else if x.is_nan() {
+                0.0
+            } else {
+                x.signum() as f32 * f32::MAX
+            };
+            out.extend_from_slice(&v.to_le_bytes());
+            return !finite;
+        }
+        let clipped = !(-1.0..=1.0).contains(&x);
         let x = if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) };
         // `x * 2^(bits-1)` rounds into [-2^(bits-1), 2^(bits-1)]; only +1.0
         // lands one past the top code, hence the upper clamp.
@@ -147,7 +161,8 @@ impl Encoding {
             Encoding::I16 => out.extend_from_slice(&(q(32768.0) as i16).to_le_bytes()),
             Encoding::I24 => out.extend_from_slice(&(q(8388608.0) as i32).to_le_bytes()[..3]),
             Encoding::I32 => out.extend_from_slice(&(q(2147483648.0) as i32).to_le_bytes()),
-            Encoding::F32 => out.extend_from_slice(&(x as f32).to_le_bytes()),
+            Encoding::F32 => unreachable!("written above"),
         }
+        clipped
     }
 }

@@ -23,7 +23,8 @@ const MAX_FMT_LEN: u32 = 64;
 /// Streaming reader of a message WAV: PCM 8/16/24/32-bit integer or 32-bit
 /// float, 1..=32 channels, any rate in 1..=1_000_000 Hz; downmixes to mono
 /// (mean of channels) and normalises to [-1, 1] (i16 / 32768, etc.; float
-/// samples are clamped to [-1, 1], NaN read as 0).
+/// samples are read as they are, beyond full scale too; a NaN or infinite
+/// sample is an error naming it).
 #[derive(Debug)]
 pub struct MessageReader {
     path: PathBuf,
@@ -116,6 +117,22 @@ impl MessageReader {
             }
             out.reserve(n);
             let enc = self.encoding;
+            if enc == Encoding::F32
+                && let Some(i) = self
+                    .raw
+                    .chunks_exact(width)
+                    .position(|b| !enc.decode(b).is_finite())
+            {
+                let frame = self.info.frames - self.frames_left + (i / channels) as u64;
+                return Err(ChannelError::BadMessage {
+                    path: self.path.clone(),
+                    why: format!(
+                        "sample {frame} (channel {}) is {}: not a usable message",
+                        i % channels,
+                        enc.decode(&self.raw[i * width..(i + 1) * width])
+                    ),
+                });
+            }
             if channels == 1 {
                 out.extend(self.raw.chunks_exact(width).map(|b| enc.decode(b)));
             } else {

@@ -106,9 +106,42 @@ fn message_writer_clamps_and_rounds() {
     let (_, y) = read_message(&path).unwrap();
     let want = [32767.0, -32768.0, 32767.0, 0.0, 3.0, 4.0].map(|v| v / 32768.0);
     assert_eq!(y, want);
+    // Float keeps what is beyond full scale (legal in a float WAV); only
+    // NaN is changed, and counted.
     let path = dir.path().join("clamp-f32.wav");
-    write_file(&path, 8000, 32, true, &[1.5, -2.0, f64::NAN]);
-    assert_eq!(read_message(&path).unwrap().1, [1.0, -1.0, 0.0]);
+    let mut w = MessageWriter::create(&path, 8000, 32, true, false).unwrap();
+    w.write(&[1.5, -2.0, f64::NAN]).unwrap();
+    assert_eq!(w.clipped(), 1);
+    w.finish().unwrap();
+    assert_eq!(read_message(&path).unwrap().1, [1.5, -2.0, 0.0]);
+    let path = dir.path().join("count-s16.wav");
+    let mut w = MessageWriter::create(&path, 8000, 16, false, false).unwrap();
+    w.write(&[1.5, 0.5, -1.0, -1.25]).unwrap();
+    assert_eq!(w.clipped(), 2);
+}
+
+#[test]
+fn a_float_message_that_is_not_finite_is_refused_naming_the_sample() {
+    let dir = tempfile::tempdir().unwrap();
+    for (bad, name) in [(f32::NAN, "NaN"), (f32::INFINITY, "inf")] {
+        let path = dir.path().join(format!("{name}.wav"));
+        let spec = hound::WavSpec {
+            channels: 2,
+            sample_rate: 8000,
+            bits_per_sample: 32,
+            sample_format: hound::SampleFormat::Float,
+        };
+        let mut h = hound::WavWriter::create(&path, spec).unwrap();
+        for i in 0..100 {
+            h.write_sample(if i == 77 { bad } else { 0.25 }).unwrap();
+        }
+        h.finalize().unwrap();
+        let e = read_message(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("sample 38 (channel 1)") && e.contains(name),
+            "{e}"
+        );
+    }
 }
 
 #[test]

@@ -18,8 +18,9 @@ const WRITE_CHUNK_FRAMES: usize = 16384;
 /// destination's directory and renames into place on `finish`; refuses an
 /// existing destination unless `force`; dropping it without `finish` leaves
 /// no file. `bits`/`float` as in [`WavInfo`](super::WavInfo) (8/16/24/32
-/// int, 32 float); values are clamped to [-1, 1] (NaN written as 0) and
-/// rounded for integer formats.
+/// int, 32 float); integer formats clamp to [-1, 1] and round, float keeps
+/// values beyond full scale; NaN is written as 0. [`MessageWriter::clipped`]
+/// counts the samples that had to be changed.
 ///
 /// Up to 16 bits the header is the plain PCM `fmt `; deeper formats use
 /// `WAVE_FORMAT_EXTENSIBLE` (as Microsoft asks, and as hound does), and float
@@ -35,6 +36,7 @@ pub struct MessageWriter {
     data_len_at: u64,
     fact_at: Option<u64>,
     scratch: Vec<u8>,
+    clipped: u64,
 }
 
 impl MessageWriter {
@@ -80,7 +82,13 @@ impl MessageWriter {
             data_len_at,
             fact_at,
             scratch: Vec::new(),
+            clipped: 0,
         })
+    }
+
+    /// Samples clipped to full scale (or NaN written as 0) so far.
+    pub fn clipped(&self) -> u64 {
+        self.clipped
     }
 
     /// Appends mono samples.
@@ -98,7 +106,7 @@ impl MessageWriter {
         for chunk in samples.chunks(WRITE_CHUNK_FRAMES) {
             self.scratch.clear();
             for &x in chunk {
-                self.encoding.encode(x, &mut self.scratch);
+                self.clipped += u64::from(self.encoding.encode(x, &mut self.scratch));
             }
             self.out
                 .write_all(&self.scratch)
