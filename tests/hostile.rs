@@ -538,3 +538,62 @@ fn a_float_message_beyond_full_scale_comes_back_unclipped() {
         .fold(0.0f32, f32::max);
     assert!((peak - 2.0).abs() < 1e-3, "peak {peak}");
 }
+
+#[test]
+fn a_streamed_wav_on_stdin_goes_through_and_the_message_comes_out_on_stdout() {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    // As sox writes to a pipe: the data length is the 0x7FFFF000 marker.
+    let mut wav = std::fs::read(&speech).unwrap();
+    let data = wav.windows(4).position(|w| w == b"data").unwrap();
+    wav[data + 4..data + 8].copy_from_slice(&0x7FFF_F000u32.to_le_bytes());
+    wav[4..8].copy_from_slice(&0x7FFF_F024u32.to_le_bytes());
+    let t = dir.path().join("t.wav");
+    let mut tx = Command::new(exe())
+        .args([
+            "tx",
+            "--input",
+            "-",
+            "--quiet",
+            "--to",
+            &format!("file:{}", s(&t)),
+        ])
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    tx.stdin.take().unwrap().write_all(&wav).unwrap();
+    let o = wait(tx, Duration::from_secs(60));
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The recovered WAV on stdout, the report on stderr.
+    let o = run(&["rx", "--from", &format!("file:{}", s(&t)), "--output", "-"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let out = dir.path().join("out.wav");
+    std::fs::write(&out, &o.stdout).unwrap();
+    let (a, b) = (
+        hound::WavReader::open(&speech).unwrap(),
+        hound::WavReader::open(&out).unwrap(),
+    );
+    assert_eq!((a.spec(), a.duration()), (b.spec(), b.duration()));
+    assert!(stderr(&o).contains("status: ok"), "{}", stderr(&o));
+    // A failed reception puts nothing on stdout.
+    let key = dir.path().join("k.toml");
+    std::fs::write(
+        &key,
+        "[params]\na_neg = -5.8\nu_neg = 0.7\nu_pos = -0.7\nb = -1.0\nc = -0.589\n",
+    )
+    .unwrap();
+    let o = run(&[
+        "rx",
+        "--from",
+        &format!("file:{}", s(&t)),
+        "--output",
+        "-",
+        "--key",
+        &s(&key),
+    ]);
+    assert_eq!(o.status.code(), Some(6), "{}", stderr(&o));
+    assert!(o.stdout.is_empty());
+}

@@ -152,7 +152,12 @@ pub fn read_bounded(path: &Path, max: u64) -> Result<String> {
         path: path.to_path_buf(),
         source,
     };
-    let file = std::fs::File::open(path).map_err(read_err)?;
+    // `-` is standard input.
+    let file: Box<dyn Read> = if path == Path::new("-") {
+        Box::new(std::io::stdin().lock())
+    } else {
+        Box::new(std::fs::File::open(path).map_err(read_err)?)
+    };
     let mut bytes = Vec::new();
     file.take(max.saturating_add(1))
         .read_to_end(&mut bytes)
@@ -325,6 +330,30 @@ pub fn stream_id(name: &str, s: &str) -> Result<u64> {
             "{name} `{s}` is not a stream id (up to 16 hex digits, as chaomask-tx prints it)"
         ))
     })
+}
+
+/// Standard input copied to a temporary file (removed when dropped), at
+/// most `max` bytes: a message that must be read twice (scanned, then
+/// streamed) can come from a pipe.
+pub fn spool_stdin(max: u64) -> Result<tempfile::NamedTempFile> {
+    let path = Path::new("-");
+    let read_err = |source| CliError::Read {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut tmp = tempfile::NamedTempFile::new().map_err(read_err)?;
+    let n = std::io::copy(
+        &mut std::io::stdin().lock().take(max.saturating_add(1)),
+        tmp.as_file_mut(),
+    )
+    .map_err(read_err)?;
+    if n > max {
+        return Err(CliError::TooLarge {
+            path: path.to_path_buf(),
+            max,
+        });
+    }
+    Ok(tmp)
 }
 
 /// Longest timeout a flag accepts (seconds): one week.

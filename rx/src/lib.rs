@@ -56,7 +56,8 @@ pub struct RxArgs {
     /// be the transmitter's.
     #[arg(long)]
     pub rate: Option<u32>,
-    /// Recovered message: a WAV (audio) or a text file.
+    /// Recovered message: a WAV (audio) or a text file; `-` writes it to
+    /// standard output (the report then goes to standard error).
     #[arg(long)]
     pub output: Option<PathBuf>,
     #[command(flatten)]
@@ -118,6 +119,10 @@ pub struct RxArgs {
     /// Print nothing but the listening line and errors.
     #[arg(long)]
     pub quiet: bool,
+    /// Set when the message goes to standard output: every line of ours
+    /// goes to standard error.
+    #[arg(skip)]
+    pub stdout_is_output: bool,
 }
 
 fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
@@ -144,6 +149,43 @@ fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
 /// (flushed) once a network endpoint is bound, so a parent process can
 /// connect to an OS-chosen port.
 pub fn run(args: &RxArgs) -> Result<RxReport> {
+    if args.list_devices {
+        audio::print_devices()?;
+        return Ok(RxReport::default());
+    }
+    let report = if args.output.as_deref() == Some(std::path::Path::new("-")) {
+        run_to_stdout(args)?
+    } else {
+        reception(args)?
+    };
+    emit(args, &report)?;
+    Ok(report)
+}
+
+/// The report where it was asked for: `--metrics-json`, then stdout (or
+/// stderr when stdout carries the message).
+fn emit(args: &RxArgs, report: &RxReport) -> Result<()> {
+    if let Some(path) = &args.metrics_json {
+        let json = serde_json::to_vec_pretty(report).map_err(RxError::Report)?;
+        chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
+    }
+    if !args.quiet {
+        let text = if args.json {
+            serde_json::to_string_pretty(report).map_err(RxError::Report)? + "\n"
+        } else {
+            format_report(report)
+        };
+        if args.output.as_deref() == Some(std::path::Path::new("-")) {
+            eprint!("{text}");
+        } else {
+            print_stdout(&text)?;
+        }
+    }
+    Ok(())
+}
+
+/// One reception, from the flags to the report (printed by [`run`]).
+fn reception(args: &RxArgs) -> Result<RxReport> {
     if args.list_devices {
         audio::print_devices()?;
         return Ok(RxReport::default());
@@ -226,17 +268,27 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         model.describe(),
         os_shutdown(),
     ))?;
-    if let Some(path) = &args.metrics_json {
-        let json = serde_json::to_vec_pretty(&report).map_err(RxError::Report)?;
-        chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
-    }
-    if !args.quiet {
-        let text = if args.json {
-            serde_json::to_string_pretty(&report).map_err(RxError::Report)? + "\n"
-        } else {
-            format_report(&report)
-        };
-        print_stdout(&text)?;
+    Ok(report)
+}
+
+/// `--output -`: receive into a file in a private temporary folder, and
+/// copy it to standard output only when the reception succeeded (a pipe
+/// cannot take back a failed one, nor patch a WAV header's sizes).
+fn run_to_stdout(args: &RxArgs) -> Result<RxReport> {
+    let spool = tempfile::tempdir().map_err(RxError::Stdout)?;
+    let file = spool.path().join("message");
+    let mut a = args.clone();
+    a.output = Some(file.clone());
+    a.keep_failed = false;
+    a.stdout_is_output = true;
+    let mut report = reception(&a)?;
+    if report.output.is_some() {
+        let mut f = std::fs::File::open(&file).map_err(RxError::Stdout)?;
+        let mut out = std::io::stdout().lock();
+        std::io::copy(&mut f, &mut out)
+            .and_then(|_| out.flush())
+            .map_err(RxError::Stdout)?;
+        report.output = Some("-".into());
     }
     Ok(report)
 }
@@ -344,10 +396,15 @@ async fn receive(
             source,
         })?;
     if let Some(a) = bound {
-        let mut out = std::io::stdout().lock();
-        writeln!(out, "chaomask-rx: listening on {}://{a}", endpoint.scheme())
-            .and_then(|()| out.flush())
-            .map_err(RxError::Stdout)?;
+        let line = format!("chaomask-rx: listening on {}://{a}\n", endpoint.scheme());
+        if args.stdout_is_output {
+            eprint!("{line}");
+        } else {
+            let mut out = std::io::stdout().lock();
+            out.write_all(line.as_bytes())
+                .and_then(|()| out.flush())
+                .map_err(RxError::Stdout)?;
+        }
     }
     audio::announce(&rxch)?;
     let header: Header = match rxch.recv().await.map_err(RxError::NoStream)? {

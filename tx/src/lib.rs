@@ -26,13 +26,15 @@ pub use plan::{MessageSource, TxPlan};
 #[derive(Parser, Debug, Clone)]
 #[command(name = "chaomask-tx", version, about = "chaomask transmitter")]
 pub struct TxArgs {
-    /// Message WAV (PCM 8/16/24/32-bit or 32-bit float, any channels, any rate).
+    /// Message WAV (PCM 8/16/24/32-bit or 32-bit float, any channels, any
+    /// rate); `-` reads it from standard input (a streamed WAV, as sox or
+    /// ffmpeg write to a pipe, is fine).
     #[arg(long, group = "message")]
     pub input: Option<PathBuf>,
     /// Message text (UTF-8).
     #[arg(long, group = "message")]
     pub text: Option<String>,
-    /// Message text from a UTF-8 file.
+    /// Message text from a UTF-8 file (`-`: standard input).
     #[arg(long, group = "message")]
     pub text_file: Option<PathBuf>,
     /// Where to send: tcp://HOST:PORT, udp://HOST:PORT, file:PATH.wav, or
@@ -120,6 +122,10 @@ pub struct TxArgs {
     pub quiet: bool,
 }
 
+/// Most bytes of a message WAV read from standard input (4 GiB, the
+/// largest WAV there is).
+pub const MAX_STDIN_BYTES: u64 = 1 << 32;
+
 /// What was sent.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct TxReport {
@@ -158,6 +164,20 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
         audio::print_devices()?;
         return Ok(TxReport::default());
     }
+    // `--input -`: the message is read twice (scanned, then streamed), so
+    // standard input is spooled to a temporary file first (bounded).
+    let spool;
+    let stdin_args;
+    let args = if args.input.as_deref() == Some(std::path::Path::new("-")) {
+        spool = chaomask_cli::spool_stdin(MAX_STDIN_BYTES)?;
+        stdin_args = TxArgs {
+            input: Some(spool.path().to_path_buf()),
+            ..args.clone()
+        };
+        &stdin_args
+    } else {
+        args
+    };
     let endpoint = Endpoint::parse(&args.to)?;
     let args = &audio::prepare(args, &endpoint)?;
     let mut plan = TxPlan::new(args, &endpoint)?;

@@ -20,6 +20,10 @@ const READ_CHUNK_FRAMES: usize = 8192;
 /// Largest `fmt ` chunk accepted (WAVE_FORMAT_EXTENSIBLE is 40 bytes).
 const MAX_FMT_LEN: u32 = 64;
 
+/// Data-chunk lengths that mean "until the end of the file" (a WAV written
+/// to a pipe).
+pub const STREAMED_DATA_LEN: [u32; 3] = [0, 0x7FFF_F000, u32::MAX];
+
 /// Streaming reader of a message WAV: PCM 8/16/24/32-bit integer or 32-bit
 /// float, 1..=32 channels, any rate in 1..=1_000_000 Hz; downmixes to mono
 /// (mean of channels) and normalises to [-1, 1] (i16 / 32768, etc.; float
@@ -203,14 +207,25 @@ fn parse_until_data<R: Read + Seek>(
                 let Some((mut info, encoding, block_align)) = fmt else {
                     return bad("data chunk before the fmt chunk".into());
                 };
-                if u64::from(len) > chunk.available {
+                // A streamed WAV (sox or ffmpeg writing to a pipe) cannot
+                // patch its sizes and writes a marker instead: 0xFFFFFFFF
+                // (ffmpeg), 0x7FFFF000 (sox) or 0. It means "to the end of
+                // the file", whose length is known here. Any other length
+                // beyond the file is a truncated file.
+                let streamed = STREAMED_DATA_LEN.contains(&len) && chunk.available > 0;
+                let len = if streamed {
+                    chunk.available
+                } else {
+                    u64::from(len)
+                };
+                if len > chunk.available {
                     return Ok(Err(Problem::Truncated {
-                        declared: len.into(),
+                        declared: len,
                         available: chunk.available,
                     }));
                 }
                 // A trailing partial frame is ignored, as players do.
-                info.frames = u64::from(len) / u64::from(block_align);
+                info.frames = len / u64::from(block_align);
                 if info.frames == 0 {
                     return bad(format!(
                         "no audio: the data chunk holds 0 frames ({len} bytes)"
