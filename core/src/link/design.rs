@@ -146,12 +146,11 @@ pub fn discrete_error_spectra(p: &Params, coupling: Coupling, dt: f64) -> [[f64;
 /// 1e-10 for 20 time units; the slowest start counts. (A local exponent is
 /// not enough: in the paper's mode A0 the error e1 is invisible in e2, so
 /// e2 can look locked while e1 is still wrong.) An error if a start does
-/// not lock within 5000 time units.
+/// not lock within 5000 time units, or if the receiver runs off (a
+/// non-finite state counts as running off, never as locked).
 pub fn lock_samples(p: &Params, coupling: Coupling, dt: f64) -> Result<u64, CoreError> {
     let mut x0 = [0.3, 0.1, -0.2];
     crate::lyapunov::settle(p, &mut x0, dt.min(0.05), 100.0)?;
-    let stay = (20.0 / dt).ceil() as u64;
-    let max_n = (5000.0 / dt).ceil() as u64;
     let mut worst = 0;
     for k in 0..8 {
         let f = k as f64 / 7.0;
@@ -160,31 +159,9 @@ pub fn lock_samples(p: &Params, coupling: Coupling, dt: f64) -> Result<u64, Core
             2.5 - 5.0 * f,
             -2.0 + 4.0 * ((3 * k) % 8) as f64 / 7.0,
         ];
-        let mut m = MasterMap::new(*p, dt, Quant::None, x0);
-        let mut s = SlaveMap::with_coupling(*p, coupling, dt, Quant::None, y0);
-        let (mut since, mut locked_at) = (0u64, None);
-        for n in 0..max_n {
-            coupled_step(&mut m, &mut s);
-            let e = (0..3).map(|i| (m.x[i] - s.y[i]).abs()).fold(0.0, f64::max);
-            if !e.is_finite() {
-                break;
-            }
-            if e < 1e-10 {
-                since += 1;
-                if since == 1 {
-                    locked_at = Some(n + 1);
-                }
-                if since >= stay {
-                    break;
-                }
-            } else {
-                since = 0;
-                locked_at = None;
-            }
-        }
-        match locked_at {
-            Some(n) if since >= stay => worst = worst.max(n),
-            _ => {
+        match lock_from(p, coupling, dt, x0, y0) {
+            Some(n) => worst = worst.max(n),
+            None => {
                 return Err(CoreError::OutOfRange {
                     what: "time units per sample".into(),
                     value: dt,
@@ -196,6 +173,50 @@ pub fn lock_samples(p: &Params, coupling: Coupling, dt: f64) -> Result<u64, Core
         }
     }
     Ok(worst)
+}
+
+/// The sample at which the receiver started at `y0` (the master at `x0`)
+/// locked for good, as [`lock_samples`] judges it; `None` if it does not
+/// within the horizon or runs off.
+pub(crate) fn lock_from(
+    p: &Params,
+    coupling: Coupling,
+    dt: f64,
+    x0: [f64; 3],
+    y0: [f64; 3],
+) -> Option<u64> {
+    let stay = (20.0 / dt).ceil() as u64;
+    let mut m = MasterMap::new(*p, dt, Quant::None, x0);
+    let mut s = SlaveMap::with_coupling(*p, coupling, dt, Quant::None, y0);
+    let (mut since, mut locked_at) = (0u64, None);
+    for n in 0..lock_horizon(dt) {
+        coupled_step(&mut m, &mut s);
+        // `f64::max` drops a NaN: folding the components with it, a
+        // receiver that has run off to NaN would read as e = 0, locked.
+        let d = [0, 1, 2].map(|i| (m.x[i] - s.y[i]).abs());
+        if !d.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let e = d.into_iter().fold(0.0, f64::max);
+        if e < 1e-10 {
+            since += 1;
+            if since == 1 {
+                locked_at = Some(n + 1);
+            }
+            if since >= stay {
+                return locked_at;
+            }
+        } else {
+            since = 0;
+            locked_at = None;
+        }
+    }
+    None
+}
+
+/// Samples in the 5000 time units [`lock_samples`] waits for a lock.
+fn lock_horizon(dt: f64) -> u64 {
+    (5000.0 / dt).ceil() as u64
 }
 
 /// Lead-in (samples) for the receiver to lock: the time for an O(10)

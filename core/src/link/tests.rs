@@ -209,3 +209,17 @@ fn carrier_bounds() {
     assert!((dt - 1000.0 / (0.154 * 16000.0)).abs() < 1e-12);
     assert!((0.154 * dt * 16000.0 - 1000.0).abs() < 1e-9);
 }
+
+#[test]
+fn a_receiver_that_runs_off_to_nan_does_not_count_as_locked() {
+    // Folding |y - x| over the states with f64::max drops a NaN, so a
+    // receiver gone to NaN read as a zero error: locked at once.
+    let p = Params::PAPER;
+    let dt = dt_for_carrier(0.154, 1000.0, 16000.0).unwrap();
+    let (c, _) = design_coupling(&p, dt, DESIGN_SIGMA).unwrap();
+    let x0 = master_start(&p, plan::BASE_STATE, 1).unwrap();
+    let lock = |y0| design::lock_from(&p, c, dt, x0, y0);
+    assert_eq!(lock([f64::NAN; 3]), None);
+    assert_eq!(lock([0.0, f64::NAN, 0.0]), None);
+    assert!(lock(receiver_start(2)).is_some());
+}
