@@ -321,6 +321,26 @@ fn text_over_udp_and_over_a_transmission_file_has_no_bit_errors() {
 }
 
 #[test]
+fn linz_sprott_text_over_a_transmission_file_has_no_bit_errors() {
+    // Its x1 >= 0 mode's error map expands under every gain, so the lock
+    // rests on the switching; the plan measures it from starts in the
+    // key's own basin (link::lock_starts).
+    let text = sample("message.txt");
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("ls.wav");
+    let key = ["--preset", "linz-sprott"];
+    tx_to_file(&t, &[&key[..], &["--text-file", &s(&text)]].concat());
+    let j = rx_from_file(&t, &[&key[..], &["--reference", &s(&text)]].concat());
+    assert_eq!(j["locked_at_message"], serde_json::Value::Bool(true), "{j}");
+    assert_eq!(num(&j, "bit_errors"), 0.0, "{j}");
+    assert!(num(&j, "bits") > 8.0 * 3000.0, "{j}");
+    assert_eq!(j["text_crc_ok"], serde_json::Value::Bool(true), "{j}");
+    let lead = num(&j, "lead_in");
+    assert!(lead > 0.0 && lead < 400.0, "{j}");
+    assert!(num(&j, "sync_time_s") < lead / 16000.0, "{j}");
+}
+
+#[test]
 fn a_different_simulation_rate_resamples_both_ways() {
     // 16 kHz speech simulated at 48 kHz: the receiver writes 16 kHz again,
     // same length. The FFT resampler's round trip limits this speech to

@@ -39,7 +39,7 @@ impl Default for LyapunovConfig {
 /// Bound past which a trajectory counts as divergent.
 pub const DIVERGENCE_NORM: f64 = 1e6;
 
-fn norm(v: &[f64]) -> f64 {
+pub(crate) fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
 

@@ -18,6 +18,29 @@ pub const DESIGN_SIGMA: f64 = 2.0;
 /// exponent of the whole switching map is measured, not assumed: returns
 /// the coupling and the receiver map's conditional exponent (per time
 /// unit), an error if it is not negative.
+///
+/// Why A1 alone, and not a gain that contracts both modes: for keys whose
+/// slopes have opposite signs there is none. In continuous time the
+/// error's characteristic polynomial under `e' = (A_m - L C) e` has the
+/// constant term `-slope_m (1 - L1)`, which must be positive in a stable
+/// mode: with slopes -1 and +1 (Linz–Sprott) one of the two is negative
+/// whatever L is, and that mode keeps a real positive eigenvalue. The
+/// per-sample map inherits it: `det(I - (F_m - l C))` is affine in l, and
+/// for Linz–Sprott at dt = 0.406 the two modes' affine functions are
+/// negatives of each other within 0.05 % per coefficient (-0.05862 + [0.14436,
+/// -0.02932, 0.00199] . l in A0, +0.05862 - [0.14434, -0.02931, 0.00199] . l
+/// in A1), so one mode has a real eigenvalue above 1 (bar a sliver of
+/// gains where both determinants are within 1e-5 of 0: an eigenvalue at
+/// 1 in each). The smallest max(rho_A0, rho_A1) over a grid of gains is
+/// 1.00001. The A1 design leaves A0 expanding (radius 1.170 at sigma = 2)
+/// and locks through the switching (exponent -0.65). The price is a
+/// bounded capture region: a receiver far out along A0's expanding
+/// direction runs off, and no gain removes that direction. From seeded
+/// masters and the receiver's seeded starts (uniform in [-1, 1)^3), 72 of
+/// 512 pairs run off at sigma = 2 (`examples/ls_study.rs`), and none of
+/// the 1057 gains with an exponent below -0.05 on a grid of 7056 did
+/// better than 13 of 128; [`lock_samples`] measures the lock from starts
+/// in the key's basin.
 pub fn design_coupling(p: &Params, dt: f64, sigma: f64) -> Result<(Coupling, f64), CoreError> {
     use nalgebra::{Matrix3, RowVector3, Vector3};
     if !(sigma.is_finite() && sigma > 0.0) {
@@ -141,24 +164,18 @@ pub fn discrete_error_spectra(p: &Params, coupling: Coupling, dt: f64) -> [[f64;
 }
 
 /// Samples the receiver needs to lock from far away, measured: the
-/// coupled maps are run from eight receiver states spread over the
-/// attractor's box, each until the whole error |y - x| has stayed below
-/// 1e-10 for 20 time units; the slowest start counts. (A local exponent is
-/// not enough: in the paper's mode A0 the error e1 is invisible in e2, so
-/// e2 can look locked while e1 is still wrong.) An error if a start does
-/// not lock within 5000 time units, or if the receiver runs off (a
-/// non-finite state counts as running off, never as locked).
+/// coupled maps are run from the eight [`lock_starts`], each until the
+/// whole error |y - x| has stayed below 1e-10 for 20 time units; the
+/// slowest start counts. (A local exponent is not enough: in the paper's
+/// mode A0 the error e1 is invisible in e2, so e2 can look locked while e1
+/// is still wrong.) An error if a start does not lock within 5000 time
+/// units, or if the receiver runs off (a non-finite state counts as
+/// running off, never as locked).
 pub fn lock_samples(p: &Params, coupling: Coupling, dt: f64) -> Result<u64, CoreError> {
     let mut x0 = [0.3, 0.1, -0.2];
     crate::lyapunov::settle(p, &mut x0, dt.min(0.05), 100.0)?;
     let mut worst = 0;
-    for k in 0..8 {
-        let f = k as f64 / 7.0;
-        let y0 = [
-            -1.0 + 6.0 * f,
-            2.5 - 5.0 * f,
-            -2.0 + 4.0 * ((3 * k) % 8) as f64 / 7.0,
-        ];
+    for y0 in lock_starts(p, dt, x0) {
         match lock_from(p, coupling, dt, x0, y0) {
             Some(n) => worst = worst.max(n),
             None => {
@@ -217,6 +234,67 @@ pub(crate) fn lock_from(
 /// Samples in the 5000 time units [`lock_samples`] waits for a lock.
 fn lock_horizon(dt: f64) -> u64 {
     (5000.0 / dt).ceil() as u64
+}
+
+/// The eight receiver states [`lock_samples`] starts from, given a master
+/// state `x_on` on the attractor: one pattern of fractions `(k/7, 1 - k/7,
+/// (3k mod 8)/7)`, k = 0..8, laid over the box [-1, 5] x [-2.5, 2.5] x
+/// [-2, 2], which holds most of the paper family's attractor (x1 from
+/// -0.9 to 6-7).
+///
+/// That box is not every key's. Linz–Sprott's attractor spans only x1 in
+/// [-2.5, 1.3], and its own free oscillator runs off to infinity from six
+/// of the eight points (its x1 >= 0 mode has a real eigenvalue above 1).
+/// No injection gain locks from all eight (the best of 13,175 gains on a
+/// grid locks from five; see [`design_coupling`] for why some mode always
+/// expands): demanding it fails every gain over states outside the key's
+/// own basin. So a point from which the key's free map leaves
+/// [`crate::lyapunov::DIVERGENCE_NORM`] within the lock horizon is
+/// replaced by the same fractions of the key's own box (the extremes of
+/// the free map from `x_on` over 2000 time units). Which points move
+/// depends on the key and dt only, never on the gain being judged. The
+/// default and paper keys stay bounded from all eight points, so their
+/// starts, and every lead-in measured from them, are the fixed box's.
+pub fn lock_starts(p: &Params, dt: f64, x_on: [f64; 3]) -> [[f64; 3]; 8] {
+    let mut starts: [[f64; 3]; 8] = std::array::from_fn(|k| {
+        let f = k as f64 / 7.0;
+        [
+            -1.0 + 6.0 * f,
+            2.5 - 5.0 * f,
+            -2.0 + 4.0 * ((3 * k) % 8) as f64 / 7.0,
+        ]
+    });
+    let horizon = lock_horizon(dt);
+    let escapes = |y0: [f64; 3]| {
+        let mut m = MasterMap::new(*p, dt, Quant::None, y0);
+        (0..horizon).any(|_| {
+            m.step();
+            let r = crate::lyapunov::norm(&m.x);
+            r.is_nan() || r >= crate::lyapunov::DIVERGENCE_NORM
+        })
+    };
+    let out: Vec<usize> = (0..8).filter(|&k| escapes(starts[k])).collect();
+    if out.is_empty() {
+        return starts;
+    }
+    let mut m = MasterMap::new(*p, dt, Quant::None, x_on);
+    let (mut lo, mut hi) = (m.x, m.x);
+    for _ in 0..(2000.0 / dt).ceil() as u64 {
+        m.step();
+        for i in 0..3 {
+            lo[i] = lo[i].min(m.x[i]);
+            hi[i] = hi[i].max(m.x[i]);
+        }
+    }
+    for k in out {
+        let f = [
+            k as f64 / 7.0,
+            1.0 - k as f64 / 7.0,
+            ((3 * k) % 8) as f64 / 7.0,
+        ];
+        starts[k] = std::array::from_fn(|i| lo[i] + (hi[i] - lo[i]) * f[i]);
+    }
+    starts
 }
 
 /// Lead-in (samples) for the receiver to lock: the time for an O(10)

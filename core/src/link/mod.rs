@@ -29,7 +29,7 @@ pub mod scale;
 
 pub use design::{
     DESIGN_SIGMA, design_coupling, discrete_error_spectra, lead_in_samples, link_cle,
-    link_conditional_lyapunov, lock_samples,
+    link_conditional_lyapunov, lock_samples, lock_starts,
 };
 pub use maps::{Coupling, MasterMap, Receiver, SlaveMap, Transmitter, coupled_step};
 pub use plan::{Design, LinkPlan, master_start, receiver_start};

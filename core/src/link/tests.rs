@@ -223,3 +223,107 @@ fn a_receiver_that_runs_off_to_nan_does_not_count_as_locked() {
     assert_eq!(lock([0.0, f64::NAN, 0.0]), None);
     assert!(lock(receiver_start(2)).is_some());
 }
+
+/// Linz–Sprott at the default 1 kHz carrier on a 16 kHz clock.
+fn linz_sprott_plan() -> LinkPlan {
+    let design = Design::Injection {
+        sigma: DESIGN_SIGMA,
+    };
+    LinkPlan::new(
+        &Params::LINZ_SPROTT,
+        16000.0,
+        1000.0,
+        design,
+        plan::BASE_STATE,
+        None,
+    )
+    .unwrap()
+}
+
+#[test]
+fn linz_sprott_plan_locks_within_its_lead_in() {
+    let p = Params::LINZ_SPROTT;
+    let plan = linz_sprott_plan();
+    let lock = lock_samples(&p, plan.coupling, plan.dt).unwrap();
+    assert!(plan.cle < -0.5, "{}", plan.cle);
+    assert!(
+        plan.lead_in >= lock + lock / 2,
+        "{} vs {lock}",
+        plan.lead_in
+    );
+    assert!(plan.lead_in < 400, "{}", plan.lead_in);
+    // The transmitter's and receiver's default seeds (1 and 2): the whole
+    // error is at the floor before the message starts.
+    let x0 = master_start(&p, plan::BASE_STATE, 1).unwrap();
+    let mut m = MasterMap::new(p, plan.dt, Quant::None, x0);
+    let mut s = SlaveMap::with_coupling(p, plan.coupling, plan.dt, Quant::None, receiver_start(2));
+    for _ in 0..plan.lead_in {
+        coupled_step(&mut m, &mut s);
+    }
+    let e = (0..3).map(|i| (m.x[i] - s.y[i]).abs()).fold(0.0, f64::max);
+    assert!(e < 1e-10, "|e| = {e:e} after the lead-in");
+    // A gain that sends this receiver to infinity and on to NaN (it used
+    // to pass the check as locked).
+    let c = Coupling::Injection {
+        l: [0.0, 2.9, -0.5],
+    };
+    let e = lock_samples(&p, c, plan.dt).unwrap_err().to_string();
+    assert!(e.contains("does not lock"), "{e}");
+}
+
+#[test]
+fn lock_starts_keep_the_fixed_box_unless_the_key_escapes_from_it() {
+    for p in [Params::DEFAULT, Params::PAPER, Params::LINZ_SPROTT] {
+        let nu = peak_frequency(&p, plan::BASE_STATE).unwrap();
+        let dt = dt_for_carrier(nu, 1000.0, 16000.0).unwrap();
+        let mut x0 = [0.3, 0.1, -0.2];
+        crate::lyapunov::settle(&p, &mut x0, 0.05, 100.0).unwrap();
+        let starts = lock_starts(&p, dt, x0);
+        let fixed: Vec<bool> = (0..8)
+            .map(|k| {
+                let f = k as f64 / 7.0;
+                starts[k]
+                    == [
+                        -1.0 + 6.0 * f,
+                        2.5 - 5.0 * f,
+                        -2.0 + 4.0 * ((3 * k) % 8) as f64 / 7.0,
+                    ]
+            })
+            .collect();
+        if p == Params::LINZ_SPROTT {
+            // Its free oscillator stays bounded from only two of the
+            // points; the others move into its attractor's box.
+            assert_eq!(fixed.iter().filter(|f| **f).count(), 2, "{starts:?}");
+            assert!(
+                (0..8).all(|k| fixed[k] || (-3.0..1.5).contains(&starts[k][0])),
+                "{starts:?}"
+            );
+        } else {
+            assert!(fixed.iter().all(|f| *f), "{starts:?}");
+        }
+    }
+}
+
+#[test]
+fn no_injection_gain_contracts_both_linz_sprott_modes() {
+    // The slopes are -1 and +1: det(I - (F_m - l C)) is affine in l with
+    // (nearly) opposite coefficients in the two modes, so one mode keeps a
+    // real eigenvalue at or above 1 whatever l is (design_coupling's doc).
+    let p = Params::LINZ_SPROTT;
+    let dt = linz_sprott_plan().dt;
+    let mut best = f64::INFINITY;
+    for i in 0..=40 {
+        for j in 0..=30 {
+            for k in 0..=40 {
+                let l = [
+                    -5.0 + 0.25 * i as f64,
+                    -1.0 + 0.1 * j as f64,
+                    -4.0 + 0.2 * k as f64,
+                ];
+                let sp = discrete_error_spectra(&p, Coupling::Injection { l }, dt);
+                best = best.min(sp[0][0].max(sp[1][0]));
+            }
+        }
+    }
+    assert!(best > 0.999, "a gain contracts both modes: {best}");
+}
