@@ -41,7 +41,16 @@ fn a_stalled_receiver_stops_the_transmitter_at_the_send_timeout() {
 
 #[test]
 fn absurd_timeouts_and_paces_are_refused_not_panicked_on() {
-    let cases: [&[&str]; 5] = [
+    let cases: [&[&str]; 6] = [
+        &[
+            "tx",
+            "--text",
+            "hi",
+            "--to",
+            "file:/nonexistent/t.wav",
+            "--carrier-hz",
+            "0.01",
+        ],
         &[
             "tx",
             "--text",
@@ -92,10 +101,10 @@ fn absurd_timeouts_and_paces_are_refused_not_panicked_on() {
         assert!(!e.contains("panicked"), "{args:?}: {e}");
         assert_eq!(e.trim().lines().count(), 1, "{args:?}: {e}");
         assert!(t0.elapsed() < Duration::from_secs(10), "{args:?}");
-        let flag = args
-            .iter()
-            .find(|a| a.starts_with("--") && a.contains("-s") || **a == "--pace");
-        assert!(e.contains(flag.unwrap()), "{args:?}: {e}");
+        // The message names the flag (the carrier: by what it is).
+        let flag = args[args.len() - 2];
+        let named = e.contains(flag) || (flag == "--carrier-hz" && e.contains("carrier frequency"));
+        assert!(named, "{args:?}: {e}");
     }
 }
 
@@ -596,4 +605,27 @@ fn a_streamed_wav_on_stdin_goes_through_and_the_message_comes_out_on_stdout() {
     ]);
     assert_eq!(o.status.code(), Some(6), "{}", stderr(&o));
     assert!(o.stdout.is_empty());
+}
+
+#[test]
+fn a_receiver_whose_stdout_closes_after_the_listening_line_finishes_its_work() {
+    // `chaomask-rx ... | head -1`, the usual way a script reads the port:
+    // rx used to panic (exit 101) on the report, although the WAV was
+    // written.
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("rec.wav");
+    let speech = sample("speech-16k-mono-s16.wav");
+    let rx = start_rx("tcp", &["--output", &s(&out)]);
+    let Listening {
+        child,
+        addr,
+        stdout,
+    } = rx;
+    drop(stdout);
+    let tx = run(&["tx", "--to", &addr, "--input", &s(&speech), "--quiet"]);
+    assert!(tx.status.success(), "{}", stderr(&tx));
+    let o = wait(child, Duration::from_secs(60));
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    assert!(out.exists());
 }

@@ -261,13 +261,11 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         .enable_all()
         .build()
         .map_err(RxError::Runtime)?;
-    let report = rt.block_on(receive_until(
-        args,
-        &endpoint,
-        model.params,
-        model.describe(),
-        os_shutdown(),
-    ))?;
+    // The signal handlers go in (inside the runtime) before any work.
+    let report = rt.block_on(async {
+        let stop = os_shutdown();
+        receive_until(args, &endpoint, model.params, model.describe(), stop).await
+    })?;
     Ok(report)
 }
 

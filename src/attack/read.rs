@@ -44,8 +44,9 @@ pub fn read_transmission(path: &Path) -> Result<Transmission> {
             path.display()
         );
     }
-    let mut sync = Vec::with_capacity(planned as usize);
-    let mut masked = Vec::with_capacity(planned as usize);
+    // Sized by what arrives, not by the header's claim.
+    let mut sync = Vec::with_capacity(planned.min(1 << 16) as usize);
+    let mut masked = Vec::with_capacity(planned.min(1 << 16) as usize);
     while let Some(f) = rx.recv()? {
         match f {
             Frame::Header(_) => bail!("{}: a second header mid-stream", path.display()),

@@ -74,7 +74,7 @@ pub fn wait(mut child: Child, limit: Duration) -> Output {
 pub struct Listening {
     pub child: Child,
     pub addr: String,
-    stdout: BufReader<std::process::ChildStdout>,
+    pub stdout: BufReader<std::process::ChildStdout>,
 }
 
 pub fn start_rx(scheme: &str, args: &[&str]) -> Listening {

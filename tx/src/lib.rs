@@ -188,9 +188,11 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
     // A signal drops the stream where it stands: a transmission file's
     // temporary is removed with it.
     let report = rt.block_on(async {
+        // The handlers go in before the stream starts.
+        let stop = chaomask_channel::shutdown::os_shutdown();
         tokio::select! {
             r = stream(args, &endpoint, &mut plan, t0) => r,
-            why = chaomask_channel::shutdown::os_shutdown() => Err(TxError::Stopped(why)),
+            why = stop => Err(TxError::Stopped(why)),
         }
     })?;
     if !args.quiet {
