@@ -629,3 +629,18 @@ fn a_receiver_whose_stdout_closes_after_the_listening_line_finishes_its_work() {
     assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
     assert!(out.exists());
 }
+
+#[test]
+fn the_receivers_help_documents_its_exit_codes() {
+    let o = run(&["rx", "--help"]);
+    let h = String::from_utf8_lossy(&o.stdout);
+    for line in [
+        "Exit codes",
+        "3  nothing received",
+        "4  incomplete",
+        "5  integrity",
+        "6  not locked",
+    ] {
+        assert!(h.contains(line), "{line}: {h}");
+    }
+}

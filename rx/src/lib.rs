@@ -43,7 +43,20 @@ use sink::Sink;
 
 /// Receive and unmask a message.
 #[derive(Parser, Debug, Clone)]
-#[command(name = "chaomask-rx", version, about = "chaomask receiver")]
+#[command(
+    name = "chaomask-rx",
+    version,
+    about = "chaomask receiver",
+    after_help = "Exit codes (the same on every transport):\n  \
+        0  ok: the message arrived whole, locked, every check passed\n  \
+        1  could not run (a flag, a file, the key, a signal)\n  \
+        2  the command line did not parse\n  \
+        3  nothing received\n  \
+        4  incomplete: samples or the end of the stream were lost\n  \
+        5  integrity: a CRC or checksum failed, or a frame broke the protocol\n  \
+        6  not locked before the message (wrong key?)\n\
+        On any code but 0 nothing is written to --output (see --keep-failed)."
+)]
 pub struct RxArgs {
     /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind),
     /// file:PATH.wav, or audio or audio:DEVICE (the sound card; `audio` feature).
