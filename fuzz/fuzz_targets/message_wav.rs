@@ -1,0 +1,68 @@
+//! The message WAV reader (`MessageReader`, what tx reads its audio with)
+//! on arbitrary bytes.
+//!
+//! The input is written to a file, opened, and read with `read_mono` in
+//! pieces of varying size until it returns 0 or fails. Checks: nothing
+//! panics; `read_mono` appends exactly what it says, never more than asked;
+//! every sample is a number in [-1, 1]; a reading that ends without an
+//! error has read exactly `info().frames`, a count the file's size bounds;
+//! and `read_message` on the same file gives the same samples.
+#![no_main]
+
+use chaomask_channel::message::{MessageReader, read_message};
+use libfuzzer_sys::fuzz_target;
+
+/// Piece sizes asked of `read_mono`, cycling.
+const PIECES: [usize; 6] = [1, 7, 4096, 3, 100_000, 8193];
+
+fuzz_target!(|data: &[u8]| {
+    let path = &chaomask_fuzz::scratch_dir().join("message.wav");
+    std::fs::write(path, data).expect("write the input");
+    let Ok(mut r) = MessageReader::open(path) else {
+        assert!(
+            read_message(path).is_err(),
+            "read_message opens what open refuses"
+        );
+        return;
+    };
+    let info = r.info();
+    assert!(info.frames > 0, "open accepted an empty message: {info:?}");
+    let frame_bytes = u64::from(info.channels) * u64::from(info.bits / 8);
+    assert!(
+        info.frames * frame_bytes <= data.len() as u64,
+        "{info:?} claims more frames than a {}-byte file holds",
+        data.len()
+    );
+    let mut out = Vec::new();
+    let mut failed = false;
+    for &max in PIECES.iter().cycle() {
+        let before = out.len();
+        match r.read_mono(&mut out, max) {
+            Ok(0) => break,
+            Ok(n) => {
+                assert!(n <= max, "read {n} frames, asked for {max}");
+                assert_eq!(out.len() - before, n, "appended other than it said");
+            }
+            Err(_) => {
+                failed = true;
+                break;
+            }
+        }
+        assert!(out.len() as u64 <= info.frames, "read past {info:?}");
+    }
+    if let Some(x) = out.iter().find(|x| !(-1.0..=1.0).contains(*x)) {
+        panic!("sample {x} outside [-1, 1]");
+    }
+    if !failed {
+        assert_eq!(out.len() as u64, info.frames, "stopped short of {info:?}");
+        let (whole_info, whole) = read_message(path).expect("read_message of a readable file");
+        assert_eq!(whole_info, info);
+        assert!(
+            whole
+                .iter()
+                .map(|x| x.to_bits())
+                .eq(out.iter().map(|x| x.to_bits())),
+            "read_message and read_mono in pieces give other samples"
+        );
+    }
+});
