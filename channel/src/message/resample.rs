@@ -11,6 +11,15 @@ use crate::error::ChannelError;
 /// Input frames the [`Resampler`] hands rubato at a time (at least).
 const CHUNK_FRAMES: usize = 1024;
 
+/// Largest magnitude handed to rubato. A NaN, an infinity or a value near
+/// `f64::MAX` turns the FFT's spectrum to NaN, and rubato then panics in
+/// its inverse FFT ("Imaginary part of first value was non-zero"; found by
+/// the receive_path fuzz target with a damaged f32 transmission file). So
+/// NaN goes in as 0 and anything else is clamped to this, as the message
+/// writer does to [-1, 1]: far beyond any audio, however wrong a
+/// reception, and far from overflow in a block's sums.
+const MAX_INPUT_MAGNITUDE: f64 = 1e100;
+
 /// Streaming fixed-ratio resampler (rubato), mono f64, for simulation-rate
 /// changes. Output is aligned (the resampler's delay is trimmed) and, after
 /// `finish`, has exactly round(n_in * to / from) samples in total.
@@ -18,8 +27,9 @@ const CHUNK_FRAMES: usize = 1024;
 /// It is rubato's synchronous FFT resampler (exact rational ratio,
 /// BlackmanHarris2 anti-aliasing window) fed in fixed chunks of about 1024
 /// input frames, so the output does not depend on how the input is split
-/// across `process` calls. Equal rates pass samples through untouched.
-/// After `finish` it is ready for a new stream.
+/// across `process` calls. Equal rates pass samples through untouched;
+/// otherwise NaN is taken as 0 and magnitudes are clamped to 1e100, which
+/// rubato's FFT cannot take. After `finish` it is ready for a new stream.
 #[derive(Debug)]
 pub struct Resampler {
     from_hz: u32,
@@ -86,7 +96,13 @@ impl Resampler {
             self.n_out += input.len() as u64;
             return Ok(());
         };
-        self.pending.extend_from_slice(input);
+        self.pending.extend(input.iter().map(|&x| {
+            if x.is_nan() {
+                0.0
+            } else {
+                x.clamp(-MAX_INPUT_MAGNITUDE, MAX_INPUT_MAGNITUDE)
+            }
+        }));
         let mut off = 0;
         while self.pending.len() - off >= self.chunk_in {
             let n = step(fft, &self.pending, off, None, &mut self.scratch)

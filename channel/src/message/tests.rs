@@ -652,3 +652,34 @@ fn message_resampler_has_no_fractional_lag() {
         assert!(lag.abs() < 1e-3, "{from}->{to}: lag {lag} output samples");
     }
 }
+
+#[test]
+fn message_resampler_takes_non_finite_and_huge_samples_without_panicking() {
+    // Found by the receive_path fuzz target: NaN, infinite or huge
+    // samples (a damaged f32 transmission file, a tiny msg_gain) made
+    // rubato's inverse FFT fail and panic. They come out as silence or
+    // clamped; the output keeps its length and stays finite.
+    let bad = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, f64::MAX, -1e300];
+    for (from, to) in [(8_000, 8_008), (48_000, 16_000), (16_000, 48_000)] {
+        for &v in &bad {
+            let mut x = signal(3000);
+            x[1500] = v;
+            let y = resample_all(&x, from, to).unwrap();
+            assert_eq!(y.len() as u64, expected_len(3000, from, to), "{v}");
+            assert!(y.iter().all(|s| s.is_finite()), "{from}->{to}, {v}");
+        }
+    }
+    // Samples of any ordinary size pass as before.
+    let x: Vec<f64> = signal(3000).iter().map(|v| v * 1e6).collect();
+    let y = resample_all(&x, 16_000, 48_000).unwrap();
+    let z: Vec<f64> = resample_all(&signal(3000), 16_000, 48_000)
+        .unwrap()
+        .iter()
+        .map(|v| v * 1e6)
+        .collect();
+    assert!(
+        y.iter()
+            .zip(&z)
+            .all(|(a, b)| (a - b).abs() <= 1e-6 * b.abs().max(1.0))
+    );
+}
