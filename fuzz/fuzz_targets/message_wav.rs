@@ -4,7 +4,9 @@
 //! The input is written to a file, opened, and read with `read_mono` in
 //! pieces of varying size until it returns 0 or fails. Checks: nothing
 //! panics; `read_mono` appends exactly what it says, never more than asked;
-//! every sample is a number in [-1, 1]; a reading that ends without an
+//! every sample is finite, and integer formats stay in [-1, 1] (a float
+//! WAV may exceed full scale, a non-finite sample is an error); a reading
+//! that ends without an
 //! error has read exactly `info().frames`, a count the file's size bounds;
 //! and `read_message` on the same file gives the same samples.
 #![no_main]
@@ -50,8 +52,13 @@ fuzz_target!(|data: &[u8]| {
         }
         assert!(out.len() as u64 <= info.frames, "read past {info:?}");
     }
-    if let Some(x) = out.iter().find(|x| !(-1.0..=1.0).contains(*x)) {
-        panic!("sample {x} outside [-1, 1]");
+    if let Some(x) = out.iter().find(|x| !x.is_finite()) {
+        panic!("sample {x} is not finite");
+    }
+    if !info.float
+        && let Some(x) = out.iter().find(|x| !(-1.0..=1.0).contains(*x))
+    {
+        panic!("integer sample {x} outside [-1, 1]");
     }
     if !failed {
         assert_eq!(out.len() as u64, info.frames, "stopped short of {info:?}");
