@@ -190,8 +190,14 @@ impl UdpSender {
     }
 
     async fn send_repeated(&mut self, frame: &Frame) -> Result<(), ChannelError> {
-        for _ in 0..UDP_REPEAT {
-            self.send_one(frame).await?;
+        for i in 0..UDP_REPEAT {
+            match self.send_one(frame).await {
+                // A receiver that took the first copy of the End may have
+                // finished and closed its port: the ICMP "unreachable" a
+                // later copy draws is not a failure.
+                Err(ChannelError::ConnectionRefused { .. }) if i > 0 => return Ok(()),
+                r => r?,
+            }
         }
         Ok(())
     }
