@@ -231,8 +231,23 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
             )));
         }
     }
-    chaomask_cli::timeout("--accept-timeout-s", args.accept_timeout_s)?;
-    chaomask_cli::timeout("--read-timeout-s", args.read_timeout_s)?;
+    // The channel's options, validated once, before anything is bound.
+    let opts = RecvOptions {
+        accept_timeout: Some(chaomask_cli::timeout(
+            "--accept-timeout-s",
+            args.accept_timeout_s,
+        )?),
+        read_timeout: Some(chaomask_cli::timeout(
+            "--read-timeout-s",
+            args.read_timeout_s,
+        )?),
+        udp_stream_id: args
+            .stream_id
+            .as_deref()
+            .map(|s| chaomask_cli::stream_id("--stream-id", s))
+            .transpose()?,
+        ..RecvOptions::default()
+    };
     if let Some(t) = args.sync_threshold
         && !(t.is_finite() && t > 0.0)
     {
@@ -277,7 +292,7 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
     // The signal handlers go in (inside the runtime) before any work.
     let report = rt.block_on(async {
         let stop = os_shutdown();
-        receive_until(args, &endpoint, model.params, model.describe(), stop).await
+        receive_until(args, &endpoint, &opts, model.params, model.describe(), stop).await
     })?;
     Ok(report)
 }
@@ -368,12 +383,13 @@ fn default_threshold(wire: &WireFormat) -> f64 {
 pub async fn receive_until(
     args: &RxArgs,
     endpoint: &Endpoint,
+    opts: &RecvOptions,
     params: Params,
     model: String,
     shutdown: impl std::future::Future<Output = String>,
 ) -> Result<RxReport> {
     tokio::select! {
-        r = receive(args, endpoint, params, model) => r,
+        r = receive(args, endpoint, opts, params, model) => r,
         why = shutdown => Err(RxError::Stopped(why)),
     }
 }
@@ -381,26 +397,11 @@ pub async fn receive_until(
 async fn receive(
     args: &RxArgs,
     endpoint: &Endpoint,
+    opts: &RecvOptions,
     params: Params,
     model: String,
 ) -> Result<RxReport> {
-    let opts = RecvOptions {
-        accept_timeout: Some(chaomask_cli::timeout(
-            "--accept-timeout-s",
-            args.accept_timeout_s,
-        )?),
-        read_timeout: Some(chaomask_cli::timeout(
-            "--read-timeout-s",
-            args.read_timeout_s,
-        )?),
-        udp_stream_id: args
-            .stream_id
-            .as_deref()
-            .map(|s| chaomask_cli::stream_id("--stream-id", s))
-            .transpose()?,
-        ..RecvOptions::default()
-    };
-    let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, &opts, &audio::options(args))
+    let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, opts, &audio::options(args))
         .await
         .map_err(|source| RxError::Endpoint {
             endpoint: args.from.clone(),

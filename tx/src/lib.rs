@@ -214,7 +214,7 @@ async fn stream(
 ) -> Result<TxReport> {
     let opts = SendOptions {
         force: args.force,
-        connect_timeout: chaomask_cli::timeout("--connect-timeout-s", args.connect_timeout_s)?,
+        connect_timeout: plan.connect_timeout,
         udp_stream_id: args
             .stream_id
             .as_deref()
@@ -238,7 +238,7 @@ async fn stream(
     let bound = SendBound {
         endpoint: &args.to,
         timeout_s: args.send_timeout_s,
-        timeout: chaomask_cli::timeout("--send-timeout-s", args.send_timeout_s)?,
+        timeout: plan.send_timeout,
         total: plan.total_samples(),
     };
     bound

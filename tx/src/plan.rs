@@ -48,6 +48,9 @@ pub struct TxPlan {
     /// Largest |scaled message sample| (for the sound card's headroom).
     pub msg_peak: f64,
     pub impair_spec: Option<chaomask_channel::ImpairSpec>,
+    /// `--connect-timeout-s` and `--send-timeout-s`, validated.
+    pub connect_timeout: std::time::Duration,
+    pub send_timeout: std::time::Duration,
     source: MessageSource,
     gain: f64,
     emitted: u64,
@@ -123,8 +126,8 @@ impl TxPlan {
                 args.frame_pairs
             )));
         }
-        chaomask_cli::timeout("--connect-timeout-s", args.connect_timeout_s)?;
-        chaomask_cli::timeout("--send-timeout-s", args.send_timeout_s)?;
+        let connect_timeout = chaomask_cli::timeout("--connect-timeout-s", args.connect_timeout_s)?;
+        let send_timeout = chaomask_cli::timeout("--send-timeout-s", args.send_timeout_s)?;
         if let Some(x) = args.pace
             && !(x.is_finite() && (MIN_PACE..=MAX_PACE).contains(&x))
         {
@@ -368,6 +371,8 @@ impl TxPlan {
         };
         Ok(TxPlan {
             impair_spec,
+            connect_timeout,
+            send_timeout,
             stats,
             msg_peak: orig.3,
             model,
