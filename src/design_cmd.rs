@@ -78,6 +78,29 @@ struct DiscreteReport {
     lock_samples: Option<u64>,
 }
 
+/// Where the beta loop's locus crosses the imaginary axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct AxisCrossing {
+    /// The Routh–Hurwitz loop gain K* ([`beta_loop_crossing`]).
+    k: f64,
+    /// The controller gain beta that K* is.
+    beta: f64,
+    /// The crossing roots are ±i omega.
+    omega: f64,
+}
+
+/// At K* = a0 / a2 the cubic s^3 + a2 s^2 + K* s + a0 factors as
+/// (s + a2)(s^2 + K*): the crossing roots are ±i sqrt(K*).
+fn axis_crossing(p: &chaomask_core::Params, mode: Mode) -> Option<AxisCrossing> {
+    let k = beta_loop_crossing(p, mode)?;
+    let at = design::root_locus(p, Gain::Beta, mode, &[k]);
+    Some(AxisCrossing {
+        k,
+        beta: at[0].gain_value,
+        omega: k.sqrt(),
+    })
+}
+
 fn fmt_c(z: &C64) -> String {
     if z[1].abs() < 1e-12 {
         format!("{:.4}", z[0])
@@ -162,28 +185,37 @@ pub fn run(a: &DesignArgs) -> Result<()> {
             format!("design K = {kd:.3} (beta = {})", gains.beta),
             at[0].roots.iter().map(|r| (r[0], r[1])).collect(),
         ));
-        let (xmin, xmax) = locus
+        let mut notes = Vec::new();
+        if let Some(x) = axis_crossing(&p, mode) {
+            series.push(Series::points(
+                format!(
+                    "crosses Re s = 0 at K = {:.3} (beta = {:.3}), s = ±{:.3}i",
+                    x.k, x.beta, x.omega
+                ),
+                vec![(0.0, x.omega), (0.0, -x.omega)],
+            ));
+            notes.push((0.0, x.omega, format!("K = {:.3}", x.k)));
+        }
+        let xmin = locus
             .iter()
             .flat_map(|pt| pt.roots.iter().map(|r| r[0]))
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |acc, v| {
-                (acc.0.min(v), acc.1.max(v))
-            });
+            .fold(f64::INFINITY, f64::min);
         let plot = Plot {
             title: format!(
                 "Root locus, beta loop of {} ({})",
                 mode.label(),
                 model.source
             ),
-            x_label: "Re s".into(),
-            y_label: "Im s".into(),
+            x_label: "real part of s (per RC)".into(),
+            y_label: "imaginary part of s (rad per RC)".into(),
             series,
             x_band: Some((xmin.min(-0.1) - 1.0, 0.0, "stable region Re s < 0".into())),
-            vlines: vec![(0.0, "imaginary axis".into())],
+            vlines: vec![(0.0, "imaginary axis Re s = 0".into())],
+            notes,
             ..Plot::default()
         };
         let stem = format!("root-locus-{}", format!("{mode:?}").to_lowercase());
         plot.save(&out, &stem)?;
-        let _ = xmax;
         files.push(out.file(&format!("{stem}.svg")).display().to_string());
         files.push(out.file(&format!("{stem}.png")).display().to_string());
     }
@@ -376,5 +408,39 @@ fn print_table(r: &DesignReport) {
     println!("files:");
     for f in &r.files {
         println!("  {f}");
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use chaomask_core::Params;
+
+    #[test]
+    fn the_crossing_marker_sits_on_the_locus_at_the_routh_gain() {
+        let p = Params::PAPER;
+        let x = axis_crossing(&p, Mode::A1).expect("A1's beta loop crosses");
+        // Routh: 0.66 K > 5.8.
+        assert!((x.k - 5.8 / 0.66).abs() < 1e-12, "{x:?}");
+        assert!((x.beta - (-(x.k) - p.b)).abs() < 1e-12, "{x:?}");
+        // The locus at K* has a root at each marker, ±i omega.
+        let roots = design::root_locus(&p, Gain::Beta, Mode::A1, &[x.k])[0].roots;
+        for w in [x.omega, -x.omega] {
+            let hit = roots
+                .iter()
+                .any(|r| r[0].abs() < 1e-9 && (r[1] - w).abs() < 1e-9);
+            assert!(hit, "no root at {w}i in {roots:?}");
+        }
+        // Just below K* the pair is unstable, just above it is stable.
+        let re = |k: f64| {
+            design::root_locus(&p, Gain::Beta, Mode::A1, &[k])[0]
+                .roots
+                .iter()
+                .map(|r| r[0])
+                .fold(f64::NEG_INFINITY, f64::max)
+        };
+        assert!(re(x.k * 0.99) > 0.0 && re(x.k * 1.01) < 0.0);
+        // A0 keeps a root at s = 0 for every K: no crossing to mark.
+        assert_eq!(axis_crossing(&p, Mode::A0), None);
     }
 }

@@ -320,8 +320,8 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
             "e1(T), control on at T = 0 ({law_name})",
             law_name = law_name(&law)
         ),
-        x_label: "T (RC units)".into(),
-        y_label: "e1 = y1 - x1".into(),
+        x_label: "time T (RC time constants)".into(),
+        y_label: "e1 = y1 - x1 (slave minus master)".into(),
         series: vec![Series::line(
             "e1",
             r.trace
@@ -334,7 +334,7 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     }
     .save(&out, "sync-e1")?;
     let mut series = vec![Series::line(
-        "log10 |E|",
+        "sync error |E|",
         r.trace
             .iter()
             .map(|p| (p.t, p.e_norm.max(1e-300).log10()))
@@ -353,10 +353,13 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     }
     Plot {
         title: "Synchronisation error |E|(T)".into(),
-        x_label: "T (RC units)".into(),
-        y_label: "log10 |E|".into(),
+        x_label: "time T (RC time constants)".into(),
+        y_label: "sync error |E| = |y - x| (log10)".into(),
         series,
-        hlines: vec![(a.threshold.log10(), format!("threshold {:e}", a.threshold))],
+        hlines: vec![(
+            a.threshold.log10(),
+            format!("sync threshold |E| = {:e}", a.threshold),
+        )],
         ..Plot::default()
     }
     .save(&out, "sync-error")?;
@@ -600,10 +603,10 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
     }
     Plot {
         title: format!("Largest conditional Lyapunov exponent vs {}", gain.name()),
-        x_label: gain.name().into(),
-        y_label: "exponent (per RC)".into(),
+        x_label: format!("coupling gain {}", gain.name()),
+        y_label: "largest conditional exponent (per RC)".into(),
         series,
-        hlines: vec![(0.0, "zero".into())],
+        hlines: vec![(0.0, "exponent 0: locks below".into())],
         vlines,
         ..Plot::default()
     }

@@ -8,7 +8,7 @@ use clap::Args;
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::axis::parse_axis;
+use super::axis::{Knob, parse_axis};
 use super::column::{Column, column};
 use super::{bar, check_span, short};
 use crate::model::ModelArgs;
@@ -135,6 +135,17 @@ pub fn bifurcation(a: &BifurcationArgs) -> Result<()> {
             format!("paper: {name} = {}", short(paper_value)),
         ));
     }
+    // The default key's point too, for a model parameter (its circuit
+    // differs from the paper's in Rv, which a circuit knob would not show).
+    let key_value = knob.value(&Params::DEFAULT, &Circuit::PAPER);
+    if matches!(knob, Knob::Model(_))
+        && key_value != base_value
+        && key_value != paper_value
+        && key_value >= lo.min(hi)
+        && key_value <= lo.max(hi)
+    {
+        vlines.push((key_value, format!("default key: {name} = {key_value:.3}")));
+    }
     Plot {
         title: format!("Bifurcation diagram: x2 on the section x1 = 0 against {name}"),
         x_label: format!("{name}{}", knob.unit()),
@@ -161,7 +172,7 @@ pub fn bifurcation(a: &BifurcationArgs) -> Result<()> {
                 .map(|c| (c.value, c.lambda1))
                 .collect(),
         )],
-        hlines: vec![(0.0, "zero".into())],
+        hlines: vec![(0.0, "exponent 0: chaotic above".into())],
         vlines,
         x_range: Some((lo.min(hi), lo.max(hi))),
         ..Plot::default()

@@ -1,5 +1,6 @@
 //! The `lyapunov-map` picture: a heat map of the largest exponent with the
-//! base point (and the paper's) marked, as SVG and PNG.
+//! base point (and the paper's) marked and the key below the map, as SVG
+//! and PNG.
 
 use anyhow::Result;
 use plotters::prelude::*;
@@ -41,11 +42,13 @@ impl Heat {
     {
         let e = |err: DrawingAreaErrorKind<DB::ErrorType>| anyhow::anyhow!("plot: {err:?}");
         root.fill(&WHITE).map_err(e)?;
+        let h = root.dim_in_pixel().1;
+        let (map, strip) = root.split_vertically(h.saturating_sub(74));
         let (xl, xh) = (self.x.0.min(self.x.1), self.x.0.max(self.x.1));
         let (yl, yh) = (self.y.0.min(self.y.1), self.y.0.max(self.y.1));
         let dx = (xh - xl) / (self.n - 1) as f64;
         let dy = (yh - yl) / (self.n - 1) as f64;
-        let mut chart = ChartBuilder::on(&root)
+        let mut chart = ChartBuilder::on(&map)
             .caption(&self.title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(45)
@@ -87,51 +90,85 @@ impl Heat {
                 8,
                 BLACK.stroke_width(3),
             )))
-            .map_err(e)?
-            .label(self.mark.1.clone())
-            .legend(|(x, y)| Cross::new((x + 8, y), 5, BLACK.stroke_width(2)));
+            .map_err(e)?;
         if let Some(pp) = self.paper {
             chart
                 .draw_series(std::iter::once(Circle::new(pp, 7, BLACK.stroke_width(3))))
-                .map_err(e)?
-                .label(format!("paper ({}, {})", short(pp.0), short(pp.1)))
-                .legend(|(x, y)| Circle::new((x + 8, y), 5, BLACK.stroke_width(2)));
+                .map_err(e)?;
         }
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(xl, yl), (xl, yl)],
-                RGBColor(255, 0, 0).filled(),
-            )))
-            .map_err(e)?
-            .label(format!("red: chaotic (largest exponent up to {vmax:.3})"))
-            .legend(|(x, y)| Rectangle::new([(x, y - 5), (x + 12, y + 5)], RED.filled()));
-        chart
-            .draw_series(std::iter::once(Rectangle::new(
-                [(xl, yl), (xl, yl)],
-                RGBColor(80, 90, 255).filled(),
-            )))
-            .map_err(e)?
-            .label("blue: periodic or stable (exponent <= 0); grey: unbounded")
-            .legend(|(x, y)| {
-                Rectangle::new(
-                    [(x, y - 5), (x + 12, y + 5)],
-                    RGBColor(80, 90, 255).filled(),
-                )
-            });
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.9))
-            .border_style(BLACK.mix(0.4))
-            .label_font(("sans-serif", 13))
-            .draw()
-            .map_err(e)?;
+        self.draw_key(&strip, vmax).map_err(e)?;
         root.present().map_err(e)?;
         Ok(())
     }
 
+    /// The key, in a strip below the map so that it covers none of it: the
+    /// colour scale of the chaotic cells, the periodic and unbounded
+    /// colours, and the marked points.
+    fn draw_key<DB: DrawingBackend>(
+        &self,
+        strip: &DrawingArea<DB, plotters::coord::Shift>,
+        vmax: f64,
+    ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+        let font: TextStyle = ("sans-serif", 13).into();
+        let (x0, y0) = (72, 8);
+        // Colour bar over (0, vmax], as the cells are coloured.
+        let (bar_w, bar_h, steps) = (180, 14, 60);
+        for k in 0..steps {
+            let v = vmax * (k as f64 + 0.5) / steps as f64;
+            let xa = x0 + bar_w * k / steps;
+            let xb = x0 + bar_w * (k + 1) / steps;
+            strip.draw(&Rectangle::new(
+                [(xa, y0), (xb, y0 + bar_h)],
+                self.colour(v.max(0.0051), vmax).filled(),
+            ))?;
+        }
+        strip.draw(&Rectangle::new(
+            [(x0, y0), (x0 + bar_w, y0 + bar_h)],
+            BLACK.mix(0.5),
+        ))?;
+        strip.draw(&Text::new("0", (x0 - 4, y0 + bar_h + 3), font.clone()))?;
+        strip.draw(&Text::new(
+            format!("{vmax:.3}"),
+            (x0 + bar_w - 18, y0 + bar_h + 3),
+            font.clone(),
+        ))?;
+        strip.draw(&Text::new(
+            "chaotic: largest exponent (per RC)",
+            (x0 + bar_w + 8, y0),
+            font.clone(),
+        ))?;
+        let swatch =
+            |x: i32, c: RGBColor, text: &str| -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+                strip.draw(&Rectangle::new([(x, y0), (x + 14, y0 + bar_h)], c.filled()))?;
+                strip.draw(&Rectangle::new(
+                    [(x, y0), (x + 14, y0 + bar_h)],
+                    BLACK.mix(0.5),
+                ))?;
+                strip.draw(&Text::new(text.to_string(), (x + 20, y0), font.clone()))
+            };
+        swatch(
+            500,
+            self.colour(-0.05, vmax),
+            "periodic or stable (exponent <= 0)",
+        )?;
+        swatch(760, self.colour(f64::NAN, vmax), "unbounded")?;
+        // The marked points, on a second row.
+        let y1 = y0 + 38;
+        strip.draw(&Cross::new((x0 + 6, y1 + 7), 6, BLACK.stroke_width(2)))?;
+        strip.draw(&Text::new(self.mark.1.clone(), (x0 + 20, y1), font.clone()))?;
+        if let Some(pp) = self.paper {
+            strip.draw(&Circle::new((500 + 7, y1 + 7), 6, BLACK.stroke_width(2)))?;
+            strip.draw(&Text::new(
+                format!("paper ({}, {})", short(pp.0), short(pp.1)),
+                (500 + 20, y1),
+                font,
+            ))?;
+        }
+        Ok(())
+    }
+
     pub(super) fn save(&self, out: &OutDir, stem: &str) -> Result<()> {
-        crate::plot::save_svg_png(self, out, stem, (900, 700))
+        crate::plot::save_svg_png(self, out, stem, (900, 770))
     }
 }
 

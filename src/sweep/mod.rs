@@ -9,9 +9,11 @@
 //! - [`mod@grid`]: axes, values, points, run seeds.
 //! - [`mod@run`]: the link plan per carrier and one in-process run.
 //! - [`mod@stats`]: means and intervals over seeds.
-//! - [`mod@output`]: CSV, plot, summary.
+//! - [`mod@output`]: CSV, summary.
+//! - [`mod@figure`]: the plot.
 //! - [`mod@merge`]: joining shards.
 
+mod figure;
 mod grid;
 mod merge;
 mod output;
@@ -32,9 +34,10 @@ use rayon::prelude::*;
 use crate::model::ModelArgs;
 use crate::out::{OutDir, num};
 
+use figure::LogX;
 use grid::{Axis, parse_axis, point};
 use merge::merge;
-use output::{RunRow, header_comments, print_summary, write_results};
+use output::{RunRow, header_comments, print_summary, write_results_with};
 use run::{RunResult, Scale, run_one, run_seed, scale};
 
 #[derive(Args, Debug)]
@@ -105,6 +108,10 @@ pub struct SweepRun {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Log x axis on the plot: `--log-x` (on) or `--log-x=off`; by default on
+    /// for a key-error (mismatch) axis of positive values and a geometric grid.
+    #[arg(long, value_enum, value_name = "WHEN", num_args = 0..=1, require_equals = true, default_value_t = LogX::Auto, default_missing_value = "on")]
+    pub log_x: LogX,
 }
 
 const RUN_HEADER: [&str; 7] = [
@@ -160,6 +167,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
             bail!("axis `{}` is given twice", ax.name);
         }
     }
+    figure::x_scale(figure::x_axis(&axes), a.log_x)?;
     if a.seeds == 0 || a.seeds > 10_000 {
         bail!("--seeds = {} must be between 1 and 10000", a.seeds);
     }
@@ -303,7 +311,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
     if let Some((i, n)) = shard {
         all_comments.push(format!("shard {i}/{n}"));
     }
-    let summary = write_results(&out, &all_comments, &axes, rows, shard.is_none())?;
+    let summary = write_results_with(&out, &all_comments, &axes, rows, shard.is_none(), a.log_x)?;
     let speed = format!(
         "{} runs of {:.2} s of audio + {:.2} s lead-in at {} Hz on {threads} threads in {elapsed:.2} s",
         results.len(),

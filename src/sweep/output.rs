@@ -1,5 +1,5 @@
 //! What a sweep writes: the CSV headers, the run and point tables, the
-//! plot and the printed summary.
+//! plot (drawn by [`super::figure`]) and the printed summary.
 
 use std::collections::BTreeMap;
 
@@ -7,8 +7,8 @@ use anyhow::Result;
 use chaomask_channel::ImpairSpec;
 
 use crate::out::{OutDir, num};
-use crate::plot::{Plot, Series};
 
+use super::figure::{LogX, plot};
 use super::grid::{Axis, Value, point};
 use super::stats::mean_ci;
 use super::{RUN_HEADER, SweepRun};
@@ -97,8 +97,20 @@ pub(super) fn write_results(
     out: &OutDir,
     comments: &[String],
     axes: &[Axis],
+    rows: Vec<RunRow>,
+    complete: bool,
+) -> Result<Vec<PointSummary>> {
+    write_results_with(out, comments, axes, rows, complete, LogX::Auto)
+}
+
+/// [`write_results`] with the plot's x scale chosen by `log_x`.
+pub(super) fn write_results_with(
+    out: &OutDir,
+    comments: &[String],
+    axes: &[Axis],
     mut rows: Vec<RunRow>,
     complete: bool,
+    log_x: LogX,
 ) -> Result<Vec<PointSummary>> {
     rows.sort_by_key(|r| (r.point, r.rep));
     out.write_csv(
@@ -168,80 +180,9 @@ pub(super) fn write_results(
         }),
     )?;
     if complete {
-        plot(out, axes, &summary)?;
+        plot(out, axes, &summary, log_x)?;
     }
     Ok(summary)
-}
-
-pub(super) fn plot(out: &OutDir, axes: &[Axis], summary: &[PointSummary]) -> Result<()> {
-    // x: the first numeric axis; one series per combination of the others.
-    let Some(xa) = axes.iter().find(|a| matches!(a.values[0], Value::Num(_))) else {
-        return Ok(());
-    };
-    let mut groups: BTreeMap<String, Vec<&PointSummary>> = BTreeMap::new();
-    for s in summary {
-        let key: Vec<String> = axes
-            .iter()
-            .filter(|a| a.name != xa.name)
-            .map(|a| format!("{}={}", a.name, s.values[a.name]))
-            .collect();
-        groups.entry(key.join(", ")).or_default().push(s);
-    }
-    let xnum = |s: &PointSummary| s.values[xa.name].parse::<f64>().unwrap_or(f64::NAN);
-    let mut series = Vec::new();
-    for (name, pts) in &groups {
-        let label = if name.is_empty() {
-            "measured (mean, 95% CI)".to_string()
-        } else {
-            name.clone()
-        };
-        let mut s = Series::line_points(
-            label,
-            pts.iter().map(|p| (xnum(p), p.snr_mean_db)).collect(),
-        );
-        s.errors = pts
-            .iter()
-            .map(|p| {
-                (
-                    xnum(p),
-                    p.snr_mean_db - p.snr_ci95_db,
-                    p.snr_mean_db + p.snr_ci95_db,
-                )
-            })
-            .collect();
-        series.push(s);
-        if pts.iter().any(|p| p.postfilter_mean_db.is_finite()) {
-            series.push(Series::line_points(
-                format!("{name} post-filtered").trim().to_string(),
-                pts.iter()
-                    .map(|p| (xnum(p), p.postfilter_mean_db))
-                    .collect(),
-            ));
-        }
-    }
-    let theory: Vec<(f64, f64)> = summary
-        .iter()
-        .filter_map(|s| s.theory_db.map(|t| (xnum(s), t)))
-        .collect();
-    // The theory line depends on the channel SNR and the masking level
-    // only; drawn first so the measured points sit on top of it.
-    if !theory.is_empty() && !axes.iter().any(|a| a.name == "level_db") {
-        let mut t = theory;
-        t.sort_by(|a, b| a.0.total_cmp(&b.0));
-        t.dedup_by(|a, b| a.0 == b.0);
-        series.insert(
-            0,
-            Series::line("theory: channel SNR + masking ratio (masked noise only)", t),
-        );
-    }
-    Plot {
-        title: format!("Recovered SNR vs {}", xa.name),
-        x_label: xa.name.into(),
-        y_label: "recovered SNR (dB)".into(),
-        series,
-        ..Plot::default()
-    }
-    .save(out, "sweep")
 }
 
 pub(super) fn print_summary(axes: &[Axis], summary: &[PointSummary]) {
