@@ -143,9 +143,9 @@ pub(super) fn plot(out: &OutDir, axes: &[Axis], summary: &[PointSummary], req: L
         if scale == XScale::LogAbs {
             words.push(
                 if xnum(s) < 0.0 {
-                    "error < 0"
+                    "key error < 0"
                 } else {
-                    "error > 0"
+                    "key error > 0"
                 }
                 .into(),
             );
