@@ -31,6 +31,10 @@ pub struct DemoArgs {
     /// Longest a single transmission may take (seconds).
     #[arg(long, default_value_t = 120.0)]
     pub timeout_s: f64,
+    /// Also write the HTML report of the 16-bit transmission-file run into
+    /// OUT/report/ (see `chaomask report`).
+    #[arg(long)]
+    pub report: bool,
 }
 
 pub fn sample(name: &str) -> PathBuf {
@@ -358,6 +362,9 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         s(&rec_text),
         s(&tx_file)
     );
+    if a.report {
+        crate::report::for_demo(&tx_file, &speech, &out.file("report"), a.force)?;
+    }
     println!(
         "chaotic masking is not encryption: see `chaomask attack` and the README's Security section."
     );

@@ -10,6 +10,7 @@ mod lab;
 mod model;
 mod out;
 mod plot;
+mod report;
 mod sweep;
 
 use clap::{Parser, Subcommand};
@@ -51,6 +52,9 @@ enum Cmd {
     /// An eavesdropper without the key: integration, differentiation,
     /// spectral and parameter-fit attacks on a transmission file.
     Attack(attack::AttackArgs),
+    /// One self-contained HTML page for a transmission file: players,
+    /// spectrograms, the carrier's spectrum, waveforms, sync error, metrics.
+    Report(report::ReportArgs),
     /// The transmitter (same flags as `chaomask-tx`).
     Tx(chaomask_tx::TxArgs),
     /// The receiver (same flags as `chaomask-rx`).
@@ -80,6 +84,7 @@ fn main() {
         Cmd::Demo(a) => demo::run(a),
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::Attack(a) => attack::run(a),
+        Cmd::Report(a) => report::run(a),
         Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()).map_err(Into::into),
         Cmd::Rx(_) => unreachable!("handled above"),
     };

@@ -281,13 +281,24 @@ pub(crate) fn save_svg_png(
     let mut svg = String::new();
     pic.draw_on(SVGBackend::with_string(&mut svg, size).into_drawing_area())?;
     out.write(&format!("{stem}.svg"), svg.as_bytes())?;
+    save_png(pic, out, stem, size)?;
+    Ok(())
+}
+
+/// Write `<stem>.png` of `pic` at `size` into `out`, atomically; its path.
+pub(crate) fn save_png(
+    pic: &impl Picture,
+    out: &OutDir,
+    stem: &str,
+    size: (u32, u32),
+) -> Result<std::path::PathBuf> {
+    ensure_font();
     let (w, h) = size;
     let mut buf = vec![0u8; (w * h * 3) as usize];
     pic.draw_on(BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area())?;
     let mut png = Vec::new();
     image_png(&mut png, w, h, &buf)?;
-    out.write(&format!("{stem}.png"), &png)?;
-    Ok(())
+    out.write(&format!("{stem}.png"), &png)
 }
 
 /// Encode an RGB buffer as PNG.

@@ -47,7 +47,7 @@ use clap::Args;
 use crate::model::ModelArgs;
 use crate::out::OutDir;
 
-mod read;
+pub(crate) mod read;
 mod report;
 mod score;
 
@@ -110,6 +110,13 @@ pub struct AttackArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Also write an HTML report of the attacked transmission into this
+    /// folder (see `chaomask report`; the key's values only with --show-key).
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// With --report: show the key's parameter values in the page.
+    #[arg(long, requires = "report")]
+    pub show_key: bool,
 }
 
 // ---------------------------------------------------------------- command
@@ -123,6 +130,31 @@ fn polish_samples(h: &Header, len: usize) -> usize {
 const FIT_SAMPLES: usize = 200_000;
 
 pub fn run(args: &AttackArgs) -> Result<()> {
+    let a = attack(args, &args.out, args.force)?;
+    a.out
+        .write("attack.json", &serde_json::to_vec_pretty(&a.report)?)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&a.report)?);
+    } else {
+        print_report(&a.report, &a.out.path);
+    }
+    if let Some(dir) = &args.report {
+        let page = crate::report::for_attack(args, &a, dir)?;
+        eprintln!("report: {}", page.display());
+    }
+    Ok(())
+}
+
+/// An attacked transmission: the report, the public samples and where
+/// the recovered messages were written.
+pub(crate) struct Attacked {
+    pub(crate) report: AttackReport,
+    pub(crate) t: read::Transmission,
+    pub(crate) out: OutDir,
+}
+
+/// Every attack on `args.from`, the recovered messages written into `out`.
+pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> Result<Attacked> {
     let path = match Endpoint::parse(&args.from)? {
         Endpoint::File { path } => path,
         other => bail!(
@@ -169,7 +201,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
             chaomask_cli::read_bounded(p, text::MAX_TEXT_BYTES as u64)?.into_bytes(),
         ),
     };
-    let out = OutDir::open(&args.out, args.force)?;
+    let out = OutDir::open(out, force)?;
     let sc = Scorer {
         t: &t,
         reference,
@@ -405,12 +437,6 @@ pub fn run(args: &AttackArgs) -> Result<()> {
         multi_start: multi,
         rows,
     };
-    sc.out
-        .write("attack.json", &serde_json::to_vec_pretty(&report)?)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
-        print_report(&report, &sc.out.path);
-    }
-    Ok(())
+    let out = sc.out;
+    Ok(Attacked { report, t, out })
 }
