@@ -60,39 +60,46 @@ fn call(port: u16, method: &str, path: &str, body: Option<Value>) -> Result<Valu
     let mut s = TcpStream::connect(("127.0.0.1", port)).map_err(|e| e.to_string())?;
     s.set_read_timeout(Some(Duration::from_secs(60))).ok();
     let body = body.map(|b| b.to_string()).unwrap_or_default();
-    write!(
-        s,
+    // One write: the whole request at once.
+    let req = format!(
         "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
         body.len()
-    )
-    .map_err(|e| e.to_string())?;
+    );
+    s.write_all(req.as_bytes()).map_err(|e| e.to_string())?;
+    // Read the header, then exactly Content-Length bytes (chromedriver
+    // may keep the connection open whatever `Connection: close` says).
     let mut resp = Vec::new();
-    s.take(64 << 20)
-        .read_to_end(&mut resp)
-        .map_err(|e| e.to_string())?;
-    let text = String::from_utf8_lossy(&resp);
-    let (head, mut payload) = text
-        .split_once("\r\n\r\n")
-        .map(|(h, b)| (h.to_string(), b.to_string()))
-        .ok_or_else(|| format!("no HTTP header in {text:.200}"))?;
-    if head
-        .to_ascii_lowercase()
-        .contains("transfer-encoding: chunked")
-    {
-        let mut out = String::new();
-        let mut rest = payload.as_str();
-        while let Some((len, tail)) = rest.split_once("\r\n") {
-            let n = usize::from_str_radix(len.trim(), 16).map_err(|e| e.to_string())?;
-            if n == 0 || tail.len() < n {
-                break;
-            }
-            out.push_str(&tail[..n]);
-            rest = tail[n..].trim_start_matches("\r\n");
+    let mut chunk = [0u8; 1 << 16];
+    let (head, payload) = loop {
+        let n = s.read(&mut chunk).map_err(|e| e.to_string())?;
+        resp.extend_from_slice(&chunk[..n]);
+        if resp.len() > 64 << 20 {
+            return Err("an answer over 64 MiB".into());
         }
-        payload = out;
-    }
+        if let Some(at) = resp.windows(4).position(|w| w == b"\r\n\r\n") {
+            let head = String::from_utf8_lossy(&resp[..at]).to_ascii_lowercase();
+            let len = head
+                .lines()
+                .find_map(|l| l.strip_prefix("content-length:"))
+                .and_then(|v| v.trim().parse::<usize>().ok());
+            let body = &resp[at + 4..];
+            match len {
+                Some(len) if body.len() >= len => {
+                    break (head, String::from_utf8_lossy(&body[..len]).into_owned());
+                }
+                None if n == 0 => break (head, String::from_utf8_lossy(body).into_owned()),
+                _ => {}
+            }
+        }
+        if n == 0 {
+            return Err(format!(
+                "the answer ended early: {:.200}",
+                String::from_utf8_lossy(&resp)
+            ));
+        }
+    };
     let v: Value = serde_json::from_str(&payload).map_err(|e| format!("{e}: {payload:.300}"))?;
-    if !head.starts_with("HTTP/1.1 200") {
+    if !head.starts_with("http/1.1 200") {
         return Err(format!("{method} {path}: {head:.40} {v}"));
     }
     Ok(v["value"].clone())
@@ -114,14 +121,15 @@ fn start_driver() -> Driver {
     let d = Driver { child, port };
     let deadline = Instant::now() + Duration::from_secs(20);
     loop {
-        if let Ok(v) = call(port, "GET", "/status", None)
+        let last = call(port, "GET", "/status", None);
+        if let Ok(v) = &last
             && v["ready"] == json!(true)
         {
             return d;
         }
         assert!(
             Instant::now() < deadline,
-            "chromedriver did not come up on port {port}"
+            "chromedriver did not come up on port {port}: {last:?}"
         );
         std::thread::sleep(Duration::from_millis(100));
     }

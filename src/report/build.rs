@@ -312,14 +312,14 @@ pub(crate) fn build(spec: &Spec) -> Result<Written> {
         &pictures::sync_error(&rec.e2, fs as f64, h.lead_in, thr),
         out,
         "sync-error",
-        (900, 380),
+        (900, 640),
     )?;
-    let env = pictures::envelope(&rec.e2, fs as f64, 0.0, 8000);
+    let cols = pictures::columns(&rec.e2, fs as f64, 0.0, 4000);
     out.write_csv(
         "sync-error.csv",
-        &["|y2 - x2| of the legitimate receiver: the smallest and largest value of each run of samples".into()],
-        &["time_s", "abs_e2"],
-        env.iter().map(|p| vec![num(p.0), num(p.1)]),
+        &["|y2 - x2| of the legitimate receiver: the smallest and largest value of each run of samples from time_s".into()],
+        &["time_s", "min_abs_e2", "max_abs_e2"],
+        cols.iter().map(|p| vec![num(p.0), num(p.1), num(p.2)]),
     )?;
     figures.push(Figure {
         src: "sync-error.png".into(),

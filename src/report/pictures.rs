@@ -149,8 +149,109 @@ impl Picture for Spectrogram {
     }
 }
 
-/// Plots one above the other, sharing the picture's height evenly.
-pub(super) struct Stack(pub(super) Vec<Plot>);
+/// A dense trace drawn as one vertical stroke, from the smallest to the
+/// largest value, per run of samples. (A polyline through such an
+/// envelope zig-zags, and plotters' wide strokes spike at sharp corners.)
+pub(super) struct Band {
+    pub(super) title: String,
+    pub(super) x_label: String,
+    pub(super) y_label: String,
+    /// Name, colour and columns `(x, low, high)`, drawn in order.
+    pub(super) series: Vec<(String, RGBColor, Vec<(f64, f64, f64)>)>,
+    pub(super) hline: Option<(f64, String)>,
+    pub(super) vline: Option<(f64, String)>,
+}
+
+pub(super) const BLUE: RGBColor = RGBColor(31, 119, 180);
+pub(super) const RED: RGBColor = RGBColor(214, 39, 40);
+
+impl Picture for Band {
+    fn draw_on<DB: DrawingBackend>(
+        &self,
+        root: DrawingArea<DB, plotters::coord::Shift>,
+    ) -> Result<()>
+    where
+        DB::ErrorType: 'static,
+    {
+        let e = |err: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("plot: {err:?}");
+        root.fill(&WHITE).map_err(e)?;
+        let cols = self.series.iter().flat_map(|s| s.2.iter());
+        let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for &(x, lo, hi) in cols {
+            (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(lo), y1.max(hi));
+        }
+        if let Some((y, _)) = &self.hline {
+            (y0, y1) = (y0.min(*y), y1.max(*y));
+        }
+        if x0 > x1 || y0 > y1 {
+            (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+        }
+        let pad = 0.04 * (y1 - y0).max(1e-12);
+        let (y0, y1) = (y0 - pad, y1 + pad);
+        let x1 = x1.max(x0 + 1e-9);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(&self.title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(42)
+            .y_label_area_size(70)
+            .build_cartesian_2d(x0..x1, y0..y1)
+            .map_err(e)?;
+        chart
+            .configure_mesh()
+            .x_desc(&self.x_label)
+            .y_desc(&self.y_label)
+            .label_style(("sans-serif", 14))
+            .draw()
+            .map_err(e)?;
+        for (name, c, cols) in &self.series {
+            let c = *c;
+            chart
+                .draw_series(
+                    cols.iter()
+                        .map(|&(x, lo, hi)| PathElement::new(vec![(x, lo), (x, hi)], c)),
+                )
+                .map_err(e)?
+                .label(name.clone())
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+                });
+        }
+        let grey = RGBColor(90, 90, 90);
+        if let Some((y, label)) = &self.hline {
+            chart
+                .draw_series(LineSeries::new(vec![(x0, *y), (x1, *y)], grey))
+                .map_err(e)?
+                .label(label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], grey));
+        }
+        if let Some((x, label)) = &self.vline {
+            chart
+                .draw_series(LineSeries::new(vec![(*x, y0), (*x, y1)], BLACK))
+                .map_err(e)?
+                .label(label.clone())
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], BLACK));
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.4))
+            .label_font(("sans-serif", 13))
+            .draw()
+            .map_err(e)?;
+        root.present().map_err(e)?;
+        Ok(())
+    }
+}
+
+/// One panel of a [`Stack`].
+pub(super) enum Panel {
+    Plot(Plot),
+    Band(Band),
+}
+
+/// Panels one above the other, sharing the picture's height evenly.
+pub(super) struct Stack(pub(super) Vec<Panel>);
 
 impl Picture for Stack {
     fn draw_on<DB: DrawingBackend>(
@@ -161,34 +262,27 @@ impl Picture for Stack {
         DB::ErrorType: 'static,
     {
         for (p, area) in self.0.iter().zip(root.split_evenly((self.0.len(), 1))) {
-            p.draw_on(area)?;
+            match p {
+                Panel::Plot(p) => p.draw_on(area)?,
+                Panel::Band(b) => b.draw_on(area)?,
+            }
         }
         Ok(())
     }
 }
 
-/// `x` against time (samples at `fs` from `t0` seconds) as at most about
-/// `max_points` points: the smallest and the largest value of each run of
-/// samples, in order, so a picture keeps the signal's envelope.
-pub(super) fn envelope(x: &[f64], fs: f64, t0: f64, max_points: usize) -> Vec<(f64, f64)> {
-    let per = x.len().div_ceil((max_points / 2).max(1)).max(1);
-    let mut pts = Vec::with_capacity(2 * x.len().div_ceil(per));
-    for (b, chunk) in x.chunks(per).enumerate() {
-        let (mut lo, mut hi) = (0, 0);
-        for (i, v) in chunk.iter().enumerate() {
-            if *v < chunk[lo] {
-                lo = i;
-            }
-            if *v > chunk[hi] {
-                hi = i;
-            }
-        }
-        let at = |i: usize| t0 + (b * per + i) as f64 / fs;
-        for i in if lo <= hi { [lo, hi] } else { [hi, lo] } {
-            pts.push((at(i), chunk[i]));
-        }
-    }
-    pts
+/// `x` (samples at `fs` from `t0` seconds) in at most `n` columns
+/// `(time of the column's first sample, smallest, largest)`.
+pub(super) fn columns(x: &[f64], fs: f64, t0: f64, n: usize) -> Vec<(f64, f64, f64)> {
+    let per = x.len().div_ceil(n.max(1)).max(1);
+    x.chunks(per)
+        .enumerate()
+        .map(|(b, c)| {
+            let lo = c.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = c.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (t0 + (b * per) as f64 / fs, lo, hi)
+        })
+        .collect()
 }
 
 /// Welch spectra (4096-point Hann segments) of the chaos carrier and of
@@ -252,18 +346,24 @@ pub(super) fn overlay(original: &[f64], recovered: &[f64], fs: f64, snr_db: f64)
             .collect()
     };
     let rms = (err.iter().map(|v| v * v).sum::<f64>() / n.max(1) as f64).sqrt();
+    let band = |title: String, y: &str, series| Band {
+        title,
+        x_label: "time (s)".into(),
+        y_label: y.into(),
+        series,
+        hline: None,
+        vline: None,
+    };
     Stack(vec![
-        Plot {
-            title: "Original and recovered message".into(),
-            x_label: "time (s)".into(),
-            y_label: "amplitude".into(),
-            series: vec![
-                Series::line("original", envelope(o, fs, 0.0, 3000)),
-                Series::line("recovered", envelope(r, fs, 0.0, 3000)),
+        Panel::Band(band(
+            "Original and recovered message (they coincide)".into(),
+            "amplitude",
+            vec![
+                ("original".into(), BLUE, columns(o, fs, 0.0, 900)),
+                ("recovered".into(), RED, columns(r, fs, 0.0, 900)),
             ],
-            ..Plot::default()
-        },
-        Plot {
+        )),
+        Panel::Plot(Plot {
             title: format!(
                 "30 ms around the loudest sample (t = {:.3} s)",
                 loud as f64 / fs
@@ -275,14 +375,12 @@ pub(super) fn overlay(original: &[f64], recovered: &[f64], fs: f64, snr_db: f64)
                 Series::line("recovered", win(r)),
             ],
             ..Plot::default()
-        },
-        Plot {
-            title: format!("Error: recovered - original (RMS {rms:.3e}, SNR {snr_db:.2} dB)"),
-            x_label: "time (s)".into(),
-            y_label: "error".into(),
-            series: vec![Series::line("error", envelope(&err, fs, 0.0, 3000))],
-            ..Plot::default()
-        },
+        }),
+        Panel::Band(band(
+            format!("Error: recovered - original (RMS {rms:.3e}, SNR {snr_db:.2} dB)"),
+            "error",
+            vec![("error".into(), BLUE, columns(&err, fs, 0.0, 900))],
+        )),
     ])
 }
 
@@ -290,18 +388,33 @@ pub(super) fn overlay(original: &[f64], recovered: &[f64], fs: f64, snr_db: f64)
 pub(super) const E2_FLOOR: f64 = 1e-16;
 
 /// log10 |y2 − x2| against time, with the lock threshold and the start of
-/// the message.
-pub(super) fn sync_error(e2: &[f64], fs: f64, lead_in: u64, threshold: f64) -> Plot {
+/// the message: the whole transmission, and its first few lead-ins.
+pub(super) fn sync_error(e2: &[f64], fs: f64, lead_in: u64, threshold: f64) -> Stack {
     let lg: Vec<f64> = e2.iter().map(|v| v.max(E2_FLOOR).log10()).collect();
-    Plot {
-        title: "Synchronisation error |y2 - x2| of the receiver".into(),
-        x_label: "time (s)".into(),
-        y_label: "log10 |y2 - x2|".into(),
-        series: vec![Series::line("|y2 - x2|", envelope(&lg, fs, 0.0, 4000))],
-        hlines: vec![(threshold.log10(), format!("lock threshold {threshold:.1e}"))],
-        vlines: vec![(lead_in as f64 / fs, "message starts".into())],
-        ..Plot::default()
-    }
+    let start = (4 * lead_in as usize).max(64).min(lg.len());
+    let panel = |title: String, x: &[f64]| {
+        Panel::Band(Band {
+            title,
+            x_label: "time (s)".into(),
+            y_label: "log10 |y2 - x2|".into(),
+            series: vec![("|y2 - x2|".into(), BLUE, columns(x, fs, 0.0, 900))],
+            hline: Some((threshold.log10(), format!("lock threshold {threshold:.1e}"))),
+            vline: Some((lead_in as f64 / fs, "message starts".into())),
+        })
+    };
+    Stack(vec![
+        panel(
+            "Synchronisation error |y2 - x2| of the receiver".into(),
+            &lg,
+        ),
+        panel(
+            format!(
+                "The first {:.1} ms: locking in the lead-in",
+                1e3 * start as f64 / fs
+            ),
+            &lg[..start],
+        ),
+    ])
 }
 
 #[cfg(test)]
@@ -327,14 +440,16 @@ mod tests {
     }
 
     #[test]
-    fn the_envelope_keeps_each_runs_extremes_in_order() {
+    fn columns_keep_each_runs_extremes() {
         let x: Vec<f64> = (0..1000).map(|i| ((i * 37) % 101) as f64 - 50.0).collect();
-        let pts = envelope(&x, 1000.0, 0.0, 100);
-        assert!(pts.len() <= 102);
-        let max = pts.iter().map(|p| p.1).fold(f64::MIN, f64::max);
-        let min = pts.iter().map(|p| p.1).fold(f64::MAX, f64::min);
+        let c = columns(&x, 1000.0, 0.5, 100);
+        assert_eq!(c.len(), 100);
+        assert_eq!(c[0].0, 0.5);
+        assert!(c.iter().all(|&(_, lo, hi)| lo <= hi));
+        let max = c.iter().map(|p| p.2).fold(f64::MIN, f64::max);
+        let min = c.iter().map(|p| p.1).fold(f64::MAX, f64::min);
         assert_eq!((min, max), (-50.0, 50.0));
-        assert!(pts.windows(2).all(|w| w[0].0 <= w[1].0));
+        assert!(c.windows(2).all(|w| w[0].0 < w[1].0));
     }
 
     #[test]
