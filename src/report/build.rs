@@ -221,8 +221,11 @@ pub(crate) fn build(spec: &Spec) -> Result<Written> {
         .collect();
     let mut eave_audio = Vec::new();
     for r in &eaves {
-        if let (Some(o), MessageKind::Audio) = (&r.output, h.kind) {
-            let p = Path::new(o);
+        let Some(o) = &r.output else { continue };
+        let p = Path::new(o);
+        if h.kind == MessageKind::Text {
+            place(out, p)?;
+        } else {
             let (info, x) = read_message(p)?;
             eave_audio.push((
                 r.name.clone(),

@@ -156,11 +156,14 @@ pub(super) struct Band {
     pub(super) title: String,
     pub(super) x_label: String,
     pub(super) y_label: String,
-    /// Name, colour and columns `(x, low, high)`, drawn in order.
-    pub(super) series: Vec<(String, RGBColor, Vec<(f64, f64, f64)>)>,
+    /// Drawn in order.
+    pub(super) series: Vec<BandSeries>,
     pub(super) hline: Option<(f64, String)>,
     pub(super) vline: Option<(f64, String)>,
 }
+
+/// A name, a colour and the columns `(x, low, high)`.
+pub(super) type BandSeries = (String, RGBColor, Vec<(f64, f64, f64)>);
 
 pub(super) const BLUE: RGBColor = RGBColor(31, 119, 180);
 pub(super) const RED: RGBColor = RGBColor(214, 39, 40);
