@@ -327,9 +327,13 @@ fn the_report_opens_in_a_real_browser_with_every_player_and_picture() {
         );
         Ok(())
     };
-    let result = run_checks();
+    // End the browser session (and with it Chromium) also when a check fails.
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run_checks));
     let _ = call(d.port, "DELETE", &format!("/session/{id}"), None);
-    result.unwrap();
+    match result {
+        Ok(r) => r.unwrap(),
+        Err(p) => std::panic::resume_unwind(p),
+    }
 }
 
 #[test]

@@ -124,7 +124,8 @@ mod tests {
     fn values_are_escaped_and_nothing_is_fetched_from_the_network() {
         let html = render(&page()).unwrap();
         assert!(!html.contains("<script>alert"), "{html}");
-        assert!(html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"));
+        // minijinja escapes `/` too (`&#x2f;`).
+        assert!(html.contains("&lt;script&gt;alert(1)&lt;"), "{html}");
         assert!(html.contains("a&amp;b.wav"));
         assert!(html.contains("x &lt; y"));
         assert!(html.contains(r#"src="original.wav""#));
