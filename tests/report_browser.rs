@@ -6,7 +6,8 @@
 //! with a non-zero size, and the browser's console has no errors. The
 //! screenshot is kept in `target/tmp/report-browser/screenshot.png`; the
 //! page's load time (navigation timing) and size are printed, not
-//! asserted.
+//! asserted. Beside it: a text report (the text shown, the key only with
+//! `--show-key`), refusals, and `demo --report`.
 //!
 //! Without `/usr/bin/chromedriver` the browser test says so loudly and
 //! passes, unless `CHAOMASK_REQUIRE_BROWSER` is set (`.ci/run` sets it,
@@ -397,4 +398,23 @@ fn a_report_refuses_a_folder_of_someone_elses_files_and_a_network_source() {
     ]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("transmission file"), "{}", stderr(&o));
+}
+
+#[test]
+fn demo_report_writes_the_page_for_its_transmission_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    let o = run(&["demo", "--report", "--out", &s(&out)]);
+    assert!(o.status.success(), "demo failed: {}", stderr(&o));
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(said.contains("report/index.html"), "{said}");
+    let m: Value =
+        serde_json::from_slice(&std::fs::read(out.join("report/metrics.json")).unwrap()).unwrap();
+    let from = m["transmission"].as_str().unwrap();
+    assert!(from.ends_with("transmission.wav"), "{from}");
+    assert_eq!(m["receiver"]["status"], "ok", "{m}");
+    // The demo's 16-bit transmission-file run.
+    let wire = m["receiver"]["wire"].as_str().unwrap();
+    assert!(wire.starts_with("Pcm16"), "{wire}");
+    assert!(out.join("report/recovered.wav").is_file());
 }
