@@ -17,6 +17,8 @@
 //!   transmission's public signals.
 //! - [`filter`]: linear-phase FIR band filters (post-filter, attacks).
 //! - [`text`]: text framing as symbols.
+//! - [`payload`]: the digital payload: Reed–Solomon, interleaving and Gray
+//!   M-PAM levels, streaming (groundwork for issue 13, not yet in tx/rx).
 //! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
 
 pub mod design;
@@ -29,6 +31,7 @@ pub mod lyapunov;
 pub mod metrics;
 pub mod orbit;
 pub mod params;
+pub mod payload;
 pub mod stepper;
 pub mod sync;
 pub mod system;
