@@ -50,7 +50,7 @@ impl Pam {
     #[inline]
     pub fn level(&self, label: u32) -> f64 {
         let index = gray_decode(label & self.top);
-        index as f64 / self.scale - 1.0
+        index as f64 * self.spacing - 1.0
     }
 
     /// The Gray label of the level nearest `x`. Values beyond ±1 decide
@@ -58,9 +58,11 @@ impl Pam {
     /// for the error correction to repair, never a panic.
     #[inline]
     pub fn decide(&self, x: f64) -> u32 {
-        // `as u32` saturates (negative and NaN to 0), so only the top
-        // needs clamping.
-        let index = (((x + 1.0) * self.scale).round() as u32).min(self.top);
+        // Rounding by `+ 0.5` and truncation: `as u32` saturates
+        // (negative and NaN to 0), so only the top needs clamping, and it
+        // is one instruction where `f64::round` is a libm call on
+        // baseline x86-64.
+        let index = (((x + 1.0) * self.scale + 0.5) as u32).min(self.top);
         gray_encode(index)
     }
 }
