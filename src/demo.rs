@@ -24,8 +24,10 @@ pub struct DemoArgs {
     /// Text sample to send.
     #[arg(long)]
     pub text_file: Option<PathBuf>,
+    /// Output folder for the recovered messages and reports.
     #[arg(long, default_value = "out/demo")]
     pub out: PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
     /// Longest a single transmission may take (seconds).

@@ -33,6 +33,7 @@ pub struct DesignArgs {
     /// Output folder for the root-locus CSV and plots.
     #[arg(long, default_value = "out/design")]
     pub out: std::path::PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
     /// Print JSON instead of the table.

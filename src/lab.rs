@@ -37,8 +37,10 @@ pub struct PhaseArgs {
     /// Sample interval of the drawn orbit (time units; exact flow).
     #[arg(long, default_value_t = 0.005)]
     pub h: f64,
+    /// Output folder for the CSV and the pictures.
     #[arg(long, default_value = "out/phase")]
     pub out: std::path::PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
 }
@@ -83,10 +85,13 @@ pub struct SyncArgs {
     /// Relative mismatch of one slave parameter, e.g. c=0.01.
     #[arg(long)]
     pub mismatch: Option<String>,
+    /// Output folder for the CSV and the pictures.
     #[arg(long, default_value = "out/sync")]
     pub out: std::path::PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
+    /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
 }
@@ -98,27 +103,36 @@ pub struct ScanArgs {
     /// Which gain to scan: alpha | beta | gamma.
     #[arg(long, default_value = "beta")]
     pub gain: String,
+    /// First gain value of the scan.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub from: f64,
+    /// Last gain value of the scan.
     #[arg(long, default_value_t = -20.0, allow_hyphen_values = true)]
     pub to: f64,
+    /// Gain values, evenly spaced from --from to --to (ends included).
     #[arg(long, default_value_t = 41)]
     pub steps: usize,
     /// Time units per exponent estimate.
     #[arg(long, default_value_t = 1000.0)]
     pub duration: f64,
+    /// Look interval of the exact flow (time units; at least 0.05 is used:
+    /// the exact flow's exponent does not depend on it).
     #[arg(long, default_value_t = 0.01)]
     pub h: f64,
     /// Also scan the discrete receiver map at this sample step (time units
     /// per sample), as the transmitter/receiver run it.
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Seed for the master's initial state (printed with the result).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Output folder for the CSV and the picture.
     #[arg(long, default_value = "out/scan")]
     pub out: std::path::PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
+    /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
 }

@@ -4,6 +4,8 @@
 
 mod attack;
 mod chaos;
+#[cfg(test)]
+mod cli_tests;
 mod demo;
 mod design_cmd;
 mod lab;
@@ -17,7 +19,7 @@ use clap::{Parser, Subcommand};
 #[derive(Parser, Debug)]
 #[command(
     name = "chaomask",
-    version,
+    version = chaomask_cli::VERSION,
     about = "Chaotic masking lab (Mistry, Dash & Tallur jerk oscillators)"
 )]
 struct Cli {

@@ -4,6 +4,15 @@
 //! into a [`Model`], the key's orbit check before a transmission, and small
 //! flag validators. The bounded read of the key file lives here, so that
 //! `chaomask-core` stays pure (no I/O, no clap, no anyhow).
+//!
+//! # Layout
+//! - here: the key ([`ModelArgs`] into [`Model`]), flag validators,
+//!   [`error_line`] and [`VERSION`].
+//! - [`mod@verbosity`]: `--quiet` / `--verbose`, flattened into every command.
+//! - [`mod@progress`]: a bar on a terminal, a periodic log line otherwise.
+
+pub mod progress;
+pub mod verbosity;
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -46,6 +55,18 @@ pub enum CliError {
     #[error("{0}")]
     Flag(String),
 }
+
+pub use progress::Progress;
+pub use verbosity::Verbosity;
+
+/// `--version` of every binary: the crate version and the git revision
+/// it was built from (`unknown` outside a git checkout).
+pub const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (git ",
+    env!("CHAOMASK_GIT_REV"),
+    ")"
+);
 
 pub type Result<T, E = CliError> = std::result::Result<T, E>;
 
@@ -323,6 +344,36 @@ pub fn refuse_overwriting_inputs(
     Ok(())
 }
 
+/// Refuse an output file whose extension the writer does not produce
+/// (`--output x.mp3` would otherwise be a WAV under an `.mp3` name),
+/// naming the flag, the value and the accepted extensions. `-` (standard
+/// output) passes.
+pub fn output_extension(flag: &str, path: &Path, accepted: &[&str]) -> Result<()> {
+    if path == Path::new("-") {
+        return Ok(());
+    }
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    if ext.as_deref().is_some_and(|e| accepted.contains(&e)) {
+        return Ok(());
+    }
+    let list = accepted
+        .iter()
+        .map(|e| format!(".{e}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let got = match &ext {
+        Some(e) => format!("unknown extension `.{e}`"),
+        None => "no extension".into(),
+    };
+    Err(CliError::Flag(format!(
+        "{flag} {}: {got} (accepted: {list})",
+        path.display()
+    )))
+}
+
 /// A UDP stream id flag: 16 hex digits (as the transmitter prints it).
 pub fn stream_id(name: &str, s: &str) -> Result<u64> {
     u64::from_str_radix(s.trim_start_matches("0x"), 16).map_err(|_| {
@@ -398,6 +449,32 @@ mod tests {
             let e = timeout("--t", bad).unwrap_err().to_string();
             assert!(e.contains("--t"), "{e}");
         }
+    }
+
+    #[test]
+    fn output_extensions_outside_the_list_are_refused_with_the_value() {
+        let ok = ["wav", "txt"];
+        for p in ["rec.wav", "REC.WAV", "dir/m.txt", "-"] {
+            output_extension("--output", Path::new(p), &ok).unwrap();
+        }
+        let e = output_extension("--output", Path::new("x.mp3"), &ok)
+            .unwrap_err()
+            .to_string();
+        assert_eq!(
+            e,
+            "--output x.mp3: unknown extension `.mp3` (accepted: .wav, .txt)"
+        );
+        let e = output_extension("--metrics-json", Path::new("m"), &["json"])
+            .unwrap_err()
+            .to_string();
+        assert_eq!(e, "--metrics-json m: no extension (accepted: .json)");
+    }
+
+    #[test]
+    fn the_version_names_the_crate_version_and_a_revision() {
+        assert!(VERSION.starts_with(env!("CARGO_PKG_VERSION")), "{VERSION}");
+        assert!(VERSION.contains("(git "), "{VERSION}");
+        assert!(!env!("CHAOMASK_GIT_REV").is_empty());
     }
 
     #[test]

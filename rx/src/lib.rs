@@ -45,7 +45,7 @@ use sink::Sink;
 #[derive(Parser, Debug, Clone)]
 #[command(
     name = "chaomask-rx",
-    version,
+    version = chaomask_cli::VERSION,
     about = "chaomask receiver",
     after_help = "Exit codes (the same on every transport):\n  \
         0  ok: the message arrived whole, locked, every check passed\n  \
@@ -60,7 +60,12 @@ use sink::Sink;
 pub struct RxArgs {
     /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind),
     /// file:PATH.wav, or audio or audio:DEVICE (the sound card; `audio` feature).
-    #[arg(long, required_unless_present = "list_devices", default_value = "")]
+    #[arg(
+        long,
+        required_unless_present = "list_devices",
+        default_value = "",
+        hide_default_value = true
+    )]
     pub from: String,
     /// List the sound-card devices (for audio:DEVICE) and exit.
     #[arg(long)]

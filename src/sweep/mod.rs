@@ -57,8 +57,10 @@ pub struct MergeArgs {
     /// The shards' sweep-runs.csv files (or their folders).
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
+    /// Output folder for the merged table and pictures.
     #[arg(long, default_value = "out/sweep")]
     pub out: PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
 }
@@ -98,8 +100,10 @@ pub struct SweepRun {
     /// Run only grid points with index % N == I (for Slurm arrays, GNU parallel).
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
+    /// Output folder for the runs' table, the summary and the pictures.
     #[arg(long, default_value = "out/sweep")]
     pub out: PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
     /// Print the summary as JSON.

@@ -24,7 +24,11 @@ pub use plan::{MessageSource, TxPlan};
 
 /// Transmit a masked message.
 #[derive(Parser, Debug, Clone)]
-#[command(name = "chaomask-tx", version, about = "chaomask transmitter")]
+#[command(
+    name = "chaomask-tx",
+    version = chaomask_cli::VERSION,
+    about = "chaomask transmitter"
+)]
 pub struct TxArgs {
     /// Message WAV (PCM 8/16/24/32-bit or 32-bit float, any channels, any
     /// rate); `-` reads it from standard input (a streamed WAV, as sox or
@@ -39,7 +43,12 @@ pub struct TxArgs {
     pub text_file: Option<PathBuf>,
     /// Where to send: tcp://HOST:PORT, udp://HOST:PORT, file:PATH.wav, or
     /// audio or audio:DEVICE (the sound card; needs the `audio` feature).
-    #[arg(long, required_unless_present = "list_devices", default_value = "")]
+    #[arg(
+        long,
+        required_unless_present = "list_devices",
+        default_value = "",
+        hide_default_value = true
+    )]
     pub to: String,
     /// List the sound-card devices (for audio:DEVICE) and exit.
     #[arg(long)]

@@ -1,0 +1,79 @@
+//! The command line itself: every flag of `chaomask`, `chaomask-tx` and
+//! `chaomask-rx` has a help line, no flag shows an empty default, and the
+//! three binaries share one vocabulary.
+
+use clap::CommandFactory;
+
+use crate::Cli;
+
+/// Every argument of `cmd` and its subcommands, as `(path, arg)`.
+fn walk<'a>(cmd: &'a clap::Command, path: String, out: &mut Vec<(String, &'a clap::Arg)>) {
+    for a in cmd.get_arguments() {
+        out.push((path.clone(), a));
+    }
+    for s in cmd.get_subcommands() {
+        walk(s, format!("{path} {}", s.get_name()), out);
+    }
+}
+
+fn commands() -> Vec<clap::Command> {
+    vec![
+        Cli::command(),
+        chaomask_tx::TxArgs::command(),
+        chaomask_rx::RxArgs::command(),
+    ]
+}
+
+fn problems(cmd: &clap::Command) -> Vec<String> {
+    let mut args = Vec::new();
+    walk(cmd, cmd.get_name().to_string(), &mut args);
+    let mut bad = Vec::new();
+    for (path, a) in args {
+        let id = a.get_id().as_str();
+        // clap's own --help and --version, and hidden arguments.
+        if matches!(id, "help" | "version") || a.is_hide_set() {
+            continue;
+        }
+        let name = a
+            .get_long()
+            .map(|l| format!("--{l}"))
+            .unwrap_or_else(|| id.to_string());
+        if a.get_help().is_none() && a.get_long_help().is_none() {
+            bad.push(format!("{path} {name}: no help line"));
+        }
+        if !a.is_hide_default_value_set()
+            && a.get_default_values().iter().any(|v| v.is_empty())
+        {
+            bad.push(format!("{path} {name}: shows [default: \"\"]"));
+        }
+    }
+    bad
+}
+
+#[test]
+fn every_flag_of_every_command_has_a_help_line_and_no_empty_default() {
+    let bad: Vec<String> = commands().iter().flat_map(problems).collect();
+    assert!(bad.is_empty(), "{} problems:\n{}", bad.len(), bad.join("\n"));
+}
+
+#[test]
+fn the_walk_sees_a_missing_help_line() {
+    // The check itself can fail: a bare flag and an empty default.
+    let cmd = clap::Command::new("t").arg(clap::Arg::new("bare").long("bare")).arg(
+        clap::Arg::new("to")
+            .long("to")
+            .help("where")
+            .default_value(""),
+    );
+    assert_eq!(
+        problems(&cmd),
+        ["t --bare: no help line", "t --to: shows [default: \"\"]"]
+    );
+}
+
+#[test]
+fn the_command_definitions_are_consistent() {
+    for c in commands() {
+        c.debug_assert();
+    }
+}
