@@ -77,3 +77,39 @@ fn the_command_definitions_are_consistent() {
         c.debug_assert();
     }
 }
+
+#[test]
+fn renamed_flags_keep_their_old_spelling_as_a_hidden_alias() {
+    use clap::Parser;
+    let parse = |args: &[&str]| {
+        crate::Cli::try_parse_from(args).unwrap_or_else(|e| panic!("{args:?}: {e}"))
+    };
+    for flag in ["--replicates", "--seeds"] {
+        let c = parse(&["chaomask", "sweep", flag, "3"]);
+        let crate::Cmd::Sweep(s) = c.cmd else {
+            panic!("not sweep")
+        };
+        assert_eq!(s.run.seeds, 3, "{flag}");
+    }
+    for flag in ["--steps", "--size"] {
+        let c = parse(&["chaomask", "lyapunov-map", flag, "7"]);
+        let crate::Cmd::LyapunovMap(m) = c.cmd else {
+            panic!("not lyapunov-map")
+        };
+        assert_eq!(m.size, 7, "{flag}");
+    }
+    for flag in ["--sync-threshold", "--threshold"] {
+        let c = parse(&["chaomask", "simulate", "sync", flag, "1e-5"]);
+        let crate::Cmd::Simulate(crate::lab::SimulateCmd::Sync(s)) = c.cmd else {
+            panic!("not simulate sync")
+        };
+        assert_eq!(s.threshold, 1e-5, "{flag}");
+    }
+    // The old spellings stay out of the help.
+    let help = crate::Cli::command()
+        .find_subcommand_mut("sweep")
+        .expect("sweep")
+        .render_long_help()
+        .to_string();
+    assert!(help.contains("--replicates") && !help.contains("aliases"), "{help}");
+}

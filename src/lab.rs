@@ -80,7 +80,8 @@ pub struct SyncArgs {
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
     /// |E| below this and staying below counts as synchronised.
-    #[arg(long, default_value_t = 1e-6)]
+    /// (As `rx --sync-threshold`; formerly --threshold, still accepted.)
+    #[arg(long = "sync-threshold", alias = "threshold", default_value_t = 1e-6)]
     pub threshold: f64,
     /// Relative mismatch of one slave parameter, e.g. c=0.01.
     #[arg(long)]
@@ -230,7 +231,7 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     finite("--beta", a.beta)?;
     finite("--duration", a.duration)?;
     if !(a.threshold > 0.0 && a.threshold.is_finite()) {
-        bail!("--threshold = {} must be positive", a.threshold);
+        bail!("--sync-threshold = {} must be positive", a.threshold);
     }
     m.check_chaotic(false)?;
     let gains = match &a.gains {

@@ -25,8 +25,9 @@ pub struct LyapunovMapArgs {
     /// Vertical axis NAME:FROM:TO.
     #[arg(long, default_value = "c:-0.75:-0.55")]
     pub y: String,
-    /// Grid points per axis.
-    #[arg(long, default_value_t = 60)]
+    /// Parameter values per axis (evenly spaced, ends included; as
+    /// `bifurcation --steps`). Formerly --size, still accepted.
+    #[arg(long = "steps", alias = "size", default_value_t = 60)]
     pub size: usize,
     /// Time units discarded before the record, per point.
     #[arg(long, default_value_t = 300.0)]
@@ -64,7 +65,7 @@ pub fn lyapunov_map(a: &LyapunovMapArgs) -> Result<()> {
     let (kx, x0, x1) = parse_axis(&a.x)?;
     let (ky, y0, y1) = parse_axis(&a.y)?;
     if a.size < 2 || a.size > 1000 {
-        bail!("--size = {} must be between 2 and 1000", a.size);
+        bail!("--steps = {} must be between 2 and 1000", a.size);
     }
     let cfg = SpectrumConfig {
         transient: check_span("--transient", a.transient, 0.0, 1e6)?,

@@ -76,8 +76,9 @@ pub struct SweepRun {
     /// wire's sample format; default f32). VALUES: FROM:TO:STEP or a,b,c.
     #[arg(long = "axis", value_name = "NAME=VALUES")]
     pub axes: Vec<String>,
-    /// Seeds (replicates) per grid point.
-    #[arg(long, default_value_t = 5)]
+    /// Replicates per grid point, each with its own seed (derived from
+    /// --seed). Formerly --seeds, still accepted.
+    #[arg(long = "replicates", alias = "seeds", default_value_t = 5)]
     pub seeds: u32,
     /// Base seed; every run's own seed is derived from it and written in the CSV.
     #[arg(long, default_value_t = 1)]
@@ -165,7 +166,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
         }
     }
     if a.seeds == 0 || a.seeds > 10_000 {
-        bail!("--seeds = {} must be between 1 and 10000", a.seeds);
+        bail!("--replicates = {} must be between 1 and 10000", a.seeds);
     }
     if !(a.duration_s.is_finite() && a.duration_s > 0.0) {
         bail!("--duration-s = {} must be positive", a.duration_s);
