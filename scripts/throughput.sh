@@ -30,8 +30,9 @@ for i in $(seq "$runs"); do
     --output "$work/rec.wav" --reference "$work/long.wav" --json \
     >"$work/rx.json" 2>"$work/rx.err" &
   rxp=$!
-  for _ in $(seq 100); do grep -q "listening on" "$work/rx.json" && break; sleep 0.05; done
-  ep=$(grep -o "tcp://127[0-9.:]*" "$work/rx.json" | head -1)
+  # rx says where it listens on stderr (stdout is its JSON report alone).
+  for _ in $(seq 100); do grep -q "listening on" "$work/rx.err" && break; sleep 0.05; done
+  ep=$(grep -o "tcp://127[0-9.:]*" "$work/rx.err" | head -1)
   t0=$(date +%s.%N)
   /usr/bin/time -f "%M" -o "$work/tx.rss" "$bin" tx --input "$work/long.wav" --to "$ep" \
     --json "$@" >"$work/tx.json"
@@ -40,10 +41,7 @@ for i in $(seq "$runs"); do
   python3 - "$t0" "$t1" "$secs" "$work" <<'PY'
 import json, sys
 t0, t1, secs, work = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3]), sys.argv[4]
-def last_json(path):
-    text = open(path).read()
-    return json.loads(text[text.index("{"):])
-rx, tx = last_json(f"{work}/rx.json"), last_json(f"{work}/tx.json")
+rx, tx = (json.load(open(f"{work}/{side}.json")) for side in ("rx", "tx"))
 rss = lambda side: int(open(f"{work}/{side}.rss").read().split()[-1]) / 1024
 print(f"end-to-end {t1 - t0:.3f} s = {secs / (t1 - t0):.0f}x | "
       f"tx {tx['realtime_factor']:.0f}x {rss('tx'):.1f} MB | "

@@ -33,6 +33,8 @@ pub struct DemoArgs {
     /// Longest a single transmission may take (seconds).
     #[arg(long, default_value_t = 120.0)]
     pub timeout_s: f64,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 pub fn sample(name: &str) -> PathBuf {
@@ -146,21 +148,26 @@ fn transmit(
             rx_args,
             &["--from", from, "--json", "--accept-timeout-s", "30"],
         )?;
-        // The first stdout line says where it listens.
-        let mut out = BufReader::new(rx.stdout.take().expect("piped"));
-        let mut line = String::new();
-        out.read_line(&mut line)?;
-        let Some(addr) = line
-            .trim()
-            .strip_prefix("chaomask-rx: listening on ")
-            .map(str::to_string)
-        else {
-            let _ = rx.kill();
-            let mut err = String::new();
-            if let Some(mut e) = rx.stderr.take() {
-                let _ = e.read_to_string(&mut err);
+        // A stderr line says where it listens (stdout is the report).
+        let mut err = BufReader::new(rx.stderr.take().expect("piped"));
+        let mut before = String::new();
+        let mut addr = None;
+        // Bounded: a few lines at most come before it.
+        for _ in 0..1000 {
+            let mut line = String::new();
+            if err.read_line(&mut line)? == 0 {
+                break;
             }
-            bail!("the receiver did not start: {}", err.trim());
+            if let Some(a) = line.trim().strip_prefix("chaomask-rx: listening on ") {
+                addr = Some(a.to_string());
+                break;
+            }
+            before.push_str(&line);
+        }
+        let Some(addr) = addr else {
+            let _ = rx.kill();
+            let _ = err.read_to_string(&mut before);
+            bail!("the receiver did not start: {}", before.trim());
         };
         let tx = spawn(exe, "tx", tx_args, &["--to", &addr])?;
         let tx_text = match finish(tx, "the transmitter", deadline) {
@@ -170,7 +177,7 @@ fn transmit(
                 return Err(e);
             }
         };
-        rx.stdout = Some(out.into_inner());
+        rx.stderr = Some(err.into_inner());
         (tx_text, finish_rx(rx, deadline)?)
     };
     Ok(Run {
@@ -243,14 +250,16 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         std::fs::remove_file(&tx_file).ok();
     }
 
-    println!(
-        "chaomask demo: transmitter and receiver as two processes (this binary), output in {}",
-        out.path.display()
-    );
-    println!(
-        "message: {} (masked under x1 at -30 dB, chaos peak at 1 kHz)",
-        speech.display()
-    );
+    if a.verbosity.normal() {
+        println!(
+            "chaomask demo: transmitter and receiver as two processes (this binary), output in {}",
+            out.path.display()
+        );
+        println!(
+            "message: {} (masked under x1 at -30 dB, chaos peak at 1 kHz)",
+            speech.display()
+        );
+    }
     let tcp = "tcp://127.0.0.1:0".to_string();
     let file = format!("file:{}", s(&tx_file));
     let v = |a: &[&str]| a.iter().map(|x| x.to_string()).collect::<Vec<String>>();
@@ -321,10 +330,17 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let mut rows = Vec::new();
     for (i, (name, rx_args, tx_args, channel)) in runs.iter().enumerate() {
         let r = transmit(&exe, rx_args, tx_args, channel, timeout)?;
-        if i == 0 {
+        if i == 0 && a.verbosity.normal() {
             print!("{}", r.tx_text);
         }
+        a.verbosity.detail(format_args!(
+            "chaomask demo: {name}: rx {}",
+            r.rx_json["status"].as_str().unwrap_or("-")
+        ));
         rows.push((*name, r.rx_json));
+    }
+    if a.verbosity.quiet {
+        return Ok(());
     }
 
     println!();

@@ -17,7 +17,7 @@
 
 mod common;
 
-use std::io::{BufRead, BufReader};
+use std::io::BufReader;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -48,20 +48,25 @@ fn through_the_loopback(rx_args: &[&str], tx_args: &[&str]) -> serde_json::Value
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn rx");
-    let mut stdout = BufReader::new(rx.stdout.take().unwrap());
-    let mut line = String::new();
-    stdout.read_line(&mut line).expect("rx first line");
+    let mut err = BufReader::new(rx.stderr.take().unwrap());
+    let (place, before) = read_listening(&mut err);
     assert!(
-        line.starts_with("chaomask-rx: listening on audio:"),
-        "unexpected first line from rx: {line:?}"
+        place.as_deref().is_some_and(|p| p.starts_with("audio:")),
+        "rx did not say it listens on audio: {place:?} {before}"
     );
+    // The rest of stderr (warnings, errors), read beside the run.
+    let drain = std::thread::spawn(move || {
+        let mut rest = String::new();
+        let _ = std::io::Read::read_to_string(&mut err, &mut rest);
+        rest
+    });
     let mut a = vec!["tx", "--to", "audio", "--quiet"];
     a.extend_from_slice(tx_args);
     let tx = run(&a);
     assert!(tx.status.success(), "tx failed: {}", stderr(&tx));
-    rx.stdout = Some(stdout.into_inner());
     let out = wait(rx, Duration::from_secs(120));
-    assert!(out.status.success(), "rx failed: {}", stderr(&out));
+    let rest = drain.join().unwrap_or_default();
+    assert!(out.status.success(), "rx failed: {rest}");
     serde_json::from_slice(&out.stdout).expect("rx JSON")
 }
 

@@ -608,20 +608,21 @@ fn a_streamed_wav_on_stdin_goes_through_and_the_message_comes_out_on_stdout() {
 }
 
 #[test]
-fn a_receiver_whose_stdout_closes_after_the_listening_line_finishes_its_work() {
-    // `chaomask-rx ... | head -1`, the usual way a script reads the port:
-    // rx used to panic (exit 101) on the report, although the WAV was
-    // written.
+fn a_receiver_whose_stdout_is_closed_finishes_its_work() {
+    // `chaomask-rx ... | head -c 0`, a reader that went away: rx used to
+    // panic (exit 101) on the report, although the WAV was written.
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("rec.wav");
     let speech = sample("speech-16k-mono-s16.wav");
     let rx = start_rx("tcp", &["--output", &s(&out)]);
+    // stderr stays open (held until the end); stdout is closed.
     let Listening {
-        child,
+        mut child,
         addr,
-        stdout,
+        stderr: _held,
+        ..
     } = rx;
-    drop(stdout);
+    drop(child.stdout.take());
     let tx = run(&["tx", "--to", &addr, "--input", &s(&speech), "--quiet"]);
     assert!(tx.status.success(), "{}", stderr(&tx));
     let o = wait(child, Duration::from_secs(60));

@@ -1,29 +1,26 @@
 //! The receiver's sound-card glue: capture rate, level meter, the
 //! "listening" line and `--list-devices`.
 
-use std::io::Write;
-
 use chaomask_channel::{AudioOptions, FrameReceiver};
 
-use crate::{Result, RxArgs, RxError};
+use crate::{Result, RxArgs};
 
 /// The sound card's options for this capture.
 pub fn options(args: &RxArgs) -> AudioOptions {
     AudioOptions {
         rate: args.rate,
-        meter: (!args.quiet && !args.json).then(|| chaomask_channel::stderr_meter("in ")),
+        meter: (args.verbosity.normal() && !args.json)
+            .then(|| chaomask_channel::stderr_meter("in ")),
         ..AudioOptions::default()
     }
 }
 
-/// `chaomask-rx: listening on audio:DEVICE at RATE Hz` (flushed) once the
-/// capture runs, so a parent process knows when to start the transmitter.
+/// `chaomask-rx: listening on audio:DEVICE at RATE Hz` on standard error
+/// once the capture runs, so a parent process knows when to start the
+/// transmitter.
 pub fn announce(rxch: &FrameReceiver) -> Result<()> {
     if let Some((dev, rate)) = rxch.audio_device() {
-        let mut out = std::io::stdout().lock();
-        writeln!(out, "chaomask-rx: listening on audio:{dev} at {rate} Hz")
-            .and_then(|()| out.flush())
-            .map_err(RxError::Stdout)?;
+        crate::announce(&format!("audio:{dev} at {rate} Hz"));
     }
     Ok(())
 }

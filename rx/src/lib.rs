@@ -131,16 +131,13 @@ pub struct RxArgs {
     /// Seconds of silence mid-stream before giving up.
     #[arg(long, default_value_t = 10.0)]
     pub read_timeout_s: f64,
-    /// Print the summary as JSON on stdout.
+    /// Print the summary as JSON on stdout (one document; the listening
+    /// line is on stderr).
     #[arg(long)]
     pub json: bool,
-    /// Print nothing but the listening line and errors.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Set when the message goes to standard output: every line of ours
-    /// goes to standard error.
-    #[arg(skip)]
-    pub stdout_is_output: bool,
+    // --quiet keeps the listening line on stderr: a parent waits for it.
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
@@ -164,12 +161,20 @@ fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
 }
 
 /// Receive one stream. Prints `chaomask-rx: listening on SCHEME://ADDR`
-/// (flushed) once a network endpoint is bound, so a parent process can
-/// connect to an OS-chosen port.
+/// on standard error once a network endpoint is bound, so a parent
+/// process can connect to an OS-chosen port; standard output carries the
+/// report alone.
 pub fn run(args: &RxArgs) -> Result<RxReport> {
     if args.list_devices {
         audio::print_devices()?;
         return Ok(RxReport::default());
+    }
+    // What the writers produce, before any work (`-` is standard output).
+    if let Some(p) = &args.output {
+        chaomask_cli::output_extension("--output", p, &["wav", "txt"])?;
+    }
+    if let Some(p) = &args.metrics_json {
+        chaomask_cli::output_extension("--metrics-json", p, &["json"])?;
     }
     let report = if args.output.as_deref() == Some(std::path::Path::new("-")) {
         run_to_stdout(args)?
@@ -187,7 +192,7 @@ fn emit(args: &RxArgs, report: &RxReport) -> Result<()> {
         let json = serde_json::to_vec_pretty(report).map_err(RxError::Report)?;
         chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
     }
-    if !args.quiet {
+    if args.json || args.verbosity.normal() {
         let text = if args.json {
             serde_json::to_string_pretty(report).map_err(RxError::Report)? + "\n"
         } else {
@@ -311,7 +316,6 @@ fn run_to_stdout(args: &RxArgs) -> Result<RxReport> {
     let mut a = args.clone();
     a.output = Some(file.clone());
     a.keep_failed = false;
-    a.stdout_is_output = true;
     let mut report = reception(&a)?;
     if report.output.is_some() {
         let mut f = std::fs::File::open(&file).map_err(RxError::Stdout)?;
@@ -413,15 +417,8 @@ async fn receive(
             source,
         })?;
     if let Some(a) = bound {
-        let line = format!("chaomask-rx: listening on {}://{a}\n", endpoint.scheme());
-        if args.stdout_is_output {
-            eprint!("{line}");
-        } else {
-            let mut out = std::io::stdout().lock();
-            out.write_all(line.as_bytes())
-                .and_then(|()| out.flush())
-                .map_err(RxError::Stdout)?;
-        }
+        // On stderr, so that stdout is the report alone (`--json | jq`).
+        announce(&format!("{}://{a}", endpoint.scheme()));
     }
     audio::announce(&rxch)?;
     let header: Header = match rxch.recv().await.map_err(RxError::NoStream)? {
@@ -449,8 +446,18 @@ async fn receive(
     let y0 = chaomask_core::link::receiver_start(args.seed);
     let (coupling, mismatch) =
         coupling_for(&args.beta, args.sigma, header.design, &params, header.dt)?;
+    args.verbosity.detail(format_args!(
+        "chaomask-rx: stream: {} under x{}, {} Hz, dt = {:.6} time units/sample, wire {}, lead-in {} samples, {} message samples; coupling {coupling}; lock at |e2| < {thr:e}",
+        format!("{:?}", header.kind).to_lowercase(),
+        header.masked_state,
+        header.sample_rate,
+        header.dt,
+        header.wire.name(),
+        header.lead_in,
+        header.message_len.unwrap_or(0)
+    ));
     if let Some(m) = &mismatch
-        && !args.quiet
+        && args.verbosity.normal()
     {
         eprintln!("warning: {m}");
     }
@@ -664,7 +671,7 @@ async fn receive(
         masked_state: header.masked_state,
         sample_rate: header.sample_rate,
         dt: header.dt,
-        wire: format!("{:?}", header.wire),
+        wire: header.wire.name().to_string(),
         lead_in: header.lead_in,
         samples: expected,
         message_samples: header.message_len.unwrap_or(0),
@@ -694,6 +701,12 @@ async fn receive(
         realtime_factor: expected as f64 / fs / elapsed.max(1e-9),
         notes: notes.into_iter().chain(finished.notes).collect(),
     })
+}
+
+/// `chaomask-rx: listening on WHERE` on standard error (unbuffered), also
+/// with `--quiet`: a parent process waits for it.
+pub(crate) fn announce(place: &str) {
+    let _ = writeln!(std::io::stderr(), "chaomask-rx: listening on {place}");
 }
 
 fn frame_name(f: &Frame) -> &'static str {

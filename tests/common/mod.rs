@@ -70,11 +70,32 @@ pub fn wait(mut child: Child, limit: Duration) -> Output {
     }
 }
 
-/// A receiver listening on an OS-chosen loopback port.
+/// A receiver listening on an OS-chosen loopback port. Its stdout is
+/// untouched (the report alone); its stderr has been read up to the
+/// listening line, what came before is in `before`.
 pub struct Listening {
     pub child: Child,
     pub addr: String,
-    pub stdout: BufReader<std::process::ChildStdout>,
+    pub stderr: BufReader<std::process::ChildStderr>,
+    pub before: String,
+}
+
+/// Read `stderr` up to the line `chaomask-rx: listening on WHERE`;
+/// returns WHERE and the lines before it (`None` if stderr ended first).
+pub fn read_listening<R: BufRead>(stderr: &mut R) -> (Option<String>, String) {
+    let mut before = String::new();
+    // Bounded: rx prints a few lines at most before it listens.
+    for _ in 0..1000 {
+        let mut line = String::new();
+        if stderr.read_line(&mut line).expect("rx stderr") == 0 {
+            break;
+        }
+        if let Some(addr) = line.trim().strip_prefix("chaomask-rx: listening on ") {
+            return (Some(addr.to_string()), before);
+        }
+        before.push_str(&line);
+    }
+    (None, before)
 }
 
 pub fn start_rx(scheme: &str, args: &[&str]) -> Listening {
@@ -98,18 +119,14 @@ pub fn start_rx_waiting(scheme: &str, accept_s: u32, args: &[&str]) -> Listening
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn rx");
-    let mut stdout = BufReader::new(child.stdout.take().unwrap());
-    let mut line = String::new();
-    stdout.read_line(&mut line).expect("rx first line");
-    let addr = line
-        .trim()
-        .strip_prefix("chaomask-rx: listening on ")
-        .unwrap_or_else(|| panic!("unexpected first line from rx: {line:?}"))
-        .to_string();
+    let mut stderr = BufReader::new(child.stderr.take().unwrap());
+    let (addr, before) = read_listening(&mut stderr);
+    let addr = addr.unwrap_or_else(|| panic!("rx did not say where it listens: {before}"));
     Listening {
         child,
         addr,
-        stdout,
+        stderr,
+        before,
     }
 }
 
@@ -117,14 +134,15 @@ impl Listening {
     /// Wait for the receiver; returns (exit code, JSON report or Null,
     /// stderr).
     pub fn finish(mut self) -> (Option<i32>, serde_json::Value, String) {
-        self.child.stdout = Some(self.stdout.into_inner());
+        let mut err = self.before;
+        err.push_str(&String::from_utf8_lossy(self.stderr.buffer()));
+        self.child.stderr = Some(self.stderr.into_inner());
         let out = wait(self.child, Duration::from_secs(120));
+        // stdout is exactly one JSON document (the listening line is on
+        // stderr): anything else is no report.
         let json = serde_json::from_slice(&out.stdout).unwrap_or(serde_json::Value::Null);
-        (
-            out.status.code(),
-            json,
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        )
+        err.push_str(&String::from_utf8_lossy(&out.stderr));
+        (out.status.code(), json, err)
     }
 }
 
