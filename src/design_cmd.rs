@@ -39,6 +39,8 @@ pub struct DesignArgs {
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Serialize)]
@@ -99,6 +101,8 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         anyhow::bail!("--k-max = {} must be positive", a.k_max);
     }
     model.check_chaotic(false)?;
+    a.verbosity
+        .detail(format_args!("chaomask design: {}", model.describe()));
     let p = model.params;
     let gains = match &a.gains {
         Some(s) => parse_gains(s)?,
@@ -235,11 +239,11 @@ pub fn run(a: &DesignArgs) -> Result<()> {
             claim: "design point",
             paper: "beta = -10 (simulation), beta <= -9.4 (experiment, Ri <= 5 kOhm)".into(),
             computed: format!(
-                "beta = {}: A0 {:?} (max Re {:.4}), A1 {:?} (max Re {:.4})",
+                "beta = {}: A0 {} (max Re {:.4}), A1 {} (max Re {:.4})",
                 gains.beta,
-                modes[0].verdict,
+                verdict_str(modes[0].verdict),
                 modes[0].max_real,
-                modes[1].verdict,
+                verdict_str(modes[1].verdict),
                 modes[1].max_real
             ),
         },
@@ -282,6 +286,9 @@ pub fn run(a: &DesignArgs) -> Result<()> {
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    if a.verbosity.quiet {
         return Ok(());
     }
     print_table(&report);

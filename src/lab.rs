@@ -43,6 +43,8 @@ pub struct PhaseArgs {
     /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Args, Debug)]
@@ -95,6 +97,8 @@ pub struct SyncArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Args, Debug)]
@@ -136,6 +140,8 @@ pub struct ScanArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 pub fn phase(a: &PhaseArgs) -> Result<()> {
@@ -143,6 +149,8 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
     finite("--duration", a.duration)?;
     check_h(a.h)?;
     let l = m.check_chaotic(false)?;
+    a.verbosity
+        .detail(format_args!("chaomask simulate phase: {}", m.describe()));
     let x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
     let mut flow = chaomask_core::flow::jerk_flow(&m.params, x0, a.h)?;
     chaomask_core::flow::settle_flow(&mut flow, 200.0)?;
@@ -181,6 +189,9 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
         ..Plot::default()
     }
     .save(&out, "phase")?;
+    if a.verbosity.quiet {
+        return Ok(());
+    }
     println!("phase portrait: {}", m.describe());
     println!(
         "the master's orbit (exact flow with saltation): {}",
@@ -234,6 +245,8 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         bail!("--sync-threshold = {} must be positive", a.threshold);
     }
     m.check_chaotic(false)?;
+    a.verbosity
+        .detail(format_args!("chaomask simulate sync: {}", m.describe()));
     let gains = match &a.gains {
         Some(s) => parse_gains(s)?,
         None => Gains::beta(a.beta),
@@ -307,7 +320,8 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         &[
             m.describe(),
             format!(
-                "law {law:?}, seed {}, x0 {x0:?}, y0 {y0:?}, {} h = {}",
+                "law {}, seed {}, x0 {x0:?}, y0 {y0:?}, {} h = {}",
+                law_name(&law),
                 a.seed,
                 if a.rk4 { "RK4" } else { "exact flow" },
                 a.h
@@ -405,6 +419,9 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    if a.verbosity.quiet {
         return Ok(());
     }
     println!("chaomask simulate sync — {}", report.model);
@@ -534,8 +551,10 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         duration: a.duration,
         ..LyapunovConfig::default()
     };
+    a.verbosity
+        .detail(format_args!("chaomask scan: {}", m.describe()));
     let lmax = master_lyapunov(&m.params, x0, &cfg)?;
-    if lmax < 0.01 {
+    if lmax < 0.01 && a.verbosity.normal() {
         eprintln!(
             "warning: the free master is not chaotic ({} gives largest Lyapunov exponent {lmax:.4})",
             m.source
@@ -545,6 +564,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         .map(|i| a.from + (a.to - a.from) * i as f64 / (a.steps - 1) as f64)
         .collect();
     use rayon::prelude::*;
+    let progress = chaomask_cli::Progress::new("scan", "gains", a.steps as u64, a.verbosity);
     let points: Vec<ScanPoint> = gains
         .par_iter()
         .map(|&g| -> Result<ScanPoint> {
@@ -555,6 +575,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
                 }
                 _ => None,
             };
+            progress.inc(1);
             Ok(ScanPoint {
                 gain: g,
                 cle,
@@ -562,6 +583,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
             })
         })
         .collect::<Result<_>>()?;
+    progress.finish();
     let cont: Vec<(f64, f64)> = points.iter().map(|p| (p.gain, p.cle)).collect();
     let threshold = zero_crossing(&cont);
     let link: Vec<(f64, f64)> = points
@@ -642,6 +664,9 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    if a.verbosity.quiet {
         return Ok(());
     }
     println!("chaomask scan — {}", report.model);

@@ -55,11 +55,7 @@ pub struct AttackReport {
 }
 
 pub(super) fn wire_name(w: &WireFormat) -> &'static str {
-    match w {
-        WireFormat::F32 => "f32",
-        WireFormat::F64 => "f64",
-        WireFormat::Pcm16 { .. } => "pcm16",
-    }
+    w.name()
 }
 
 fn cell(v: Option<f64>, prec: usize) -> String {

@@ -40,6 +40,8 @@ pub struct OrbitArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Serialize)]
@@ -153,6 +155,9 @@ pub fn orbit(a: &OrbitArgs) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
+    if a.verbosity.quiet {
+        return Ok(());
+    }
     println!("chaomask orbit — {}", report.model);
     println!(
         "exact event-located flow with saltation; transient {} + record {} time units; {} starts, seed {}",
@@ -161,7 +166,14 @@ pub fn orbit(a: &OrbitArgs) -> Result<()> {
     for (k, n) in &report.counts {
         println!("  {n:>4} start(s): {k}");
     }
-    println!("start 0 {:?}: {}", first.start, first.summary());
+    let x = first.start;
+    println!(
+        "start 0 ({}, {}, {}): {}",
+        x[0],
+        x[1],
+        x[2],
+        first.summary()
+    );
     if let Some(l) = first.lyapunov {
         println!(
             "  Lyapunov spectrum [{:+.5}, {:+.5}, {:+.5}] per time unit, sum {:+.5} (trace c = {})",

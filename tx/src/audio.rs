@@ -40,7 +40,8 @@ pub fn options(args: &TxArgs, plan: &TxPlan) -> AudioOptions {
     AudioOptions {
         rate: plan.header.sample_rate.into(),
         scale: Some(scale(plan)),
-        meter: (!args.quiet && !args.json).then(|| chaomask_channel::stderr_meter("out")),
+        meter: (args.verbosity.normal() && !args.json)
+            .then(|| chaomask_channel::stderr_meter("out")),
         ..AudioOptions::default()
     }
 }

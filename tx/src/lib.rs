@@ -123,12 +123,11 @@ pub struct TxArgs {
     /// stopped or stalled receiver).
     #[arg(long, default_value_t = 30.0)]
     pub send_timeout_s: f64,
-    /// Print the summary as JSON.
+    /// Print the summary as JSON on stdout (one document).
     #[arg(long)]
     pub json: bool,
-    /// Print nothing but errors.
-    #[arg(long)]
-    pub quiet: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 /// Most bytes of a message WAV read from standard input (4 GiB, the
@@ -190,6 +189,17 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
     let endpoint = Endpoint::parse(&args.to)?;
     let args = &audio::prepare(args, &endpoint)?;
     let mut plan = TxPlan::new(args, &endpoint)?;
+    args.verbosity.detail(format_args!(
+        "chaomask-tx: plan: {}; sample clock {} Hz, dt = {:.6} time units/sample (chaos peak at {} Hz); lead-in {} samples for {}; {} message samples; wire {}",
+        plan.model.describe(),
+        plan.header.sample_rate,
+        plan.header.dt,
+        plan.carrier_hz,
+        plan.header.lead_in,
+        plan.design,
+        plan.header.message_len.unwrap_or(0),
+        plan.header.wire.name()
+    ));
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -204,13 +214,11 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
             why = stop => Err(TxError::Stopped(why)),
         }
     })?;
-    if !args.quiet {
-        if args.json {
-            let json = serde_json::to_string_pretty(&report).map_err(TxError::Report)?;
-            println!("{json}");
-        } else {
-            print_report(&report);
-        }
+    if args.json {
+        let json = serde_json::to_string_pretty(&report).map_err(TxError::Report)?;
+        println!("{json}");
+    } else if args.verbosity.normal() {
+        print_report(&report);
     }
     Ok(report)
 }
@@ -266,6 +274,17 @@ async fn stream(
         (false, None, Endpoint::Udp { .. }) => Some(20.0),
         _ => None,
     };
+    // Paced sends (--realtime, --pace, UDP) take as long as the message:
+    // their progress is shown (the sound card has its level meter).
+    let progress = match (pace, endpoint) {
+        (Some(_), e) if !matches!(e, Endpoint::Audio { .. }) => chaomask_cli::Progress::new(
+            "chaomask-tx",
+            "samples",
+            plan.total_samples(),
+            args.verbosity,
+        ),
+        _ => chaomask_cli::Progress::silent(),
+    };
     let start = tokio::time::Instant::now();
     loop {
         msg.clear();
@@ -292,6 +311,7 @@ async fn stream(
         }
         sent += msg.len() as u64;
         seq += 1;
+        progress.set(sent);
         if let Some(x) = pace {
             tokio::time::sleep_until(start + Duration::from_secs_f64(sent as f64 / fs / x)).await;
         }
@@ -301,6 +321,7 @@ async fn stream(
         total_frames: seq,
         crc32: crc.value(),
     };
+    progress.finish();
     bound.send(&mut sender, &Frame::End(end), sent).await?;
     sender.finish().await.map_err(|source| TxError::Endpoint {
         during: "finishing",
@@ -334,7 +355,7 @@ async fn stream(
         total_samples: sent,
         frames: seq,
         crc32: end.crc32,
-        wire: format!("{:?}", plan.header.wire),
+        wire: plan.header.wire.name().to_string(),
         stream_id: stream_id.map(|id| format!("{id:016x}")),
         impair: plan.impair_spec.as_ref().map(|s| s.to_string()),
         impair_seed: args.impair_seed,

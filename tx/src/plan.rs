@@ -224,7 +224,7 @@ impl TxPlan {
             .unwrap_or_else(|| chaomask_core::link::default_carrier_hz(fs as f64));
         let link = LinkPlan::new(&p, fs as f64, carrier_hz, want, base, lead_override).map_err(
             |source| TxError::Plan {
-                design: format!("{want:?}"),
+                design: link_design(want).to_string(),
                 fs,
                 source,
             },
@@ -347,10 +347,7 @@ impl TxPlan {
             text_amplitude: text_amp,
             orig_len,
             // The contract: the coupling the lead-in was sized for.
-            design: match link.design {
-                Design::Held { beta } => chaomask_channel::LinkDesign::Held { beta },
-                Design::Injection { sigma } => chaomask_channel::LinkDesign::Injection { sigma },
-            },
+            design: link_design(link.design),
         };
         header.validate().map_err(TxError::Header)?;
         let tx = Transmitter {
@@ -488,5 +485,13 @@ impl TxPlan {
             }
         }
         Ok(())
+    }
+}
+
+/// The coupling a link is planned for, as the header names it.
+fn link_design(d: Design) -> chaomask_channel::LinkDesign {
+    match d {
+        Design::Held { beta } => chaomask_channel::LinkDesign::Held { beta },
+        Design::Injection { sigma } => chaomask_channel::LinkDesign::Injection { sigma },
     }
 }

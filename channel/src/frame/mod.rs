@@ -204,6 +204,15 @@ pub enum WireFormat {
 }
 
 impl WireFormat {
+    /// `f32`, `f64` or `pcm16`: the name `chaomask-tx --format` takes.
+    pub fn name(&self) -> &'static str {
+        match self {
+            WireFormat::F32 => "f32",
+            WireFormat::F64 => "f64",
+            WireFormat::Pcm16 { .. } => "pcm16",
+        }
+    }
+
     /// The sample kind Data frames should use for this wire format.
     pub fn sample_kind(&self) -> SampleKind {
         match self {
