@@ -171,10 +171,7 @@ pub fn log_line(what: &str, unit: &str, done: u64, total: u64, elapsed: Duration
         String::new()
     };
     let left = if rate > 0.0 && total >= done {
-        format!(
-            ", about {} left",
-            clock((total - done) as f64 / rate)
-        )
+        format!(", about {} left", clock((total - done) as f64 / rate))
     } else {
         String::new()
     };
@@ -238,12 +235,23 @@ mod tests {
         let l = log_line("scan", "gains", 0, 41, Duration::ZERO);
         assert_eq!(l, "scan: 0/41 gains (0%), 0.000 gains/s, 0 s elapsed");
         let l = log_line("tx", "samples", 480_000, 960_000, Duration::from_secs(7300));
-        assert!(l.ends_with("2 h 01 min elapsed, about 2 h 01 min left"), "{l}");
+        assert!(
+            l.ends_with("2 h 01 min elapsed, about 2 h 01 min left"),
+            "{l}"
+        );
     }
 
     #[test]
     fn quiet_progress_counts_without_showing() {
-        let p = Progress::new("x", "steps", 3, Verbosity { quiet: true, verbose: false });
+        let p = Progress::new(
+            "x",
+            "steps",
+            3,
+            Verbosity {
+                quiet: true,
+                verbose: false,
+            },
+        );
         p.inc(2);
         p.set(3);
         assert_eq!(p.done.load(Ordering::Relaxed), 3);

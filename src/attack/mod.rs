@@ -15,7 +15,7 @@
 //! - [`fit_params`] + a receiver with the fitted key: the six parameters
 //!   least-squared from the sync signal alone, the unknown integration
 //!   constant found by where f must switch (x1 = 0).
-//! - [`multi_start`] (`--fit-starts N`): keys drawn from a box of plausible
+//! - [`multi_start_with`] (`--fit-starts N`): keys drawn from a box of plausible
 //!   circuit values, polished on the receiver's own sync error, until that
 //!   error is at the wire's floor; finds the key where the least squares
 //!   start is too far off (the default 1 kHz carrier at 16 kHz).
@@ -37,7 +37,7 @@ use chaomask_core::Params;
 use chaomask_core::eavesdrop::search::max_abs_error;
 use chaomask_core::eavesdrop::{
     chaos_band_edge, comb_attack, differentiation_attack, fit_params, highpass, integration_attack,
-    integration6_attack, multi_start, no_attack, polish, receive, spectral_attack, sync_error,
+    integration6_attack, multi_start_with, no_attack, polish, receive, spectral_attack, sync_error,
 };
 use chaomask_core::link::MaskState;
 use chaomask_core::metrics::snr_db;
@@ -110,6 +110,8 @@ pub struct AttackArgs {
     /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 // ---------------------------------------------------------------- command
@@ -345,7 +347,13 @@ pub fn run(args: &AttackArgs) -> Result<()> {
     let multi = if args.fit_starts > 0 {
         let t0 = Instant::now();
         let n = polish_samples(&h, t.sync.len());
-        let ms = multi_start(
+        let progress = chaomask_cli::Progress::new(
+            "attack: key search",
+            "keys",
+            args.fit_starts as u64,
+            args.verbosity,
+        );
+        let ms = multi_start_with(
             &t.sync,
             h.dt,
             y0,
@@ -353,7 +361,9 @@ pub fn run(args: &AttackArgs) -> Result<()> {
             args.fit_starts,
             args.fit_keep.max(1),
             args.fit_seed,
+            &|drawn| progress.set(drawn as u64),
         );
+        progress.finish();
         let mbeta = gain(&ms.params).unwrap_or(beta);
         let est = receive(&t, ms.params, mbeta, y0)?;
         let mut row = sc.score(
@@ -409,7 +419,7 @@ pub fn run(args: &AttackArgs) -> Result<()> {
         .write("attack.json", &serde_json::to_vec_pretty(&report)?)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
-    } else {
+    } else if args.verbosity.normal() {
         print_report(&report, &sc.out.path);
     }
     Ok(())

@@ -2,6 +2,7 @@
 //! one parameter, as CSV and plots.
 
 use anyhow::{Result, bail};
+use chaomask_cli::Progress;
 use chaomask_core::orbit::{OrbitClass, SpectrumConfig};
 use chaomask_core::{Circuit, Params};
 use clap::Args;
@@ -10,7 +11,7 @@ use serde::Serialize;
 
 use super::axis::parse_axis;
 use super::column::{Column, column};
-use super::{bar, check_span, short};
+use super::{check_span, short};
 use crate::model::ModelArgs;
 use crate::out::{OutDir, num};
 use crate::plot::{Plot, Series};
@@ -44,6 +45,8 @@ pub struct BifurcationArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Serialize)]
@@ -76,7 +79,15 @@ pub fn bifurcation(a: &BifurcationArgs) -> Result<()> {
     let base_value = knob.value(&m.params, &circuit);
     let out = OutDir::open(&a.out, a.force)?;
     let t0 = std::time::Instant::now();
-    let pb = bar(a.steps, "bifurcation");
+    a.verbosity.detail(format_args!(
+        "chaomask bifurcation: {}; {} values of {} in [{lo}, {hi}], transient {} + record {} time units each",
+        m.describe(),
+        a.steps,
+        knob.name(),
+        cfg.transient,
+        cfg.duration
+    ));
+    let pb = Progress::new("bifurcation", "values", a.steps as u64, a.verbosity);
     let cols: Vec<Column> = (0..a.steps)
         .into_par_iter()
         .map(|i| {
@@ -88,7 +99,7 @@ pub fn bifurcation(a: &BifurcationArgs) -> Result<()> {
             col
         })
         .collect();
-    pb.finish_and_clear();
+    pb.finish();
     let seconds = t0.elapsed().as_secs_f64();
     let name = knob.name();
     let csv_points = out.write_csv(
@@ -188,6 +199,9 @@ pub fn bifurcation(a: &BifurcationArgs) -> Result<()> {
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    if a.verbosity.quiet {
         return Ok(());
     }
     println!(

@@ -2,6 +2,7 @@
 //! parameters, as CSV and a heat map.
 
 use anyhow::{Result, bail};
+use chaomask_cli::Progress;
 use chaomask_core::orbit::{OrbitClass, SpectrumConfig};
 use chaomask_core::{Circuit, Params};
 use clap::Args;
@@ -11,7 +12,7 @@ use serde::Serialize;
 use super::axis::parse_axis;
 use super::column::{Column, column};
 use super::heat::Heat;
-use super::{bar, check_span, short};
+use super::{check_span, short};
 use crate::model::ModelArgs;
 use crate::out::{OutDir, num};
 
@@ -44,6 +45,8 @@ pub struct LyapunovMapArgs {
     /// Print the summary as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Serialize)]
@@ -76,7 +79,15 @@ pub fn lyapunov_map(a: &LyapunovMapArgs) -> Result<()> {
     let n = a.size;
     let out = OutDir::open(&a.out, a.force)?;
     let t0 = std::time::Instant::now();
-    let pb = bar(n * n, "lyapunov-map");
+    a.verbosity.detail(format_args!(
+        "chaomask lyapunov-map: {}; {n} x {n} points over {} x {}, transient {} + record {} time units each",
+        m.describe(),
+        a.x,
+        a.y,
+        cfg.transient,
+        cfg.duration
+    ));
+    let pb = Progress::new("lyapunov-map", "points", (n * n) as u64, a.verbosity);
     let at = |lo: f64, hi: f64, i: usize| lo + (hi - lo) * i as f64 / (n - 1) as f64;
     let cells: Vec<(f64, f64, Column)> = (0..n * n)
         .into_par_iter()
@@ -91,7 +102,7 @@ pub fn lyapunov_map(a: &LyapunovMapArgs) -> Result<()> {
             (vx, vy, col)
         })
         .collect();
-    pb.finish_and_clear();
+    pb.finish();
     let seconds = t0.elapsed().as_secs_f64();
     let csv = out.write_csv(
         "lyapunov-map.csv",
@@ -167,6 +178,9 @@ pub fn lyapunov_map(a: &LyapunovMapArgs) -> Result<()> {
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
+        return Ok(());
+    }
+    if a.verbosity.quiet {
         return Ok(());
     }
     println!(

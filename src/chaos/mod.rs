@@ -11,7 +11,8 @@
 //! - [`mod@axis`]: a parameter axis `NAME:FROM:TO` and the knob it turns.
 //! - [`mod@column`]: one parameter point classified, as both sweeps need it.
 //!
-//! Here: the range checks, progress bar and number format they share.
+//! Here: the range checks and number format they share (progress:
+//! [`chaomask_cli::Progress`]).
 
 mod axis;
 mod bifurcation;
@@ -31,17 +32,6 @@ fn check_span(name: &str, v: f64, lo: f64, hi: f64) -> Result<f64> {
         bail!("{name} = {v} must lie in [{lo}, {hi}]");
     }
     Ok(v)
-}
-
-fn bar(n: usize, what: &str) -> indicatif::ProgressBar {
-    let b = indicatif::ProgressBar::new(n as u64);
-    b.set_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "{what} {{bar:40}} {{pos}}/{{len}}, {{elapsed}} elapsed, eta {{eta}}"
-        ))
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    b
 }
 
 fn short(v: f64) -> String {

@@ -101,6 +101,9 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
     }
     let out = OutDir::open(&m.out, m.force)?;
     write_results(&out, &comments, &axes, rows, true)?;
+    if m.verbosity.quiet {
+        return Ok(());
+    }
     println!(
         "merged {} shard files into {}",
         m.inputs.len(),

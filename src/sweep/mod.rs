@@ -63,6 +63,8 @@ pub struct MergeArgs {
     /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Args, Debug)]
@@ -110,6 +112,8 @@ pub struct SweepRun {
     /// Print the summary as JSON.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 const RUN_HEADER: [&str; 7] = [
@@ -245,13 +249,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
         .iter()
         .flat_map(|&p| (0..a.seeds).map(move |r| (p, r)))
         .collect();
-    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "sweep {bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = chaomask_cli::Progress::new("sweep", "runs", jobs.len() as u64, a.verbosity);
     let results: Vec<(usize, u32, u64, RunResult)> = pool.install(|| {
         jobs.par_iter()
             .map(|&(p, r)| -> Result<_> {
@@ -274,7 +272,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
             })
             .collect::<Result<_>>()
     })?;
-    bar.finish_and_clear();
+    bar.finish();
     let elapsed = t0.elapsed().as_secs_f64();
 
     let comments = header_comments(
@@ -331,7 +329,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
                 "points": summary,
             }))?
         );
-    } else {
+    } else if a.verbosity.normal() {
         print_summary(&axes, &summary);
         println!("{speed}");
         println!("files: {}", out.path.display());

@@ -288,6 +288,22 @@ pub fn multi_start(
     keep: usize,
     seed: u64,
 ) -> MultiStart {
+    multi_start_with(sync, dt, y0, n, max_starts, keep, seed, &|_| {})
+}
+
+/// [`multi_start`], telling `drawn` how many keys are drawn after each
+/// batch (for a progress display; the search itself does no I/O).
+#[allow(clippy::too_many_arguments)]
+pub fn multi_start_with(
+    sync: &[f64],
+    dt: f64,
+    y0: [f64; 3],
+    n: usize,
+    max_starts: usize,
+    keep: usize,
+    seed: u64,
+    drawn: &dyn Fn(usize),
+) -> MultiStart {
     let t0 = Instant::now();
     let n = n.min(sync.len());
     let half = &sync[n / 2..n];
@@ -320,6 +336,7 @@ pub fn multi_start(
             ms.sync_error = e;
         }
         ms.found = ms.sync_error <= FOUND_REL * rms;
+        drawn(ms.starts);
     }
     ms.elapsed_s = t0.elapsed().as_secs_f64();
     ms
