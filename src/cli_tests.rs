@@ -41,9 +41,7 @@ fn problems(cmd: &clap::Command) -> Vec<String> {
         if a.get_help().is_none() && a.get_long_help().is_none() {
             bad.push(format!("{path} {name}: no help line"));
         }
-        if !a.is_hide_default_value_set()
-            && a.get_default_values().iter().any(|v| v.is_empty())
-        {
+        if !a.is_hide_default_value_set() && a.get_default_values().iter().any(|v| v.is_empty()) {
             bad.push(format!("{path} {name}: shows [default: \"\"]"));
         }
     }
@@ -53,18 +51,25 @@ fn problems(cmd: &clap::Command) -> Vec<String> {
 #[test]
 fn every_flag_of_every_command_has_a_help_line_and_no_empty_default() {
     let bad: Vec<String> = commands().iter().flat_map(problems).collect();
-    assert!(bad.is_empty(), "{} problems:\n{}", bad.len(), bad.join("\n"));
+    assert!(
+        bad.is_empty(),
+        "{} problems:\n{}",
+        bad.len(),
+        bad.join("\n")
+    );
 }
 
 #[test]
 fn the_walk_sees_a_missing_help_line() {
     // The check itself can fail: a bare flag and an empty default.
-    let cmd = clap::Command::new("t").arg(clap::Arg::new("bare").long("bare")).arg(
-        clap::Arg::new("to")
-            .long("to")
-            .help("where")
-            .default_value(""),
-    );
+    let cmd = clap::Command::new("t")
+        .arg(clap::Arg::new("bare").long("bare"))
+        .arg(
+            clap::Arg::new("to")
+                .long("to")
+                .help("where")
+                .default_value(""),
+        );
     assert_eq!(
         problems(&cmd),
         ["t --bare: no help line", "t --to: shows [default: \"\"]"]
@@ -111,5 +116,8 @@ fn renamed_flags_keep_their_old_spelling_as_a_hidden_alias() {
         .expect("sweep")
         .render_long_help()
         .to_string();
-    assert!(help.contains("--replicates") && !help.contains("aliases"), "{help}");
+    assert!(
+        help.contains("--replicates") && !help.contains("aliases"),
+        "{help}"
+    );
 }

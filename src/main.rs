@@ -12,6 +12,7 @@ mod lab;
 mod model;
 mod out;
 mod plot;
+mod shell;
 mod sweep;
 
 use clap::{Parser, Subcommand};
@@ -57,6 +58,11 @@ enum Cmd {
     Tx(chaomask_tx::TxArgs),
     /// The receiver (same flags as `chaomask-rx`).
     Rx(chaomask_rx::RxArgs),
+    /// Shell completions for chaomask, chaomask-tx or chaomask-rx (on
+    /// standard output), e.g. `chaomask completions bash --bin chaomask-rx`.
+    Completions(shell::CompletionsArgs),
+    /// Man pages of all three binaries, from their flag definitions.
+    Man(shell::ManArgs),
 }
 
 fn main() {
@@ -83,6 +89,8 @@ fn main() {
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::Attack(a) => attack::run(a),
         Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()).map_err(Into::into),
+        Cmd::Completions(a) => shell::completions(a),
+        Cmd::Man(a) => shell::man(a),
         Cmd::Rx(_) => unreachable!("handled above"),
     };
     if let Err(e) = r {
