@@ -113,7 +113,7 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         .map(|&m| design::mode_report(&p, &gains, m))
         .collect();
     for m in &modes {
-        if m.verdict == Verdict::Unstable {
+        if m.verdict == Verdict::Unstable && a.verbosity.normal() {
             eprintln!(
                 "warning: the design u = {} e1 + {} e2 + {} e3 leaves {} unstable (largest real part {:.4})",
                 gains.alpha,

@@ -6,55 +6,35 @@
 
 mod common;
 
-use std::io::BufReader;
-use std::process::{Command, Stdio};
-use std::time::Duration;
-
 use common::*;
 
-/// rx on `scheme` with `--json`, tx into it; rx's whole stdout parsed as
-/// one JSON document, and its stderr.
-fn rx_json_over(scheme: &str) -> (serde_json::Value, String) {
+/// rx on `scheme` with `--json` (its listening line read from stderr),
+/// tx into it with `--json`; rx's report, parsed from the whole of its
+/// stdout as one JSON document.
+fn rx_json_over(scheme: &str) -> serde_json::Value {
     let speech = sample("speech-16k-mono-s16.wav");
-    let mut rx = Command::new(exe())
-        .args(["rx", "--from", &format!("{scheme}://127.0.0.1:0")])
-        .args(["--json", "--accept-timeout-s", "30"])
-        .args(["--reference", &s(&speech)])
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn rx");
-    let mut err = BufReader::new(rx.stderr.take().unwrap());
-    let (addr, before) = read_listening(&mut err);
-    let addr = addr.unwrap_or_else(|| panic!("no listening line on stderr: {before}"));
-    let tx = run(&["tx", "--to", &addr, "--input", &s(&speech), "--json"]);
+    let rx = start_rx(scheme, &["--reference", &s(&speech)]);
+    let tx = run(&["tx", "--to", &rx.addr, "--input", &s(&speech), "--json"]);
     assert!(tx.status.success(), "tx: {}", stderr(&tx));
     let t: serde_json::Value =
         serde_json::from_slice(&tx.stdout).expect("tx stdout is one JSON document");
-    assert_eq!(t["to"], addr.as_str(), "{t}");
-    rx.stderr = Some(err.into_inner());
-    let o = wait(rx, Duration::from_secs(120));
-    assert_eq!(o.status.code(), Some(0), "rx: {}", stderr(&o));
-    let text = String::from_utf8(o.stdout).expect("UTF-8");
-    assert!(!text.contains("listening"), "{text}");
-    let j = serde_json::from_str(&text).expect("rx stdout is one JSON document");
-    (j, before + &stderr_of(&o.stderr))
-}
-
-fn stderr_of(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
+    assert_eq!(t["to"], rx.addr.as_str(), "{t}");
+    let (code, j, err) = rx.finish();
+    assert_eq!(code, Some(0), "rx: {err}");
+    // `finish` parses all of stdout: anything beside the report is Null.
+    assert!(j.is_object(), "rx stdout is not one JSON document: {err}");
+    j
 }
 
 #[test]
 fn rx_json_stdout_is_one_document_over_tcp() {
-    let (j, _) = rx_json_over("tcp");
+    let j = rx_json_over("tcp");
     assert!(j["snr_db"].is_number(), "{j}");
 }
 
 #[test]
 fn rx_json_stdout_is_one_document_over_udp() {
-    let (j, _) = rx_json_over("udp");
+    let j = rx_json_over("udp");
     assert!(j["snr_db"].is_number(), "{j}");
 }
 

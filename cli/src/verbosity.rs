@@ -6,8 +6,9 @@ use clap::Args;
 /// `--json` or a message on standard output, is printed either way).
 #[derive(Args, Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct Verbosity {
-    /// Print nothing but errors and the output asked for (--json, files,
-    /// a message on standard output): no summary, no warnings, no progress.
+    /// Print nothing but errors, warnings about the key and the output
+    /// asked for (--json, files, a message on standard output): no
+    /// summary, no progress.
     #[arg(long, short = 'q', conflicts_with = "verbose")]
     pub quiet: bool,
     /// Also print the details behind the result (the plan, the design,

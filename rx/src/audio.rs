@@ -20,7 +20,7 @@ pub fn options(args: &RxArgs) -> AudioOptions {
 /// transmitter.
 pub fn announce(rxch: &FrameReceiver) -> Result<()> {
     if let Some((dev, rate)) = rxch.audio_device() {
-        crate::announce(&format!("audio:{dev} at {rate} Hz"));
+        crate::report::announce(&format!("audio:{dev} at {rate} Hz"));
     }
     Ok(())
 }

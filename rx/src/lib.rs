@@ -10,10 +10,13 @@
 //!   depth (streamed), or decoded text; scoring against a reference.
 //! - [`run`]: the receive loop (tokio, one thread).
 //! - [`outcome`]: what a reception came to and its exit code.
-//! - [`report`]: the measurements and the human summary.
+//! - [`report`]: the measurements, the human summary and the
+//!   "listening" line.
+//! - `checks`: flag checks made before any work (loopback, output names).
 //! - [`error`]: why a reception could not run or broke off.
 
 pub mod audio;
+mod checks;
 pub mod error;
 mod lock;
 pub mod outcome;
@@ -21,7 +24,6 @@ pub mod report;
 pub mod sink;
 
 use std::io::Write;
-use std::net::IpAddr;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -140,26 +142,6 @@ pub struct RxArgs {
     pub verbosity: chaomask_cli::Verbosity,
 }
 
-fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
-    let addr = match ep {
-        Endpoint::Tcp { addr } | Endpoint::Udp { addr } => addr,
-        _ => return Ok(()),
-    };
-    let host = addr.rsplit_once(':').map(|(h, _)| h).unwrap_or(addr);
-    let host = host.trim_start_matches('[').trim_end_matches(']');
-    let loopback = host == "localhost"
-        || host
-            .parse::<IpAddr>()
-            .map(|ip| ip.is_loopback())
-            .unwrap_or(false);
-    if !loopback && !allow_remote {
-        return Err(RxError::usage(format!(
-            "refusing to listen on {addr}: not a loopback address (pass --allow-remote to accept remote senders)"
-        )));
-    }
-    Ok(())
-}
-
 /// Receive one stream. Prints `chaomask-rx: listening on SCHEME://ADDR`
 /// on standard error once a network endpoint is bound, so a parent
 /// process can connect to an OS-chosen port; standard output carries the
@@ -169,13 +151,7 @@ pub fn run(args: &RxArgs) -> Result<RxReport> {
         audio::print_devices()?;
         return Ok(RxReport::default());
     }
-    // What the writers produce, before any work (`-` is standard output).
-    if let Some(p) = &args.output {
-        chaomask_cli::output_extension("--output", p, &["wav", "txt"])?;
-    }
-    if let Some(p) = &args.metrics_json {
-        chaomask_cli::output_extension("--metrics-json", p, &["json"])?;
-    }
+    checks::check_outputs(args)?;
     let report = if args.output.as_deref() == Some(std::path::Path::new("-")) {
         run_to_stdout(args)?
     } else {
@@ -214,7 +190,7 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         return Ok(RxReport::default());
     }
     let endpoint = Endpoint::parse(&args.from)?;
-    check_loopback(&endpoint, args.allow_remote)?;
+    checks::check_loopback(&endpoint, args.allow_remote)?;
     let fixed_beta: Option<f64> = match args.beta.as_str() {
         "auto" => None,
         b => Some(
@@ -412,13 +388,17 @@ async fn receive(
 ) -> Result<RxReport> {
     let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, opts, &audio::options(args))
         .await
-        .map_err(|source| RxError::Endpoint {
-            endpoint: args.from.clone(),
-            source,
+        .map_err(|source| match endpoint {
+            // A file's errors name the file already.
+            Endpoint::File { .. } => RxError::Channel(source),
+            _ => RxError::Endpoint {
+                endpoint: args.from.clone(),
+                source,
+            },
         })?;
     if let Some(a) = bound {
         // On stderr, so that stdout is the report alone (`--json | jq`).
-        announce(&format!("{}://{a}", endpoint.scheme()));
+        report::announce(&format!("{}://{a}", endpoint.scheme()));
     }
     audio::announce(&rxch)?;
     let header: Header = match rxch.recv().await.map_err(RxError::NoStream)? {
@@ -447,14 +427,8 @@ async fn receive(
     let (coupling, mismatch) =
         coupling_for(&args.beta, args.sigma, header.design, &params, header.dt)?;
     args.verbosity.detail(format_args!(
-        "chaomask-rx: stream: {} under x{}, {} Hz, dt = {:.6} time units/sample, wire {}, lead-in {} samples, {} message samples; coupling {coupling}; lock at |e2| < {thr:e}",
-        format!("{:?}", header.kind).to_lowercase(),
-        header.masked_state,
-        header.sample_rate,
-        header.dt,
-        header.wire.name(),
-        header.lead_in,
-        header.message_len.unwrap_or(0)
+        "chaomask-rx: stream: {}",
+        report::stream_line(&header, &coupling, thr)
     ));
     if let Some(m) = &mismatch
         && args.verbosity.normal()
@@ -701,12 +675,6 @@ async fn receive(
         realtime_factor: expected as f64 / fs / elapsed.max(1e-9),
         notes: notes.into_iter().chain(finished.notes).collect(),
     })
-}
-
-/// `chaomask-rx: listening on WHERE` on standard error (unbuffered), also
-/// with `--quiet`: a parent process waits for it.
-pub(crate) fn announce(place: &str) {
-    let _ = writeln!(std::io::stderr(), "chaomask-rx: listening on {place}");
 }
 
 fn frame_name(f: &Frame) -> &'static str {

@@ -171,3 +171,28 @@ pub(crate) fn format_report(r: &RxReport) -> String {
     );
     s
 }
+
+/// `chaomask-rx: listening on WHERE` on standard error (unbuffered), also
+/// with `--quiet`: a parent process waits for it.
+pub(crate) fn announce(place: &str) {
+    let _ = writeln!(std::io::stderr(), "chaomask-rx: listening on {place}");
+}
+
+/// The stream as its header describes it, and how it is received
+/// (`--verbose`).
+pub(crate) fn stream_line(
+    h: &chaomask_channel::Header,
+    coupling: &chaomask_core::link::Coupling,
+    thr: f64,
+) -> String {
+    format!(
+        "{} under x{}, {} Hz, dt = {:.6} time units/sample, wire {}, lead-in {} samples, {} message samples; coupling {coupling}; lock at |e2| < {thr:e}",
+        format!("{:?}", h.kind).to_lowercase(),
+        h.masked_state,
+        h.sample_rate,
+        h.dt,
+        h.wire.name(),
+        h.lead_in,
+        h.message_len.unwrap_or(0)
+    )
+}

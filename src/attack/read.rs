@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use chaomask_channel::transport::FileReceiver;
 use chaomask_channel::{Frame, Header};
 use chaomask_core::eavesdrop::Recording;
@@ -30,7 +30,8 @@ impl std::ops::Deref for Transmission {
 
 /// Reads a whole transmission file into memory (bounded by [`MAX_SAMPLES`]).
 pub fn read_transmission(path: &Path) -> Result<Transmission> {
-    let mut rx = FileReceiver::open(path).with_context(|| format!("opening {}", path.display()))?;
+    // Its errors name the file.
+    let mut rx = FileReceiver::open(path)?;
     let header = match rx.recv()? {
         Some(Frame::Header(h)) => h,
         _ => bail!("{} does not start with a stream header", path.display()),

@@ -1,0 +1,41 @@
+//! Flag checks made before any work: nothing is bound, read or written
+//! when one fails.
+
+use std::net::IpAddr;
+
+use chaomask_channel::Endpoint;
+
+use crate::{Result, RxArgs, RxError};
+
+/// Refuse a non-loopback address unless `--allow-remote`.
+pub(crate) fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
+    let addr = match ep {
+        Endpoint::Tcp { addr } | Endpoint::Udp { addr } => addr,
+        _ => return Ok(()),
+    };
+    let host = addr.rsplit_once(':').map(|(h, _)| h).unwrap_or(addr);
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    let loopback = host == "localhost"
+        || host
+            .parse::<IpAddr>()
+            .map(|ip| ip.is_loopback())
+            .unwrap_or(false);
+    if !loopback && !allow_remote {
+        return Err(RxError::usage(format!(
+            "refusing to listen on {addr}: not a loopback address (pass --allow-remote to accept remote senders)"
+        )));
+    }
+    Ok(())
+}
+
+/// Refuse output names whose extension the writers do not produce
+/// (`-` is standard output).
+pub(crate) fn check_outputs(args: &RxArgs) -> Result<()> {
+    if let Some(p) = &args.output {
+        chaomask_cli::output_extension("--output", p, &["wav", "txt"])?;
+    }
+    if let Some(p) = &args.metrics_json {
+        chaomask_cli::output_extension("--metrics-json", p, &["json"])?;
+    }
+    Ok(())
+}
