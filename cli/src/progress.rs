@@ -170,7 +170,7 @@ pub fn log_line(what: &str, unit: &str, done: u64, total: u64, elapsed: Duration
     } else {
         String::new()
     };
-    let left = if rate > 0.0 && total >= done {
+    let left = if rate > 0.0 && total > done {
         format!(", about {} left", clock((total - done) as f64 / rate))
     } else {
         String::new()
@@ -232,6 +232,8 @@ mod tests {
             l,
             "bifurcation: 120/300 values (40%), 3.0 values/s, 40 s elapsed, about 1 min 00 s left"
         );
+        let l = log_line("scan", "gains", 41, 41, Duration::from_secs(3));
+        assert_eq!(l, "scan: 41/41 gains (100%), 13.7 gains/s, 3 s elapsed");
         let l = log_line("scan", "gains", 0, 41, Duration::ZERO);
         assert_eq!(l, "scan: 0/41 gains (0%), 0.000 gains/s, 0 s elapsed");
         let l = log_line("tx", "samples", 480_000, 960_000, Duration::from_secs(7300));
