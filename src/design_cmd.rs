@@ -33,11 +33,14 @@ pub struct DesignArgs {
     /// Output folder for the root-locus CSV and plots.
     #[arg(long, default_value = "out/design")]
     pub out: std::path::PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
     /// Print JSON instead of the table.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Serialize)]
@@ -121,6 +124,8 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         anyhow::bail!("--k-max = {} must be positive", a.k_max);
     }
     model.check_chaotic(false)?;
+    a.verbosity
+        .detail(format_args!("chaomask design: {}", model.describe()));
     let p = model.params;
     let gains = match &a.gains {
         Some(s) => parse_gains(s)?,
@@ -131,7 +136,7 @@ pub fn run(a: &DesignArgs) -> Result<()> {
         .map(|&m| design::mode_report(&p, &gains, m))
         .collect();
     for m in &modes {
-        if m.verdict == Verdict::Unstable {
+        if m.verdict == Verdict::Unstable && a.verbosity.normal() {
             eprintln!(
                 "warning: the design u = {} e1 + {} e2 + {} e3 leaves {} unstable (largest real part {:.4})",
                 gains.alpha,
@@ -266,11 +271,11 @@ pub fn run(a: &DesignArgs) -> Result<()> {
             claim: "design point",
             paper: "beta = -10 (simulation), beta <= -9.4 (experiment, Ri <= 5 kOhm)".into(),
             computed: format!(
-                "beta = {}: A0 {:?} (max Re {:.4}), A1 {:?} (max Re {:.4})",
+                "beta = {}: A0 {} (max Re {:.4}), A1 {} (max Re {:.4})",
                 gains.beta,
-                modes[0].verdict,
+                verdict_str(modes[0].verdict),
                 modes[0].max_real,
-                modes[1].verdict,
+                verdict_str(modes[1].verdict),
                 modes[1].max_real
             ),
         },
@@ -313,6 +318,9 @@ pub fn run(a: &DesignArgs) -> Result<()> {
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    if a.verbosity.quiet {
         return Ok(());
     }
     print_table(&report);

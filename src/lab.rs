@@ -37,10 +37,14 @@ pub struct PhaseArgs {
     /// Sample interval of the drawn orbit (time units; exact flow).
     #[arg(long, default_value_t = 0.005)]
     pub h: f64,
+    /// Output folder for the CSV and the pictures.
     #[arg(long, default_value = "out/phase")]
     pub out: std::path::PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Args, Debug)]
@@ -78,17 +82,23 @@ pub struct SyncArgs {
     #[arg(long, default_value_t = 1)]
     pub repeat: usize,
     /// |E| below this and staying below counts as synchronised.
-    #[arg(long, default_value_t = 1e-6)]
+    /// (As `rx --sync-threshold`; formerly --threshold, still accepted.)
+    #[arg(long = "sync-threshold", alias = "threshold", default_value_t = 1e-6)]
     pub threshold: f64,
     /// Relative mismatch of one slave parameter, e.g. c=0.01.
     #[arg(long)]
     pub mismatch: Option<String>,
+    /// Output folder for the CSV and the pictures.
     #[arg(long, default_value = "out/sync")]
     pub out: std::path::PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
+    /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Args, Debug)]
@@ -98,29 +108,40 @@ pub struct ScanArgs {
     /// Which gain to scan: alpha | beta | gamma.
     #[arg(long, default_value = "beta")]
     pub gain: String,
+    /// First gain value of the scan.
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     pub from: f64,
+    /// Last gain value of the scan.
     #[arg(long, default_value_t = -20.0, allow_hyphen_values = true)]
     pub to: f64,
+    /// Gain values, evenly spaced from --from to --to (ends included).
     #[arg(long, default_value_t = 41)]
     pub steps: usize,
     /// Time units per exponent estimate.
     #[arg(long, default_value_t = 1000.0)]
     pub duration: f64,
+    /// Look interval of the exact flow (time units; at least 0.05 is used:
+    /// the exact flow's exponent does not depend on it).
     #[arg(long, default_value_t = 0.01)]
     pub h: f64,
     /// Also scan the discrete receiver map at this sample step (time units
     /// per sample), as the transmitter/receiver run it.
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Seed for the master's initial state (printed with the result).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Output folder for the CSV and the picture.
     #[arg(long, default_value = "out/scan")]
     pub out: std::path::PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
+    /// Print the report as JSON on stdout.
     #[arg(long)]
     pub json: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 pub fn phase(a: &PhaseArgs) -> Result<()> {
@@ -128,6 +149,8 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
     finite("--duration", a.duration)?;
     check_h(a.h)?;
     let l = m.check_chaotic(false)?;
+    a.verbosity
+        .detail(format_args!("chaomask simulate phase: {}", m.describe()));
     let x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
     let mut flow = chaomask_core::flow::jerk_flow(&m.params, x0, a.h)?;
     chaomask_core::flow::settle_flow(&mut flow, 200.0)?;
@@ -166,6 +189,9 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
         ..Plot::default()
     }
     .save(&out, "phase")?;
+    if a.verbosity.quiet {
+        return Ok(());
+    }
     println!("phase portrait: {}", m.describe());
     println!(
         "the master's orbit (exact flow with saltation): {}",
@@ -216,9 +242,11 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     finite("--beta", a.beta)?;
     finite("--duration", a.duration)?;
     if !(a.threshold > 0.0 && a.threshold.is_finite()) {
-        bail!("--threshold = {} must be positive", a.threshold);
+        bail!("--sync-threshold = {} must be positive", a.threshold);
     }
     m.check_chaotic(false)?;
+    a.verbosity
+        .detail(format_args!("chaomask simulate sync: {}", m.describe()));
     let gains = match &a.gains {
         Some(s) => parse_gains(s)?,
         None => Gains::beta(a.beta),
@@ -292,7 +320,8 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         &[
             m.describe(),
             format!(
-                "law {law:?}, seed {}, x0 {x0:?}, y0 {y0:?}, {} h = {}",
+                "law {}, seed {}, x0 {x0:?}, y0 {y0:?}, {} h = {}",
+                law_name(&law),
                 a.seed,
                 if a.rk4 { "RK4" } else { "exact flow" },
                 a.h
@@ -393,6 +422,9 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    if a.verbosity.quiet {
         return Ok(());
     }
     println!("chaomask simulate sync — {}", report.model);
@@ -522,8 +554,10 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         duration: a.duration,
         ..LyapunovConfig::default()
     };
+    a.verbosity
+        .detail(format_args!("chaomask scan: {}", m.describe()));
     let lmax = master_lyapunov(&m.params, x0, &cfg)?;
-    if lmax < 0.01 {
+    if lmax < 0.01 && a.verbosity.normal() {
         eprintln!(
             "warning: the free master is not chaotic ({} gives largest Lyapunov exponent {lmax:.4})",
             m.source
@@ -533,6 +567,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         .map(|i| a.from + (a.to - a.from) * i as f64 / (a.steps - 1) as f64)
         .collect();
     use rayon::prelude::*;
+    let progress = chaomask_cli::Progress::new("scan", "gains", a.steps as u64, a.verbosity);
     let points: Vec<ScanPoint> = gains
         .par_iter()
         .map(|&g| -> Result<ScanPoint> {
@@ -543,6 +578,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
                 }
                 _ => None,
             };
+            progress.inc(1);
             Ok(ScanPoint {
                 gain: g,
                 cle,
@@ -550,6 +586,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
             })
         })
         .collect::<Result<_>>()?;
+    progress.finish();
     let cont: Vec<(f64, f64)> = points.iter().map(|p| (p.gain, p.cle)).collect();
     let threshold = zero_crossing(&cont);
     let link: Vec<(f64, f64)> = points
@@ -630,6 +667,9 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
     };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    if a.verbosity.quiet {
         return Ok(());
     }
     println!("chaomask scan — {}", report.model);

@@ -4,6 +4,8 @@
 
 mod attack;
 mod chaos;
+#[cfg(test)]
+mod cli_tests;
 mod demo;
 mod design_cmd;
 mod lab;
@@ -11,6 +13,7 @@ mod model;
 mod out;
 mod plot;
 mod report;
+mod shell;
 mod sweep;
 
 use clap::{Parser, Subcommand};
@@ -18,7 +21,7 @@ use clap::{Parser, Subcommand};
 #[derive(Parser, Debug)]
 #[command(
     name = "chaomask",
-    version,
+    version = chaomask_cli::VERSION,
     about = "Chaotic masking lab (Mistry, Dash & Tallur jerk oscillators)"
 )]
 struct Cli {
@@ -59,6 +62,11 @@ enum Cmd {
     Tx(chaomask_tx::TxArgs),
     /// The receiver (same flags as `chaomask-rx`).
     Rx(chaomask_rx::RxArgs),
+    /// Shell completions for chaomask, chaomask-tx or chaomask-rx (on
+    /// standard output), e.g. `chaomask completions bash --bin chaomask-rx`.
+    Completions(shell::CompletionsArgs),
+    /// Man pages of all three binaries, from their flag definitions.
+    Man(shell::ManArgs),
 }
 
 fn main() {
@@ -86,6 +94,8 @@ fn main() {
         Cmd::Attack(a) => attack::run(a),
         Cmd::Report(a) => report::run(a),
         Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()).map_err(Into::into),
+        Cmd::Completions(a) => shell::completions(a),
+        Cmd::Man(a) => shell::man(a),
         Cmd::Rx(_) => unreachable!("handled above"),
     };
     if let Err(e) = r {

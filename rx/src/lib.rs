@@ -10,10 +10,13 @@
 //!   depth (streamed), or decoded text; scoring against a reference.
 //! - [`run`]: the receive loop (tokio, one thread).
 //! - [`outcome`]: what a reception came to and its exit code.
-//! - [`report`]: the measurements and the human summary.
+//! - [`report`]: the measurements, the human summary and the
+//!   "listening" line.
+//! - `checks`: flag checks made before any work (loopback, output names).
 //! - [`error`]: why a reception could not run or broke off.
 
 pub mod audio;
+mod checks;
 pub mod error;
 mod lock;
 pub mod outcome;
@@ -21,7 +24,6 @@ pub mod report;
 pub mod sink;
 
 use std::io::Write;
-use std::net::IpAddr;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -45,7 +47,7 @@ use sink::Sink;
 #[derive(Parser, Debug, Clone)]
 #[command(
     name = "chaomask-rx",
-    version,
+    version = chaomask_cli::VERSION,
     about = "chaomask receiver",
     after_help = "Exit codes (the same on every transport):\n  \
         0  ok: the message arrived whole, locked, every check passed\n  \
@@ -60,7 +62,12 @@ use sink::Sink;
 pub struct RxArgs {
     /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind),
     /// file:PATH.wav, or audio or audio:DEVICE (the sound card; `audio` feature).
-    #[arg(long, required_unless_present = "list_devices", default_value = "")]
+    #[arg(
+        long,
+        required_unless_present = "list_devices",
+        default_value = "",
+        hide_default_value = true
+    )]
     pub from: String,
     /// List the sound-card devices (for audio:DEVICE) and exit.
     #[arg(long)]
@@ -126,46 +133,25 @@ pub struct RxArgs {
     /// Seconds of silence mid-stream before giving up.
     #[arg(long, default_value_t = 10.0)]
     pub read_timeout_s: f64,
-    /// Print the summary as JSON on stdout.
+    /// Print the summary as JSON on stdout (one document; the listening
+    /// line is on stderr).
     #[arg(long)]
     pub json: bool,
-    /// Print nothing but the listening line and errors.
-    #[arg(long)]
-    pub quiet: bool,
-    /// Set when the message goes to standard output: every line of ours
-    /// goes to standard error.
-    #[arg(skip)]
-    pub stdout_is_output: bool,
-}
-
-fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
-    let addr = match ep {
-        Endpoint::Tcp { addr } | Endpoint::Udp { addr } => addr,
-        _ => return Ok(()),
-    };
-    let host = addr.rsplit_once(':').map(|(h, _)| h).unwrap_or(addr);
-    let host = host.trim_start_matches('[').trim_end_matches(']');
-    let loopback = host == "localhost"
-        || host
-            .parse::<IpAddr>()
-            .map(|ip| ip.is_loopback())
-            .unwrap_or(false);
-    if !loopback && !allow_remote {
-        return Err(RxError::usage(format!(
-            "refusing to listen on {addr}: not a loopback address (pass --allow-remote to accept remote senders)"
-        )));
-    }
-    Ok(())
+    // --quiet keeps the listening line on stderr: a parent waits for it.
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 /// Receive one stream. Prints `chaomask-rx: listening on SCHEME://ADDR`
-/// (flushed) once a network endpoint is bound, so a parent process can
-/// connect to an OS-chosen port.
+/// on standard error once a network endpoint is bound, so a parent
+/// process can connect to an OS-chosen port; standard output carries the
+/// report alone.
 pub fn run(args: &RxArgs) -> Result<RxReport> {
     if args.list_devices {
         audio::print_devices()?;
         return Ok(RxReport::default());
     }
+    checks::check_outputs(args)?;
     let report = if args.output.as_deref() == Some(std::path::Path::new("-")) {
         run_to_stdout(args)?
     } else {
@@ -182,7 +168,7 @@ fn emit(args: &RxArgs, report: &RxReport) -> Result<()> {
         let json = serde_json::to_vec_pretty(report).map_err(RxError::Report)?;
         chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
     }
-    if !args.quiet {
+    if args.json || args.verbosity.normal() {
         let text = if args.json {
             serde_json::to_string_pretty(report).map_err(RxError::Report)? + "\n"
         } else {
@@ -204,7 +190,7 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         return Ok(RxReport::default());
     }
     let endpoint = Endpoint::parse(&args.from)?;
-    check_loopback(&endpoint, args.allow_remote)?;
+    checks::check_loopback(&endpoint, args.allow_remote)?;
     let fixed_beta: Option<f64> = match args.beta.as_str() {
         "auto" => None,
         b => Some(
@@ -306,7 +292,6 @@ fn run_to_stdout(args: &RxArgs) -> Result<RxReport> {
     let mut a = args.clone();
     a.output = Some(file.clone());
     a.keep_failed = false;
-    a.stdout_is_output = true;
     let mut report = reception(&a)?;
     if report.output.is_some() {
         let mut f = std::fs::File::open(&file).map_err(RxError::Stdout)?;
@@ -403,20 +388,17 @@ async fn receive(
 ) -> Result<RxReport> {
     let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, opts, &audio::options(args))
         .await
-        .map_err(|source| RxError::Endpoint {
-            endpoint: args.from.clone(),
-            source,
+        .map_err(|source| match endpoint {
+            // A file's errors name the file already.
+            Endpoint::File { .. } => RxError::Channel(source),
+            _ => RxError::Endpoint {
+                endpoint: args.from.clone(),
+                source,
+            },
         })?;
     if let Some(a) = bound {
-        let line = format!("chaomask-rx: listening on {}://{a}\n", endpoint.scheme());
-        if args.stdout_is_output {
-            eprint!("{line}");
-        } else {
-            let mut out = std::io::stdout().lock();
-            out.write_all(line.as_bytes())
-                .and_then(|()| out.flush())
-                .map_err(RxError::Stdout)?;
-        }
+        // On stderr, so that stdout is the report alone (`--json | jq`).
+        report::announce(&format!("{}://{a}", endpoint.scheme()));
     }
     audio::announce(&rxch)?;
     let header: Header = match rxch.recv().await.map_err(RxError::NoStream)? {
@@ -444,8 +426,12 @@ async fn receive(
     let y0 = chaomask_core::link::receiver_start(args.seed);
     let (coupling, mismatch) =
         coupling_for(&args.beta, args.sigma, header.design, &params, header.dt)?;
+    args.verbosity.detail(format_args!(
+        "chaomask-rx: stream: {}",
+        report::stream_line(&header, &coupling, thr)
+    ));
     if let Some(m) = &mismatch
-        && !args.quiet
+        && args.verbosity.normal()
     {
         eprintln!("warning: {m}");
     }
@@ -659,7 +645,7 @@ async fn receive(
         masked_state: header.masked_state,
         sample_rate: header.sample_rate,
         dt: header.dt,
-        wire: format!("{:?}", header.wire),
+        wire: header.wire.name().to_string(),
         lead_in: header.lead_in,
         samples: expected,
         message_samples: header.message_len.unwrap_or(0),

@@ -60,10 +60,14 @@ pub struct MergeArgs {
     /// The shards' sweep-runs.csv files (or their folders).
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
+    /// Output folder for the merged table and pictures.
     #[arg(long, default_value = "out/sweep")]
     pub out: PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 #[derive(Args, Debug)]
@@ -77,8 +81,9 @@ pub struct SweepRun {
     /// wire's sample format; default f32). VALUES: FROM:TO:STEP or a,b,c.
     #[arg(long = "axis", value_name = "NAME=VALUES")]
     pub axes: Vec<String>,
-    /// Seeds (replicates) per grid point.
-    #[arg(long, default_value_t = 5)]
+    /// Replicates per grid point, each with its own seed (derived from
+    /// --seed). Formerly --seeds, still accepted.
+    #[arg(long = "replicates", alias = "seeds", default_value_t = 5)]
     pub seeds: u32,
     /// Base seed; every run's own seed is derived from it and written in the CSV.
     #[arg(long, default_value_t = 1)]
@@ -101,8 +106,10 @@ pub struct SweepRun {
     /// Run only grid points with index % N == I (for Slurm arrays, GNU parallel).
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
+    /// Output folder for the runs' table, the summary and the pictures.
     #[arg(long, default_value = "out/sweep")]
     pub out: PathBuf,
+    /// Write into an output folder that holds other files.
     #[arg(long)]
     pub force: bool,
     /// Print the summary as JSON.
@@ -112,6 +119,8 @@ pub struct SweepRun {
     /// for a key-error (mismatch) axis of positive values and a geometric grid.
     #[arg(long, value_enum, value_name = "WHEN", num_args = 0..=1, require_equals = true, default_value_t = LogX::Auto, default_missing_value = "on")]
     pub log_x: LogX,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 const RUN_HEADER: [&str; 7] = [
@@ -169,7 +178,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
     }
     figure::x_scale(figure::x_axis(&axes), a.log_x)?;
     if a.seeds == 0 || a.seeds > 10_000 {
-        bail!("--seeds = {} must be between 1 and 10000", a.seeds);
+        bail!("--replicates = {} must be between 1 and 10000", a.seeds);
     }
     if !(a.duration_s.is_finite() && a.duration_s > 0.0) {
         bail!("--duration-s = {} must be positive", a.duration_s);
@@ -248,13 +257,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
         .iter()
         .flat_map(|&p| (0..a.seeds).map(move |r| (p, r)))
         .collect();
-    let bar = indicatif::ProgressBar::new(jobs.len() as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "sweep {bar:40} {pos}/{len} runs, {elapsed} elapsed, eta {eta}",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
+    let bar = chaomask_cli::Progress::new("sweep", "runs", jobs.len() as u64, a.verbosity);
     let results: Vec<(usize, u32, u64, RunResult)> = pool.install(|| {
         jobs.par_iter()
             .map(|&(p, r)| -> Result<_> {
@@ -277,7 +280,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
             })
             .collect::<Result<_>>()
     })?;
-    bar.finish_and_clear();
+    bar.finish();
     let elapsed = t0.elapsed().as_secs_f64();
 
     let comments = header_comments(
@@ -334,7 +337,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
                 "points": summary,
             }))?
         );
-    } else {
+    } else if a.verbosity.normal() {
         print_summary(&axes, &summary);
         println!("{speed}");
         println!("files: {}", out.path.display());
