@@ -31,6 +31,10 @@ pub struct DemoArgs {
     /// Longest a single transmission may take (seconds).
     #[arg(long, default_value_t = 120.0)]
     pub timeout_s: f64,
+    /// Put the chaos's spectral peak at F Hz in every transmission (as
+    /// `tx --carrier-hz`; default: tx's own, 1000 Hz at 16 kHz).
+    #[arg(long, value_name = "F")]
+    pub carrier_hz: Option<f64>,
 }
 
 pub fn sample(name: &str) -> PathBuf {
@@ -219,6 +223,11 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         bail!("--timeout-s = {} must be positive", a.timeout_s);
     }
     let timeout = Duration::from_secs_f64(a.timeout_s);
+    if let Some(c) = a.carrier_hz
+        && !(c.is_finite() && c > 0.0)
+    {
+        bail!("--carrier-hz = {c} must be a positive frequency in Hz");
+    }
     let out = OutDir::open(&a.out, a.force)?;
     let s = |p: &Path| p.display().to_string();
     let rec = out.file("recovered-tcp.wav");
@@ -245,9 +254,13 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         "chaomask demo: transmitter and receiver as two processes (this binary), output in {}",
         out.path.display()
     );
+    let carrier = a.carrier_hz.map(|c| c.to_string());
     println!(
-        "message: {} (masked under x1 at -30 dB, chaos peak at 1 kHz)",
-        speech.display()
+        "message: {} (masked under x1 at -30 dB, chaos peak at {})",
+        speech.display(),
+        carrier
+            .as_ref()
+            .map_or("tx's default, 1 kHz".to_string(), |c| format!("{c} Hz"))
     );
     let tcp = "tcp://127.0.0.1:0".to_string();
     let file = format!("file:{}", s(&tx_file));
@@ -318,7 +331,11 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     ];
     let mut rows = Vec::new();
     for (i, (name, rx_args, tx_args, channel)) in runs.iter().enumerate() {
-        let r = transmit(&exe, rx_args, tx_args, channel, timeout)?;
+        let mut tx_args = tx_args.clone();
+        if let Some(c) = &carrier {
+            tx_args.extend(["--carrier-hz".to_string(), c.clone()]);
+        }
+        let r = transmit(&exe, rx_args, &tx_args, channel, timeout)?;
         if i == 0 {
             print!("{}", r.tx_text);
         }
@@ -337,11 +354,20 @@ pub fn run(a: &DemoArgs) -> Result<()> {
             }
             _ => "-".into(),
         };
+        // The output equal to the original sample for sample has no SNR.
+        let identical = j["identical_to_reference"] == true;
+        let score = |k| {
+            if identical {
+                "identical".into()
+            } else {
+                f(j, k)
+            }
+        };
         println!(
             "{:<42} {:>9} {:>9} {:>9} {:>9} {:>12} {:>8}  {} ({})",
             name,
-            f(j, "snr_db"),
-            f(j, "seg_snr_db"),
+            score("snr_db"),
+            score("seg_snr_db"),
             f(j, "correlation"),
             f4(j, "sync_time_s"),
             be,

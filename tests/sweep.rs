@@ -1,9 +1,37 @@
 //! Whole-program tests of `chaomask sweep`: the theory line, sharding and
-//! merging, and bad grids.
+//! merging (empty shards, strangers, the cluster scripts), run statuses,
+//! the sigma axis, default folders, and bad grids.
 
 mod common;
 
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
 use common::*;
+
+/// `chaomask ARGS` run in the folder `cwd`.
+fn run_in(cwd: &Path, args: &[&str]) -> std::process::Output {
+    let child = Command::new(exe())
+        .args(args)
+        .current_dir(cwd)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn chaomask");
+    wait(child, Duration::from_secs(120))
+}
+
+/// The data rows of a CSV (comment lines and the header skipped), split.
+fn rows(path: &Path) -> Vec<Vec<String>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect()
+}
 
 #[test]
 fn masked_channel_noise_follows_the_theory_line() {
@@ -95,10 +123,11 @@ fn merged_shards_equal_the_single_run() {
     let single = dir.path().join("single");
     let o = run(&[&["sweep"][..], &args, &["--out", &s(&single)]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
+    // 4 points in 6 shards: two are empty, as a fixed array size makes them.
     let mut shards = Vec::new();
-    for i in 0..3 {
+    for i in 0..6 {
         let d = dir.path().join(format!("shard{i}"));
-        let sh = format!("{i}/3");
+        let sh = format!("{i}/6");
         let o = run(&[&["sweep"][..], &args, &["--shard", &sh, "--out", &s(&d)]].concat());
         assert!(o.status.success(), "{}", stderr(&o));
         shards.push(s(&d));
@@ -116,6 +145,17 @@ fn merged_shards_equal_the_single_run() {
             std::fs::read(merged.join(f)).unwrap(),
             "{f} differs"
         );
+    }
+    for i in [4, 5] {
+        let runs =
+            std::fs::read_to_string(dir.path().join(format!("shard{i}/sweep-runs.csv"))).unwrap();
+        assert_eq!(
+            rows(&dir.path().join(format!("shard{i}/sweep-runs.csv"))).len(),
+            0
+        );
+        // an empty shard's header is the others': no NaN where a number belongs
+        assert!(!runs.contains("NaN"), "{runs}");
+        assert!(runs.contains("chaos peak 0.1"), "{runs}");
     }
     // A missing shard is an error, not a silently smaller result.
     let o = run(&[
@@ -216,7 +256,9 @@ fn a_sweep_point_equals_the_real_processes() {
     );
     let rx_seed = seed.wrapping_add(1).to_string();
     let j = rx_from_file(&t, &["--reference", &s(&speech), "--seed", &rx_seed]);
-    let (p_snr, p_seg) = (num(&j, "snr_db"), num(&j, "seg_snr_db"));
+    // The sweep scores the recovered signal; rx scores that too, beside
+    // the score of its (16-bit) output.
+    let (p_snr, p_seg) = (num(&j, "signal_snr_db"), num(&j, "signal_seg_snr_db"));
     assert!(
         (p_snr - snr).abs() <= 1e-9 * snr.abs(),
         "{p_snr} vs sweep {snr}"
@@ -224,5 +266,232 @@ fn a_sweep_point_equals_the_real_processes() {
     assert!(
         (p_seg - seg).abs() <= 1e-9 * seg.abs(),
         "{p_seg} vs sweep {seg}"
+    );
+}
+
+/// Shards of another sweep, the same shard twice, or shards of another
+/// split are refused, naming what differs.
+#[test]
+fn shards_that_do_not_belong_together_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let shard = |name: &str, sh: &str, seed: &str| {
+        let d = dir.path().join(name);
+        let o = run(&[
+            "sweep",
+            "--axis",
+            "snr_both=20,40,60",
+            "--seeds",
+            "1",
+            "--duration-s",
+            "0.3",
+            "--seed",
+            seed,
+            "--shard",
+            sh,
+            "--out",
+            &s(&d),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        s(&d)
+    };
+    let a0 = shard("a0", "0/2", "1");
+    let a1 = shard("a1", "1/2", "1");
+    let b1 = shard("b1", "1/2", "7");
+    let c1 = shard("c1", "1/3", "1");
+    let out = s(&dir.path().join("m"));
+    let merge = |inputs: &[&str]| {
+        let mut a = vec!["sweep", "merge"];
+        a.extend(inputs);
+        a.extend(["--out", &out, "--force"]);
+        run(&a)
+    };
+    let o = merge(&[&a0, &b1]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("different sweep") && stderr(&o).contains("base seed 7"),
+        "{}",
+        stderr(&o)
+    );
+    let o = merge(&[&a0, &a1, &a1]);
+    assert!(stderr(&o).contains("both shard 1/2"), "{}", stderr(&o));
+    let o = merge(&[&a0, &c1]);
+    assert!(stderr(&o).contains("different splits"), "{}", stderr(&o));
+    let o = merge(&[&a0, &a1]);
+    assert!(o.status.success(), "{}", stderr(&o));
+}
+
+/// The cluster recipe as written: scripts/sweep-array.sbatch run as N
+/// array tasks at once (more than the grid's points), merged, equals the
+/// single run (scripts/test-shards.sh).
+#[test]
+fn the_cluster_recipe_merges_to_the_single_run() {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/test-shards.sh");
+    let child = Command::new("bash")
+        .arg(&script)
+        .arg("6")
+        .env("CHAOMASK", exe())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn bash");
+    let o = wait(child, Duration::from_secs(120));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}{}", stderr(&o));
+    assert!(
+        out.contains("6 shards (2 empty) merged equal the single run"),
+        "{out}"
+    );
+}
+
+/// A receiver that runs off is labelled `diverged` in both CSVs and the
+/// table, with empty cells where its numbers would be; a wrong key is
+/// `not-locked` with its (poor) numbers kept.
+#[test]
+fn runs_are_labelled_ok_not_locked_or_diverged() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = run(&[
+        "sweep",
+        "--axis",
+        "beta=-1000",
+        "--seeds",
+        "2",
+        "--duration-s",
+        "0.3",
+        "--out",
+        &s(&dir.path().join("b")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.contains("diverged"), "{table}");
+    assert!(!table.contains("NaN"), "{table}");
+    let runs = rows(&dir.path().join("b/sweep-runs.csv"));
+    assert_eq!(runs.len(), 2);
+    for r in &runs {
+        assert_eq!(r[7], "diverged", "{r:?}");
+    }
+    let pts = std::fs::read_to_string(dir.path().join("b/sweep.csv")).unwrap();
+    assert!(!pts.contains("NaN"), "{pts}");
+    assert!(pts.lines().any(|l| l.contains(",diverged,0,2,")), "{pts}");
+
+    let o = run(&[
+        "sweep",
+        "--axis",
+        "mismatch=0,0.01",
+        "--axis",
+        "snr_masked=inf,40",
+        "--seeds",
+        "1",
+        "--duration-s",
+        "0.3",
+        "--out",
+        &s(&dir.path().join("m")),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let runs = rows(&dir.path().join("m/sweep-runs.csv"));
+    let status: Vec<&str> = runs.iter().map(|r| r[7].as_str()).collect();
+    // noise on the masked signal does not move the sync: still locked
+    assert_eq!(status, ["ok", "ok", "not-locked", "not-locked"], "{runs:?}");
+    let wrong: f64 = runs[2][3].parse().unwrap();
+    assert!(wrong.is_finite() && wrong < 60.0, "{runs:?}");
+}
+
+/// A `sigma` axis sets the receiver's design only: sigma 2 is the default
+/// receiver, run for run; another sigma is another receiver; beta and
+/// sigma together are refused.
+#[test]
+fn the_sigma_axis_designs_the_receiver() {
+    let dir = tempfile::tempdir().unwrap();
+    let go = |axis: &str, name: &str| {
+        let o = run(&[
+            "sweep",
+            "--axis",
+            axis,
+            "--seeds",
+            "1",
+            "--duration-s",
+            "0.5",
+            "--json",
+            "--out",
+            &s(&dir.path().join(name)),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        rows(&dir.path().join(name).join("sweep-runs.csv"))
+    };
+    let sig = go("sigma=2,8", "s");
+    let base = go("level_db=-30", "d");
+    assert_eq!(sig[0][2], base[0][2], "the same run seed");
+    assert_eq!(sig[0][3], base[0][3], "sigma 2 is the default receiver");
+    assert_ne!(sig[1][3], base[0][3], "sigma 8 is another receiver");
+    assert_eq!(sig[1][7], "ok");
+    let o = run(&[
+        "sweep",
+        "--axis",
+        "sigma=2",
+        "--axis",
+        "beta=-1",
+        "--out",
+        &s(&dir.path().join("x")),
+    ]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("exclude each other"), "{}", stderr(&o));
+    let o = run(&[
+        "sweep",
+        "--axis",
+        "sigma=0",
+        "--out",
+        &s(&dir.path().join("x")),
+    ]);
+    assert!(
+        stderr(&o).contains("sigma 0 must be positive"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+/// Without --out every sweep writes to its own folder, named by its axes
+/// and its settings, printed; a shard to a subfolder of it, and a merge
+/// of those shards where the single run writes.
+#[test]
+fn every_sweep_gets_its_own_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let speech = s(&sample("speech-16k-mono-s16.wav"));
+    let go = |extra: &[&str]| {
+        let mut a = vec![
+            "sweep",
+            "--axis",
+            "snr_masked=20,40",
+            "--seeds",
+            "1",
+            "--duration-s",
+            "0.3",
+            "--input",
+            &speech,
+        ];
+        a.extend(extra);
+        let o = run_in(dir.path(), &a);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let out = String::from_utf8_lossy(&o.stdout).into_owned();
+        out.lines()
+            .find_map(|l| l.strip_prefix("files: "))
+            .unwrap_or_else(|| panic!("no files line: {out}"))
+            .to_string()
+    };
+    let a = go(&[]);
+    assert!(a.starts_with("out/sweep/snr_masked-"), "{a}");
+    assert!(dir.path().join(&a).join("sweep.csv").exists());
+    assert_eq!(go(&[]), a, "the same sweep, the same folder");
+    let b = go(&["--seed", "9"]);
+    assert_ne!(a, b, "another seed, another folder");
+    let sh0 = go(&["--shard", "0/2"]);
+    let sh1 = go(&["--shard", "1/2"]);
+    assert_eq!(sh0, format!("{a}/shard-0-of-2"));
+    let single = std::fs::read(dir.path().join(&a).join("sweep-runs.csv")).unwrap();
+    let o = run_in(dir.path(), &["sweep", "merge", &sh0, &sh1]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains(&a));
+    assert_eq!(
+        std::fs::read(dir.path().join(&a).join("sweep-runs.csv")).unwrap(),
+        single
     );
 }

@@ -67,8 +67,8 @@ pub use impair::{
     PacketImpairer, PacketImpairments, PacketScheduler, PerSignal, SampleImpairment,
 };
 pub use message::{
-    MAX_MESSAGE_FRAMES, MessageReader, MessageWriter, Resampler, WavInfo, read_message,
-    resample_all,
+    MAX_MESSAGE_FRAMES, MessageReader, MessageWriter, Resampler, SampleFormat, WavInfo,
+    read_message, resample_all,
 };
 pub use transport::{
     AudioDeviceInfo, AudioOptions, FileIntegrity, FrameReceiver, FrameSender, MeterFn, RecvOptions,

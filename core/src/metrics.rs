@@ -57,9 +57,15 @@ pub fn bit_errors(a: &[u8], b: &[u8]) -> u64 {
 /// SNR of a silent reference).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Scores {
+    /// `None` also when [`Scores::identical_to_reference`]: the ratio
+    /// has no finite value then.
     pub snr_db: Option<f64>,
+    /// `None` also when identical (every frame would sit at the clamp).
     pub seg_snr_db: Option<f64>,
     pub correlation: Option<f64>,
+    /// Audio: every sample equals the reference's, bit for bit.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub identical_to_reference: Option<bool>,
     pub bit_errors: Option<u64>,
     pub bits: Option<u64>,
     pub text_crc_ok: Option<bool>,
@@ -70,6 +76,8 @@ pub struct Scores {
 #[derive(Clone, Debug, Default)]
 pub struct StreamMetrics {
     n: u64,
+    /// Samples that differ from the reference at all.
+    differing: u64,
     s: f64,
     e: f64,
     sr: f64,
@@ -96,6 +104,7 @@ impl StreamMetrics {
     pub fn push(&mut self, reference: &[f64], recovered: &[f64]) {
         for (&r, &y) in reference.iter().zip(recovered) {
             self.n += 1;
+            self.differing += u64::from(r != y);
             self.s += r * r;
             self.e += (r - y) * (r - y);
             self.sr += r;
@@ -128,13 +137,24 @@ impl StreamMetrics {
     pub fn samples(&self) -> u64 {
         self.n
     }
-    /// The audio scores (SNR, segmental SNR, correlation); NaN as `None`.
+    /// Samples that differ from the reference (by any amount).
+    pub fn differing(&self) -> u64 {
+        self.differing
+    }
+    /// Some samples were scored and every one equals its reference.
+    pub fn identical(&self) -> bool {
+        self.n > 0 && self.differing == 0
+    }
+    /// The audio scores (SNR, segmental SNR, correlation); NaN as `None`;
+    /// an identical recovery says so instead of an infinite SNR.
     pub fn scores(&self) -> Scores {
-        let defined = |v: f64| Some(v).filter(|v| !v.is_nan());
+        let identical = self.identical();
+        let defined = |v: f64| Some(v).filter(|v| !v.is_nan() && !identical);
         Scores {
             snr_db: defined(self.snr_db()),
             seg_snr_db: defined(self.seg_snr_db()),
-            correlation: defined(self.correlation()),
+            correlation: Some(self.correlation()).filter(|v| !v.is_nan()),
+            identical_to_reference: (self.n > 0).then_some(identical),
             ..Scores::default()
         }
     }
@@ -213,6 +233,30 @@ mod tests {
         let vb: f64 = y.iter().map(|b| (b - mb) * (b - mb)).sum();
         assert!((m.correlation() - cov / (va * vb).sqrt()).abs() < 1e-9);
         assert_eq!(m.samples(), 5000);
+        assert_eq!(m.differing(), 5000);
+        assert_eq!(m.scores().identical_to_reference, Some(false));
+    }
+
+    #[test]
+    fn an_identical_recovery_is_reported_as_such_not_as_an_infinite_snr() {
+        let r: Vec<f64> = (0..2000).map(|i| (i as f64 * 0.03).sin()).collect();
+        let m = StreamMetrics::of(&r, &r);
+        assert!(m.identical());
+        let s = m.scores();
+        assert_eq!(s.identical_to_reference, Some(true));
+        assert_eq!((s.snr_db, s.seg_snr_db), (None, None));
+        assert!((s.correlation.unwrap() - 1.0).abs() < 1e-12);
+        // one sample off by one ulp is not identical, and has an SNR
+        let mut y = r.clone();
+        y[1234] = f64::from_bits(y[1234].to_bits() + 1);
+        let s = StreamMetrics::of(&r, &y).scores();
+        assert_eq!(s.identical_to_reference, Some(false));
+        assert!(s.snr_db.unwrap() > 250.0, "{:?}", s.snr_db);
+        // nothing scored: neither
+        assert_eq!(
+            StreamMetrics::default().scores().identical_to_reference,
+            None
+        );
     }
 
     use super::*;

@@ -338,6 +338,8 @@ pub fn parse_engineering(s: &str) -> Result<f64, String> {
 /// transmitter's initial state. Stored as TOML:
 ///
 /// ```toml
+/// # optional, and before the table (a key after `[params]` is in it)
+/// initial = [0.1, 0.0, 0.0]
 /// [params]
 /// a_neg = -5.8
 /// u_neg = 0.7
@@ -345,8 +347,6 @@ pub fn parse_engineering(s: &str) -> Result<f64, String> {
 /// u_pos = -0.7
 /// b = -1.0
 /// c = -0.66
-/// # optional
-/// initial = [0.1, 0.0, 0.0]
 /// ```
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

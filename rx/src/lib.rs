@@ -684,6 +684,7 @@ async fn receive(
         residual_e2_max: lock.e2_max,
         crc_ok: crc.ok,
         scores: finished.scores,
+        scored: finished.scored,
         output: written.map(|p| p.display().to_string()),
         elapsed_s: elapsed,
         realtime_factor: expected as f64 / fs / elapsed.max(1e-9),

@@ -46,12 +46,34 @@ pub struct RxReport {
     pub residual_e2_rms: f64,
     pub residual_e2_max: f64,
     pub crc_ok: Option<bool>,
+    /// Scores of the output as its file holds it (after the output
+    /// format's rounding and clipping, mono), whether or not it is written.
     #[serde(flatten)]
     pub scores: Scores,
+    /// What the scores are of (JSON keys at the top level too).
+    #[serde(flatten)]
+    pub scored: Scored,
     pub output: Option<String>,
     pub elapsed_s: f64,
     pub realtime_factor: f64,
     pub notes: Vec<String>,
+}
+
+/// What an audio reception's scores are of: the output as its file holds
+/// it, against the reference's mono downmix; and the recovered signal
+/// before the output format's rounding. All `None` without a reference.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Scored {
+    /// In words: `the output as its WAV holds it (16-bit integer PCM, mono)`.
+    pub scored: Option<String>,
+    /// The recovered signal's SNR before the output format's rounding
+    /// (what an in-process `chaomask sweep` scores).
+    pub signal_snr_db: Option<f64>,
+    pub signal_seg_snr_db: Option<f64>,
+    /// The reference's channels; the output is mono, so a reference of
+    /// more is scored through its downmix (`downmixed`).
+    pub reference_channels: Option<u16>,
+    pub downmixed: Option<bool>,
 }
 
 fn opt(v: Option<f64>, unit: &str) -> String {
@@ -132,16 +154,31 @@ pub(crate) fn format_report(r: &RxReport) -> String {
     if let Some(ok) = r.crc_ok {
         let _ = writeln!(s, "  stream CRC: {}", if ok { "ok" } else { "MISMATCH" });
     }
-    if r.scores.snr_db.is_some() {
+    let corr = r
+        .scores
+        .correlation
+        .map(|c| format!("{c:.6}"))
+        .unwrap_or_else(|| "-".into());
+    let scored = r.scored.scored.as_deref().unwrap_or("the output");
+    if r.scores.identical_to_reference == Some(true) {
         let _ = writeln!(
             s,
-            "  recovered SNR {} , segmental SNR {}, correlation {}",
+            "  scored {scored}: identical to the reference, sample for sample"
+        );
+    } else if r.scores.snr_db.is_some() {
+        let _ = writeln!(
+            s,
+            "  scored {scored}: SNR {}, segmental SNR {}, correlation {corr}",
             opt(r.scores.snr_db, " dB"),
             opt(r.scores.seg_snr_db, " dB"),
-            r.scores
-                .correlation
-                .map(|c| format!("{c:.6}"))
-                .unwrap_or_else(|| "-".into())
+        );
+    }
+    if r.scored.signal_snr_db.is_some() {
+        let _ = writeln!(
+            s,
+            "  the recovered signal before that rounding: SNR {}, segmental SNR {}",
+            opt(r.scored.signal_snr_db, " dB"),
+            opt(r.scored.signal_seg_snr_db, " dB"),
         );
     }
     if let Some(b) = r.scores.bits {

@@ -2,23 +2,29 @@
 //! (lead-in included) to a [`Sink`] with its stream index; the sink keeps
 //! the message part, undoes the transmitter's gain, and either streams it
 //! into a WAV at the original rate and depth or collects text symbols.
-//! With a reference it scores the recovery as it goes.
+//! With a reference it scores the recovery as it goes: the samples as the
+//! output file holds them (after its format's rounding and clipping, mono,
+//! computed by the writer's own encoder), and also the recovered signal
+//! before that rounding (what an in-process sweep scores).
 
 use std::path::Path;
 
-use chaomask_channel::message::{MessageReader, MessageWriter, Resampler};
+use chaomask_channel::message::{MessageReader, MessageWriter, Resampler, SampleFormat};
 use chaomask_channel::{Header, MessageKind};
 use chaomask_core::filter::{Fir, FirStream};
 use chaomask_core::metrics::{Scores, StreamMetrics, bit_errors};
 use chaomask_core::text;
 
+use crate::report::Scored;
 use crate::{Result, RxError};
 
 /// What the sink measured once finished, and its output, complete but not
 /// yet in place.
 #[derive(Default)]
 pub struct Finished {
+    /// Of the output as its file holds it (written or not).
     pub scores: Scores,
+    pub scored: Scored,
     pub notes: Vec<String>,
     /// Message samples (at the original rate) padded with silence at the
     /// end because they never arrived.
@@ -65,7 +71,12 @@ pub struct AudioSink {
     writer: Option<MessageWriter>,
     reference: Option<MessageReader>,
     ref_buf: Vec<f64>,
+    /// The output's format, whether or not a file is written.
+    format: SampleFormat,
+    written: Vec<f64>,
+    /// Scores of the samples as written, and of the signal before.
     metrics: StreamMetrics,
+    signal_metrics: StreamMetrics,
     /// Samples at the original rate handed on so far.
     done: u64,
     scratch: Vec<f64>,
@@ -130,6 +141,13 @@ impl Sink {
                 } else {
                     None
                 };
+                let format = SampleFormat::new(h.orig_bits, h.orig_float).ok_or_else(|| {
+                    RxError::protocol(format!(
+                        "audio header names a {}-bit{} original, which no WAV writer writes",
+                        h.orig_bits,
+                        if h.orig_float { " float" } else { "" }
+                    ))
+                })?;
                 let writer = match output {
                     Some(p) => Some(MessageWriter::create(
                         p,
@@ -165,7 +183,10 @@ impl Sink {
                     writer,
                     reference,
                     ref_buf: Vec::new(),
+                    format,
+                    written: Vec::new(),
                     metrics: StreamMetrics::default(),
+                    signal_metrics: StreamMetrics::default(),
                     done: 0,
                     scratch: Vec::new(),
                     resampled: Vec::new(),
@@ -306,7 +327,10 @@ impl AudioSink {
         if let Some(r) = &mut self.reference {
             self.ref_buf.clear();
             let got = r.read_mono(&mut self.ref_buf, x.len())?;
-            self.metrics.push(&self.ref_buf[..got], &x[..got]);
+            self.written.clear();
+            self.format.as_written(&x[..got], &mut self.written);
+            self.metrics.push(&self.ref_buf[..got], &self.written);
+            self.signal_metrics.push(&self.ref_buf[..got], &x[..got]);
         }
         self.done += x.len() as u64;
         Ok(())
@@ -344,10 +368,38 @@ impl AudioSink {
                 w.clipped()
             ));
         }
+        let reference_channels = self.reference.as_ref().map(|r| r.info().channels);
+        if let Some(ch) = reference_channels.filter(|&c| c > 1) {
+            notes.push(format!(
+                "the reference has {ch} channels; the transmitter sends one (it downmixes to the mean of the channels), so the output is mono and is scored against the reference's downmix"
+            ));
+        }
+        if self.metrics.identical() {
+            notes.push(format!(
+                "the output equals the reference sample for sample ({} samples)",
+                self.metrics.samples()
+            ));
+        }
         Ok(Finished {
             scores: match self.reference {
                 Some(_) => self.metrics.scores(),
                 None => Scores::default(),
+            },
+            scored: match &self.reference {
+                Some(_) => {
+                    let signal = self.signal_metrics.scores();
+                    Scored {
+                        scored: Some(format!(
+                            "the output as its WAV holds it ({}, mono)",
+                            self.format.describe()
+                        )),
+                        signal_snr_db: signal.snr_db,
+                        signal_seg_snr_db: signal.seg_snr_db,
+                        reference_channels,
+                        downmixed: reference_channels.map(|c| c > 1),
+                    }
+                }
+                None => Scored::default(),
             },
             notes,
             padded,

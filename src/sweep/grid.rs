@@ -5,11 +5,12 @@ use chaomask_core::Params;
 use chaomask_core::link::MaskState;
 
 /// Axis names in the order the CSV lists them.
-pub(super) const AXES: [&str; 11] = [
+pub(super) const AXES: [&str; 12] = [
     "snr_masked",
     "snr_sync",
     "snr_both",
     "beta",
+    "sigma",
     "level_db",
     "mask",
     "bits",
@@ -134,6 +135,12 @@ pub(super) fn parse_axis(s: &str) -> Result<Axis> {
             ("carrier_hz", Value::Num(f)) if !(f.is_finite() && *f > 0.0) => {
                 return Err(bad(format!("carrier {f} Hz must be positive")));
             }
+            // The header's bound on a design (channel::Header::validate).
+            ("sigma", Value::Num(v)) if !(v.is_finite() && *v > 0.0 && *v <= 100.0) => {
+                return Err(bad(format!(
+                    "sigma {v} must be positive and at most 100 (per time unit)"
+                )));
+            }
             ("beta" | "level_db" | "mismatch", Value::Num(v)) if !v.is_finite() => {
                 return Err(bad(format!("{v} must be finite")));
             }
@@ -150,6 +157,9 @@ pub(super) struct Point {
     pub(super) snr_sync: f64,
     /// `None`: the gain designed for the point's time scale.
     pub(super) beta: Option<f64>,
+    /// The receiver's design decay rate (`chaomask-rx --sigma`); `None`:
+    /// the one the transmitter sized its lead-in for.
+    pub(super) sigma: Option<f64>,
     pub(super) level_db: f64,
     pub(super) mask: MaskState,
     pub(super) bits: Option<u8>,
@@ -165,6 +175,7 @@ pub(super) fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
         snr_masked: f64::INFINITY,
         snr_sync: f64::INFINITY,
         beta: None,
+        sigma: None,
         level_db: -30.0,
         mask: MaskState::X1,
         bits: None,
@@ -192,6 +203,7 @@ pub(super) fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
                 p.snr_sync = v.num();
             }
             "beta" => p.beta = Some(v.num()),
+            "sigma" => p.sigma = Some(v.num()),
             "level_db" => p.level_db = v.num(),
             "mask" => p.mask = MaskState::parse(&v.text()).expect("validated"),
             "bits" => p.bits = Some(v.num() as u8),

@@ -1,4 +1,12 @@
 //! `sweep merge`: join shards into exactly what one run writes.
+//!
+//! Shards belong together when their headers (every setting, the grid,
+//! the base seed, the key) are the same and they split the grid the same
+//! way (one N); an empty shard (more shards than grid points) carries the
+//! same header and no runs. Every grid point must be in one shard.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 
@@ -6,13 +14,16 @@ use crate::out::OutDir;
 
 use super::grid::{Axis, parse_axis};
 use super::output::{RunRow, write_results};
-use super::{MergeArgs, RUN_HEADER};
+use super::{MergeArgs, RUN_HEADER, folder, parse_shard};
 
 /// Read the shards' sweep-runs.csv, check they belong to one sweep, and
 /// write what a single run would have.
 pub(super) fn merge(m: &MergeArgs) -> Result<()> {
     let mut comments: Option<Vec<String>> = None;
     let mut rows: Vec<RunRow> = Vec::new();
+    // shard index -> the file it came from; and the N they split by
+    let mut seen: BTreeMap<usize, PathBuf> = BTreeMap::new();
+    let mut split: Option<(usize, PathBuf)> = None;
     for input in &m.inputs {
         let path = if input.is_dir() {
             input.join("sweep-runs.csv")
@@ -32,13 +43,17 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
             .with_context(|| format!("reading {}", path.display()))?;
         let mut c: Vec<String> = Vec::new();
         let mut body = String::new();
+        // An unsharded result counts as shard 0/1.
+        let mut shard = (0, 1);
         for line in text.lines() {
             match line.strip_prefix("# ") {
-                Some(rest) if body.is_empty() => {
-                    if !rest.starts_with("shard ") {
-                        c.push(rest.to_string());
+                Some(rest) if body.is_empty() => match rest.strip_prefix("shard ") {
+                    Some(s) => {
+                        shard = parse_shard(s)
+                            .with_context(|| format!("{}: bad shard line", path.display()))?;
                     }
-                }
+                    None => c.push(rest.to_string()),
+                },
                 _ => {
                     body.push_str(line);
                     body.push('\n');
@@ -47,12 +62,41 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
         }
         match &comments {
             None => comments = Some(c),
-            Some(prev) if *prev != c => bail!(
-                "{} comes from a different sweep (its header differs from {})",
+            Some(prev) if *prev != c => {
+                let (theirs, ours) = prev
+                    .iter()
+                    .map(Some)
+                    .chain(std::iter::repeat(None))
+                    .zip(c.iter().map(Some).chain(std::iter::repeat(None)))
+                    .find(|(a, b)| a != b)
+                    .unwrap_or((None, None));
+                let q = |l: Option<&String>| l.map_or("nothing".to_string(), |l| format!("`{l}`"));
+                bail!(
+                    "{} comes from a different sweep: its header has {} where {} has {}",
+                    path.display(),
+                    q(ours),
+                    m.inputs[0].display(),
+                    q(theirs)
+                )
+            }
+            _ => {}
+        }
+        let (i, n) = shard;
+        match &split {
+            None => split = Some((n, path.clone())),
+            Some((n0, p0)) if *n0 != n => bail!(
+                "{} is shard {i}/{n} but {} is of a split into {n0}: shards of different splits do not merge",
                 path.display(),
-                m.inputs[0].display()
+                p0.display()
             ),
             _ => {}
+        }
+        if let Some(p0) = seen.insert(i, path.clone()) {
+            bail!(
+                "{} and {} are both shard {i}/{n}",
+                p0.display(),
+                path.display()
+            );
         }
         let mut rd = csv::Reader::from_reader(body.as_bytes());
         let hdr: Vec<String> = rd.headers()?.iter().map(str::to_string).collect();
@@ -66,6 +110,14 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
         for rec in rd.records() {
             let rec = rec.with_context(|| format!("reading {}", path.display()))?;
             let fields: Vec<String> = rec.iter().map(str::to_string).collect();
+            if fields.len() != RUN_HEADER.len() {
+                bail!(
+                    "{}: a row has {} fields, not {}",
+                    path.display(),
+                    fields.len(),
+                    RUN_HEADER.len()
+                );
+            }
             let point: usize = fields[0]
                 .parse()
                 .with_context(|| format!("bad point in {}", path.display()))?;
@@ -86,6 +138,12 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
         })
         .collect::<Result<_>>()?;
     let n_points: usize = axes.iter().map(|a| a.values.len()).product();
+    if let Some(r) = rows.iter().find(|r| r.point >= n_points) {
+        bail!(
+            "a run names point {}, beyond the {n_points} points of the grid",
+            r.point
+        );
+    }
     rows.sort_by_key(|r| (r.point, r.rep));
     let before = rows.len();
     rows.dedup_by_key(|r| (r.point, r.rep));
@@ -99,7 +157,15 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
             points.len()
         );
     }
-    let out = OutDir::open(&m.out, m.force)?;
+    let out_path = match &m.out {
+        Some(p) => p.clone(),
+        None => {
+            let dir = folder::sweep_folder(&axes, &comments);
+            folder::refuse_another_sweep(&dir, &comments)?;
+            dir
+        }
+    };
+    let out = OutDir::open(&out_path, m.force)?;
     write_results(&out, &comments, &axes, rows, true)?;
     println!(
         "merged {} shard files into {}",

@@ -11,7 +11,9 @@
 //! - [`mod@stats`]: means and intervals over seeds.
 //! - [`mod@output`]: CSV, plot, summary.
 //! - [`mod@merge`]: joining shards.
+//! - [`mod@folder`]: where a sweep writes by default.
 
+mod folder;
 mod grid;
 mod merge;
 mod output;
@@ -32,6 +34,7 @@ use rayon::prelude::*;
 use crate::model::ModelArgs;
 use crate::out::{OutDir, num};
 
+use chaomask_core::link::{Coupling, design_coupling};
 use grid::{Axis, parse_axis, point};
 use merge::merge;
 use output::{RunRow, header_comments, print_summary, write_results};
@@ -54,11 +57,15 @@ pub enum SweepSub {
 
 #[derive(Args, Debug)]
 pub struct MergeArgs {
-    /// The shards' sweep-runs.csv files (or their folders).
+    /// The shards' sweep-runs.csv files (or their folders). Empty shards
+    /// (more shards than grid points) are fine; every grid point must be
+    /// in one of them.
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
-    #[arg(long, default_value = "out/sweep")]
-    pub out: PathBuf,
+    /// Output folder (default: the one the unsharded sweep writes to,
+    /// out/sweep/AXES-HASH).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     #[arg(long)]
     pub force: bool,
 }
@@ -68,7 +75,8 @@ pub struct SweepRun {
     #[command(flatten)]
     pub model: ModelArgs,
     /// A grid axis, NAME=VALUES, repeatable. Names: snr_masked, snr_sync,
-    /// snr_both (dB, `inf` allowed), beta, level_db, mask (x1,x3), bits,
+    /// snr_both (dB, `inf` allowed), beta, sigma (the receiver's design
+    /// decay rate, as rx --sigma), level_db, mask (x1,x3), bits,
     /// mismatch (relative error of the receiver's parameter), mismatch_param
     /// (a,b,c,u0,u1; default c), carrier_hz, wire (f32,f64: the network
     /// wire's sample format; default f32). VALUES: FROM:TO:STEP or a,b,c.
@@ -95,11 +103,14 @@ pub struct SweepRun {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Run only grid points with index % N == I (for Slurm arrays, GNU parallel).
+    /// Run only grid points with index % N == I, I from 0 (for Slurm
+    /// arrays, GNU parallel; a shard may be empty).
     #[arg(long, value_name = "I/N")]
     pub shard: Option<String>,
-    #[arg(long, default_value = "out/sweep")]
-    pub out: PathBuf,
+    /// Output folder (default: out/sweep/AXES-HASH, HASH of the settings;
+    /// a shard's in its shard-I-of-N subfolder).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     #[arg(long)]
     pub force: bool,
     /// Print the summary as JSON.
@@ -107,7 +118,7 @@ pub struct SweepRun {
     pub json: bool,
 }
 
-const RUN_HEADER: [&str; 7] = [
+const RUN_HEADER: [&str; 8] = [
     "point",
     "rep",
     "seed",
@@ -115,7 +126,15 @@ const RUN_HEADER: [&str; 7] = [
     "seg_snr_db",
     "correlation",
     "snr_postfilter_db",
+    "status",
 ];
+
+/// A measurement for the CSV: empty when it is not a number (a run
+/// without a post-filter, a receiver that diverged: its `status` says
+/// which), never a bare NaN.
+fn cell(v: f64) -> String {
+    if v.is_nan() { String::new() } else { num(v) }
+}
 
 pub fn run(a: &SweepArgs) -> Result<()> {
     match &a.cmd {
@@ -159,6 +178,11 @@ fn sweep(a: &SweepRun) -> Result<()> {
         if axes[..i].iter().any(|b| b.name == ax.name) {
             bail!("axis `{}` is given twice", ax.name);
         }
+    }
+    if axes.iter().any(|x| x.name == "beta") && axes.iter().any(|x| x.name == "sigma") {
+        bail!(
+            "axes `beta` and `sigma` exclude each other: sigma sets the designed coupling, beta replaces it with the held u = beta e2"
+        );
     }
     if a.seeds == 0 || a.seeds > 10_000 {
         bail!("--seeds = {} must be between 1 and 10000", a.seeds);
@@ -214,28 +238,45 @@ fn sweep(a: &SweepRun) -> Result<()> {
         .collect();
     carriers.sort_by(f64::total_cmp);
     carriers.dedup();
+    let mut designs: Vec<(u64, u64)> = points
+        .iter()
+        .filter_map(|&p| {
+            let pt = point(&axes, p).0;
+            pt.sigma.map(|s| (pt.carrier_hz.to_bits(), s.to_bits()))
+        })
+        .collect();
+    designs.sort();
+    designs.dedup();
     // The set-up (chaos check, time scales) runs in parallel too: it is
     // the serial part of a short sweep.
     let (chaotic, scales) = pool.install(|| {
         rayon::join(
             || model.check_chaotic(true),
-            || -> Result<BTreeMap<u64, Scale>> {
+            || -> Result<(f64, BTreeMap<u64, Scale>)> {
                 let nu = peak_frequency(&key, [0.1, 0.0, 0.0])?;
                 let v: Vec<(u64, Scale)> = carriers
                     .par_iter()
                     .map(|&c| Ok((c.to_bits(), scale(&key, c, fs, nu)?)))
                     .collect::<Result<_>>()?;
-                Ok(v.into_iter().collect())
+                Ok((nu, v.into_iter().collect()))
             },
         )
     });
     chaotic?;
-    let scales = scales?;
-    let nu = scales
-        .values()
-        .next()
-        .map(|s| s.nu_peak)
-        .unwrap_or(f64::NAN);
+    // An empty shard has no carriers but the same header as the others.
+    let (nu, scales) = scales?;
+    // The receivers a `sigma` axis asks for, designed once per time scale
+    // (as chaomask-rx --sigma; the transmitter's lead-in stays sized for
+    // the default design).
+    let couplings: BTreeMap<(u64, u64), Coupling> = pool.install(|| {
+        designs
+            .par_iter()
+            .map(|&(c, sg)| {
+                let dt = scales[&c].dt;
+                Ok(((c, sg), design_coupling(&key, dt, f64::from_bits(sg))?.0))
+            })
+            .collect::<Result<_>>()
+    })?;
     let jobs: Vec<(usize, u32)> = points
         .iter()
         .flat_map(|&p| (0..a.seeds).map(move |r| (p, r)))
@@ -252,10 +293,16 @@ fn sweep(a: &SweepRun) -> Result<()> {
             .map(|&(p, r)| -> Result<_> {
                 let (pt, _) = point(&axes, p);
                 let sc = &scales[&pt.carrier_hz.to_bits()];
+                let coupling = match (pt.beta, pt.sigma) {
+                    (Some(beta), _) => Coupling::Held { beta },
+                    (None, Some(sg)) => couplings[&(pt.carrier_hz.to_bits(), sg.to_bits())],
+                    (None, None) => sc.coupling,
+                };
                 let seed = run_seed(a.seed, p, r);
                 let res = run_one(
                     &key,
                     sc,
+                    coupling,
                     &pt,
                     &msg,
                     msg_rms,
@@ -291,14 +338,19 @@ fn sweep(a: &SweepRun) -> Result<()> {
                 p.to_string(),
                 r.to_string(),
                 seed.to_string(),
-                num(res.snr),
-                num(res.seg),
-                num(res.corr),
-                num(res.snr_pf),
+                cell(res.snr),
+                cell(res.seg),
+                cell(res.corr),
+                cell(res.snr_pf),
+                res.status.as_str().to_string(),
             ],
         })
         .collect();
-    let out = OutDir::open(&a.out, a.force)?;
+    let out_path = match &a.out {
+        Some(p) => p.clone(),
+        None => folder::default_for(&axes, &comments, shard)?,
+    };
+    let out = OutDir::open(&out_path, a.force)?;
     let mut all_comments = comments.clone();
     if let Some((i, n)) = shard {
         all_comments.push(format!("shard {i}/{n}"));

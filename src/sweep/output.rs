@@ -6,12 +6,13 @@ use std::collections::BTreeMap;
 use anyhow::Result;
 use chaomask_channel::ImpairSpec;
 
-use crate::out::{OutDir, num};
+use crate::out::OutDir;
 use crate::plot::{Plot, Series};
 
 use super::grid::{Axis, Value, point};
+use super::run::RunStatus;
 use super::stats::mean_ci;
-use super::{RUN_HEADER, SweepRun};
+use super::{RUN_HEADER, SweepRun, cell};
 
 #[allow(clippy::too_many_arguments)]
 pub(super) fn header_comments(
@@ -33,7 +34,13 @@ pub(super) fn header_comments(
             a.seed, a.seeds
         ),
         format!(
-            "chaos peak {nu:.6} cycles per time unit; receiver coupling and lead-in designed on the discrete map (link::design_coupling, sigma 2) unless beta (held u = beta e2) is swept"
+            "chaos peak {nu:.6} cycles per time unit; receiver coupling and lead-in designed on the discrete map (link::design_coupling, sigma 2) unless beta (held u = beta e2) or sigma (the receiver's design only, as rx --sigma) is swept"
+        ),
+        format!(
+            "status: ok, not-locked (|e2| at the last lead-in sample >= max({}, {} x RMS of what the channel changed in the sync)), diverged (non-finite, or |e2| > {} x the sync RMS; left out of the means)",
+            "1e-5 on f32, 1e-9 on f64",
+            super::run::LOCK_NOISE_FACTOR,
+            super::run::DIVERGED_E2
         ),
         format!(
             "defaults: snr inf, beta designed, level_db -30, mask x1, no quantisation, no mismatch, carrier 1000 Hz, wire f32; extra impairments: {}",
@@ -71,6 +78,11 @@ pub(super) struct PointSummary {
     pub(super) point: usize,
     pub(super) values: BTreeMap<String, String>,
     pub(super) n: usize,
+    /// `ok` (every run locked), `not-locked` or `diverged` (every run),
+    /// else `mixed`; the counts say how many of each.
+    pub(super) status: String,
+    pub(super) n_not_locked: usize,
+    pub(super) n_diverged: usize,
     pub(super) snr_mean_db: f64,
     pub(super) snr_ci95_db: f64,
     pub(super) seg_snr_mean_db: f64,
@@ -112,8 +124,26 @@ pub(super) fn write_results(
         by_point.entry(r.point).or_default().push(r);
     }
     let col = |r: &RunRow, i: usize| r.fields[i].parse::<f64>().unwrap_or(f64::NAN);
+    let status = |r: &RunRow| RunStatus::parse(&r.fields[7]).unwrap_or(RunStatus::Diverged);
     let mut summary = Vec::new();
-    for (p, rs) in &by_point {
+    for (p, all) in &by_point {
+        let count = |s: RunStatus| all.iter().filter(|r| status(r) == s).count();
+        let (n_not_locked, n_diverged) = (count(RunStatus::NotLocked), count(RunStatus::Diverged));
+        let point_status = if n_not_locked + n_diverged == 0 {
+            "ok"
+        } else if n_diverged == all.len() {
+            "diverged"
+        } else if n_not_locked == all.len() {
+            "not-locked"
+        } else {
+            "mixed"
+        };
+        // A diverged receiver's numbers are not measurements.
+        let rs: Vec<&RunRow> = all
+            .iter()
+            .copied()
+            .filter(|r| status(r) != RunStatus::Diverged)
+            .collect();
         let (_, labels) = point(axes, *p);
         let values: BTreeMap<String, String> = axes
             .iter()
@@ -129,7 +159,10 @@ pub(super) fn write_results(
             point: *p,
             theory_db: theory(&values),
             values,
-            n: rs.len(),
+            n: all.len(),
+            status: point_status.into(),
+            n_not_locked,
+            n_diverged,
             snr_mean_db: m,
             snr_ci95_db: ci,
             seg_snr_mean_db: mean_ci(&seg).0,
@@ -141,6 +174,9 @@ pub(super) fn write_results(
     header.extend([
         "point",
         "n",
+        "status",
+        "n_not_locked",
+        "n_diverged",
         "snr_mean_db",
         "snr_ci95_db",
         "seg_snr_mean_db",
@@ -157,12 +193,15 @@ pub(super) fn write_results(
             v.extend([
                 s.point.to_string(),
                 s.n.to_string(),
-                num(s.snr_mean_db),
-                num(s.snr_ci95_db),
-                num(s.seg_snr_mean_db),
-                num(s.postfilter_mean_db),
-                num(s.postfilter_gain_db),
-                s.theory_db.map(num).unwrap_or_default(),
+                s.status.clone(),
+                s.n_not_locked.to_string(),
+                s.n_diverged.to_string(),
+                cell(s.snr_mean_db),
+                cell(s.snr_ci95_db),
+                cell(s.seg_snr_mean_db),
+                cell(s.postfilter_mean_db),
+                cell(s.postfilter_gain_db),
+                s.theory_db.map(cell).unwrap_or_default(),
             ]);
             v
         }),
@@ -250,27 +289,36 @@ pub(super) fn print_summary(axes: &[Axis], summary: &[PointSummary]) {
         head.push_str(&format!("{:>14}", a.name));
     }
     println!(
-        "{head} {:>10} {:>8} {:>10} {:>10} {:>10}",
+        "{head} {:>10} {:>8} {:>10} {:>10} {:>10}  status",
         "SNR dB", "±95%", "segSNR", "postfilt", "theory"
     );
+    // A number, "inf" for an exact recovery, "-" when there is none.
+    let v = |x: f64| {
+        if x.is_nan() {
+            "-".to_string()
+        } else {
+            format!("{x:.2}")
+        }
+    };
     for s in summary {
         let mut line = String::new();
         for a in axes {
             line.push_str(&format!("{:>14}", s.values[a.name]));
         }
+        let status = match s.status.as_str() {
+            "ok" | "diverged" | "not-locked" => s.status.clone(),
+            _ => format!(
+                "{} of {} not locked, {} diverged",
+                s.n_not_locked, s.n, s.n_diverged
+            ),
+        };
         println!(
-            "{line} {:>10.2} {:>8.2} {:>10.2} {:>10} {:>10}",
-            s.snr_mean_db,
-            s.snr_ci95_db,
-            s.seg_snr_mean_db,
-            if s.postfilter_mean_db.is_finite() {
-                format!("{:.2}", s.postfilter_mean_db)
-            } else {
-                "-".into()
-            },
-            s.theory_db
-                .map(|t| format!("{t:.2}"))
-                .unwrap_or_else(|| "-".into())
+            "{line} {:>10} {:>8} {:>10} {:>10} {:>10}  {status}",
+            v(s.snr_mean_db),
+            v(s.snr_ci95_db),
+            v(s.seg_snr_mean_db),
+            v(s.postfilter_mean_db),
+            s.theory_db.map(v).unwrap_or_else(|| "-".into())
         );
     }
 }

@@ -35,17 +35,59 @@ pub(super) fn scale(p: &Params, carrier: f64, fs: f64, nu: f64) -> Result<Scale>
     )?)
 }
 
+/// What became of a run's receiver, as the CSV and the table label it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum RunStatus {
+    /// Locked when the message started.
+    Ok,
+    /// Finite, but its sync error at the message start was above the
+    /// lock threshold: a wrong key, a coupling too weak, a channel that
+    /// changes the sync signal (its scores are still what it recovered).
+    NotLocked,
+    /// The receiver ran off: a non-finite state or an error beyond
+    /// [`DIVERGED_E2`] times the sync signal's RMS. Its scores are not
+    /// measurements and are left out of the point's mean.
+    Diverged,
+}
+
+/// A sync error this many times the sync signal's RMS is a receiver that
+/// ran off, not one that is merely unlocked (the attractor spans a few).
+pub(super) const DIVERGED_E2: f64 = 1e3;
+
+/// The wire's lock threshold on |e2| (as `chaomask-rx` judges it: 1e-5
+/// on an f32 wire, 1e-9 on f64) or, when the channel itself moves the
+/// sync signal more, 8 times the RMS of what it changed during the lead-in.
+pub(super) const LOCK_NOISE_FACTOR: f64 = 8.0;
+
+impl RunStatus {
+    pub(super) fn as_str(self) -> &'static str {
+        match self {
+            RunStatus::Ok => "ok",
+            RunStatus::NotLocked => "not-locked",
+            RunStatus::Diverged => "diverged",
+        }
+    }
+
+    pub(super) fn parse(s: &str) -> Option<RunStatus> {
+        [RunStatus::Ok, RunStatus::NotLocked, RunStatus::Diverged]
+            .into_iter()
+            .find(|r| r.as_str() == s)
+    }
+}
+
 pub(super) struct RunResult {
     pub(super) snr: f64,
     pub(super) seg: f64,
     pub(super) corr: f64,
     pub(super) snr_pf: f64,
+    pub(super) status: RunStatus,
 }
 
 #[allow(clippy::too_many_arguments)]
 pub(super) fn run_one(
     key: &Params,
     sc: &Scale,
+    coupling: Coupling,
     pt: &Point,
     msg: &[f64],
     msg_rms: f64,
@@ -70,15 +112,7 @@ pub(super) fn run_one(
         *key
     };
     let mut rx = Receiver {
-        slave: SlaveMap::with_coupling(
-            rx_key,
-            pt.beta
-                .map(|beta| Coupling::Held { beta })
-                .unwrap_or(sc.coupling),
-            sc.dt,
-            Quant::None,
-            y0,
-        ),
+        slave: SlaveMap::with_coupling(rx_key, coupling, sc.dt, Quant::None, y0),
         mask: pt.mask,
     };
     let mut spec = String::new();
@@ -127,6 +161,11 @@ pub(super) fn run_one(
     let mut e2 = vec![0.0; BLOCK];
     let mut rec = Vec::with_capacity(msg.len());
     let mut at = 0;
+    // What the channel did to the sync signal during the lead-in (its
+    // sum of squares), the sync error at the lead-in's last sample, and
+    // the largest sync error (a receiver that ran off).
+    let (mut moved2, mut e2_at_message, mut e2_max) = (0.0f64, f64::NAN, 0.0f64);
+    let mut clean_sync = vec![0.0; BLOCK];
     while at < total {
         let n = BLOCK.min(total - at);
         for (i, v) in m[..n].iter_mut().enumerate() {
@@ -134,6 +173,9 @@ pub(super) fn run_one(
             *v = if j >= lead { msg[j - lead] * gain } else { 0.0 };
         }
         tx.process_into(&m[..n], &mut pairs[..n]);
+        for (c, p) in clean_sync[..n].iter_mut().zip(&pairs[..n]) {
+            *c = p[0];
+        }
         if !pt.wire_f64 {
             // the network transports' default f32 wire
             for p in pairs[..n].iter_mut() {
@@ -144,6 +186,21 @@ pub(super) fn run_one(
             i.process(&mut pairs[..n]);
         }
         rx.process_into(&pairs[..n], &mut out[..n], &mut e2[..n]);
+        for i in 0..n {
+            let e = e2[i];
+            // NaN too: a receiver whose state went non-finite.
+            if e.is_nan() || e > e2_max {
+                e2_max = if e.is_nan() { f64::INFINITY } else { e };
+            }
+            if at + i < lead {
+                let d = pairs[i][0] - clean_sync[i];
+                moved2 += d * d;
+                if at + i + 1 == lead {
+                    // the last lead-in sample, as chaomask-rx judges
+                    e2_at_message = e;
+                }
+            }
+        }
         for (i, v) in out[..n].iter().enumerate() {
             if at + i >= lead {
                 rec.push(v / gain);
@@ -155,7 +212,21 @@ pub(super) fn run_one(
         Some(f) => snr_db(msg, &f.apply(&rec)),
         None => f64::NAN,
     };
+    let wire_thr: f64 = if pt.wire_f64 { 1e-9 } else { 1e-5 };
+    let thr = wire_thr.max(LOCK_NOISE_FACTOR * (moved2 / lead.max(1) as f64).sqrt());
+    // e2_max is infinite, never NaN, for a state gone non-finite; a NaN
+    // e2_at_message (no lead-in) is not a lock.
+    let ran_off = e2_max > DIVERGED_E2 * s.std[1] || rec.iter().any(|v| !v.is_finite());
+    let locked = e2_at_message < thr;
+    let status = if ran_off {
+        RunStatus::Diverged
+    } else if !locked {
+        RunStatus::NotLocked
+    } else {
+        RunStatus::Ok
+    };
     Ok(RunResult {
+        status,
         snr: snr_db(msg, &rec),
         seg: seg_snr_db(msg, &rec),
         corr: metrics::correlation(msg, &rec),

@@ -88,6 +88,47 @@ pub struct WavInfo {
     pub frames: u64,
 }
 
+/// The sample format of a message WAV (what [`MessageWriter`] writes),
+/// and the values a reader gets back from it: a receiver scores exactly
+/// what it wrote by passing its samples through
+/// [`SampleFormat::as_written`], which runs the writer's own encoder and
+/// the reader's decoder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SampleFormat(Encoding);
+
+impl SampleFormat {
+    /// `bits`/`float` as in [`WavInfo`]; `None` for a format the writer
+    /// cannot write.
+    pub fn new(bits: u16, float: bool) -> Option<SampleFormat> {
+        Encoding::from_bits(bits, float).map(SampleFormat)
+    }
+
+    /// Appends to `out` the values a reader of the written file gets for
+    /// `x` (clamped and rounded to an integer code, or rounded to f32;
+    /// NaN as 0); returns how many had to be clipped (or were NaN), as
+    /// [`MessageWriter::clipped`] counts them.
+    pub fn as_written(self, x: &[f64], out: &mut Vec<f64>) -> u64 {
+        let w = self.0.width();
+        let mut bytes = Vec::with_capacity(w);
+        let mut clipped = 0;
+        out.reserve(x.len());
+        for &v in x {
+            bytes.clear();
+            clipped += u64::from(self.0.encode(v, &mut bytes));
+            out.push(self.0.decode(&bytes));
+        }
+        clipped
+    }
+
+    /// In words: `16-bit integer PCM`, `32-bit float`.
+    pub fn describe(self) -> String {
+        match self.0 {
+            Encoding::F32 => "32-bit float".into(),
+            e => format!("{}-bit integer PCM", e.width() * 8),
+        }
+    }
+}
+
 /// The sample encodings this module reads and writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Encoding {

@@ -8,7 +8,9 @@ use std::path::{Path, PathBuf};
 
 use tempfile::NamedTempFile;
 
-use super::{Encoding, MAX_SAMPLE_RATE, SUBTYPE_TAIL, TAG_EXTENSIBLE, TAG_FLOAT, TAG_PCM};
+use super::{
+    Encoding, MAX_SAMPLE_RATE, SUBTYPE_TAIL, SampleFormat, TAG_EXTENSIBLE, TAG_FLOAT, TAG_PCM,
+};
 use crate::error::ChannelError;
 
 /// Samples encoded per underlying write.
@@ -84,6 +86,11 @@ impl MessageWriter {
             scratch: Vec::new(),
             clipped: 0,
         })
+    }
+
+    /// The format it writes (see [`SampleFormat::as_written`]).
+    pub fn format(&self) -> SampleFormat {
+        SampleFormat(self.encoding)
     }
 
     /// Samples clipped to full scale (or NaN written as 0) so far.
@@ -210,4 +217,59 @@ fn header_bytes(encoding: Encoding, sample_rate: u32) -> (Vec<u8>, u64, Option<u
     h.extend_from_slice(b"data\0\0\0\0");
     let data_len_at = h.len() as u64 - 4;
     (h, data_len_at, fact_at)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::MessageReader;
+    use super::*;
+
+    /// What [`SampleFormat::as_written`] says a file holds is what a reader
+    /// reads back from the writer's file, bit for bit, in every format,
+    /// beyond full scale and for NaN too; and it counts the same clips.
+    #[test]
+    fn as_written_is_what_the_file_holds() {
+        let mut x: Vec<f64> = (0..3000)
+            .map(|i| 1.3 * (i as f64 * 0.0371).sin() + 1e-7 * (i as f64).cos())
+            .collect();
+        x.extend([f64::NAN, 1.0, -1.0, 0.5 / 32768.0, 1e40]);
+        let dir = tempfile::tempdir().unwrap();
+        for (bits, float) in [
+            (8, false),
+            (16, false),
+            (24, false),
+            (32, false),
+            (32, true),
+        ] {
+            let path = dir.path().join(format!("m-{bits}-{float}.wav"));
+            let mut w = MessageWriter::create(&path, 8000, bits, float, false).unwrap();
+            let f = w.format();
+            assert_eq!(Some(f), SampleFormat::new(bits, float));
+            for piece in x.chunks(1001) {
+                w.write(piece).unwrap();
+            }
+            let clipped = w.clipped();
+            w.finish().unwrap();
+            let mut want = Vec::new();
+            assert_eq!(f.as_written(&x, &mut want), clipped, "{bits} {float}");
+            let mut r = MessageReader::open(&path).unwrap();
+            let mut got = Vec::new();
+            while r.read_mono(&mut got, 700).unwrap() > 0 {}
+            assert_eq!(got.len(), want.len());
+            for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+                assert_eq!(g.to_bits(), w.to_bits(), "{bits}-bit {float}, sample {i}");
+            }
+            // and it is not the identity: the format changed something
+            assert!(got.iter().zip(&x).any(|(g, x)| g != x));
+        }
+        assert_eq!(
+            SampleFormat::new(16, false).unwrap().describe(),
+            "16-bit integer PCM"
+        );
+        assert_eq!(
+            SampleFormat::new(32, true).unwrap().describe(),
+            "32-bit float"
+        );
+        assert_eq!(SampleFormat::new(12, false), None);
+    }
 }
