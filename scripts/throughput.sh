@@ -47,7 +47,8 @@ rx, tx = last_json(f"{work}/rx.json"), last_json(f"{work}/tx.json")
 rss = lambda side: int(open(f"{work}/{side}.rss").read().split()[-1]) / 1024
 print(f"end-to-end {t1 - t0:.3f} s = {secs / (t1 - t0):.0f}x | "
       f"tx {tx['realtime_factor']:.0f}x {rss('tx'):.1f} MB | "
-      f"rx {rx['realtime_factor']:.0f}x {rss('rx'):.1f} MB | snr {rx['snr_db']:.2f} dB",
+      f"rx {rx['realtime_factor']:.0f}x {rss('rx'):.1f} MB | snr {'identical' if rx.get('identical_to_reference') else format(rx['snr_db'], '.2f') + ' dB'}"
+      f" (signal {rx['signal_snr_db']:.2f} dB)",
       flush=True)
 PY
 done | tee "$work/runs.txt"

@@ -493,7 +493,7 @@ fn a_udp_spoofer_sending_first_captures_nothing_and_strays_are_ignored() {
     assert!(tx.status.success(), "{}", stderr(&tx));
     let (code, j, err) = rx.finish();
     assert_eq!(code, Some(0), "{err}\n{j}");
-    assert!(num(&j, "snr_db") > 100.0, "{j}");
+    assert!(num(&j, "signal_snr_db") > 100.0, "{j}");
     assert!(num(&j, "ignored_datagrams") >= 2.0, "{j}");
 }
 
@@ -539,7 +539,7 @@ fn a_float_message_beyond_full_scale_comes_back_unclipped() {
     tx_to_file(&t, &["--input", &s(&msg), "--format", "f32"]);
     let out = dir.path().join("rec.wav");
     let j = rx_from_file(&t, &["--reference", &s(&msg), "--output", &s(&out)]);
-    assert!(num(&j, "snr_db") > 100.0, "{j}");
+    assert!(num(&j, "signal_snr_db") > 100.0, "{j}");
     let peak = hound::WavReader::open(&out)
         .unwrap()
         .samples::<f32>()

@@ -16,7 +16,7 @@ fn speech_over_tcp_f32_recovers_above_100_db_with_exact_length() {
         &["--output", &s(&out), "--reference", &s(&speech)],
         &["--input", &s(&speech)],
     );
-    let snr = num(&j, "snr_db");
+    let snr = num(&j, "signal_snr_db");
     assert!(snr >= 100.0, "SNR {snr} dB");
     assert!(num(&j, "correlation") > 0.999_999);
     assert_eq!(j["crc_ok"], serde_json::Value::Bool(true));
@@ -65,7 +65,7 @@ fn f32_transmission_file_recovers_like_the_network() {
     let speech = sample("tone-chord-16k-mono-s16.wav");
     tx_to_file(&tx_file, &["--input", &s(&speech), "--format", "f32"]);
     let j = rx_from_file(&tx_file, &["--reference", &s(&speech)]);
-    assert!(num(&j, "snr_db") >= 100.0, "{j}");
+    assert!(num(&j, "signal_snr_db") >= 100.0, "{j}");
 }
 
 #[test]
@@ -432,7 +432,7 @@ fn the_receiver_follows_the_headers_design_and_names_a_mismatch() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!stderr(&o).contains("sized its lead-in"), "{}", stderr(&o));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(num(&j, "snr_db") > 100.0, "{j}");
+    assert!(num(&j, "signal_snr_db") > 100.0, "{j}");
     let o = rx(&["--sigma", "1"]);
     // Not locked when the message started: exit 6.
     assert_eq!(o.status.code(), Some(6), "{}", stderr(&o));
