@@ -174,3 +174,35 @@ fn the_demo_takes_a_carrier_and_shows_identical_outputs() {
         stderr(&bad)
     );
 }
+
+/// A wrong key's residue at -80 dB, once the gain is undone, is far beyond
+/// full scale: the 16-bit output clips it, the score counts it clipped,
+/// and rx says so although nothing is written.
+#[test]
+fn clipping_in_an_output_not_written_is_noted_and_scored() {
+    let dir = tempfile::tempdir().unwrap();
+    let k = dir.path().join("wrong-key.toml");
+    let wrong = chaomask_core::Key {
+        params: chaomask_core::Params::DEFAULT.perturbed("c", 0.01).unwrap(),
+        initial: None,
+    };
+    std::fs::write(&k, wrong.to_toml_string()).unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    let j = send_expect(
+        "tcp",
+        &["--key", &s(&k), "--reference", &s(&speech)],
+        &[
+            "--input",
+            &s(&speech),
+            "--level-db",
+            "-80",
+            "--format",
+            "f64",
+        ],
+        6,
+    );
+    let notes = j["notes"].to_string();
+    assert!(notes.contains("would be clipped"), "{notes}");
+    // clipping a residue far beyond the speech brings the output nearer it
+    assert!(num(&j, "snr_db") > num(&j, "signal_snr_db"), "{j}");
+}

@@ -74,6 +74,8 @@ pub struct AudioSink {
     /// The output's format, whether or not a file is written.
     format: SampleFormat,
     written: Vec<f64>,
+    /// Samples the output format clips, counted as they are scored.
+    scored_clipped: u64,
     /// Scores of the samples as written, and of the signal before.
     metrics: StreamMetrics,
     signal_metrics: StreamMetrics,
@@ -185,6 +187,7 @@ impl Sink {
                     ref_buf: Vec::new(),
                     format,
                     written: Vec::new(),
+                    scored_clipped: 0,
                     metrics: StreamMetrics::default(),
                     signal_metrics: StreamMetrics::default(),
                     done: 0,
@@ -328,7 +331,7 @@ impl AudioSink {
             self.ref_buf.clear();
             let got = r.read_mono(&mut self.ref_buf, x.len())?;
             self.written.clear();
-            self.format.as_written(&x[..got], &mut self.written);
+            self.scored_clipped += self.format.as_written(&x[..got], &mut self.written);
             self.metrics.push(&self.ref_buf[..got], &self.written);
             self.signal_metrics.push(&self.ref_buf[..got], &x[..got]);
         }
@@ -360,13 +363,16 @@ impl AudioSink {
                 self.emit(&zeros[..k])?;
             }
         }
-        if let Some(w) = &self.writer
-            && w.clipped() > 0
-        {
-            notes.push(format!(
+        match &self.writer {
+            Some(w) if w.clipped() > 0 => notes.push(format!(
                 "{} samples were clipped to full scale in the output (its format is integer PCM)",
                 w.clipped()
-            ));
+            )),
+            None if self.scored_clipped > 0 => notes.push(format!(
+                "{} samples would be clipped to full scale in the output (its format is integer PCM), and are scored clipped",
+                self.scored_clipped
+            )),
+            _ => {}
         }
         let reference_channels = self.reference.as_ref().map(|r| r.info().channels);
         if let Some(ch) = reference_channels.filter(|&c| c > 1) {
