@@ -153,9 +153,12 @@ fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
         6,
     );
     // Measured here: 245.0 dB against -14.9 dB (correlation 0.18).
-    let (r, w) = (num(&right, "snr_db"), num(&wrong, "snr_db"));
+    let (r, w) = (num(&right, "signal_snr_db"), num(&wrong, "signal_snr_db"));
     assert!(r >= 100.0, "right key {r} dB");
     assert!(w < 0.0, "a 1 % wrong key still gives {w} dB");
+    // and in the 16-bit output: the original back, against noise
+    assert_eq!(right["identical_to_reference"], true, "{right}");
+    assert!(num(&wrong, "snr_db") < 0.0, "{wrong}");
     let c = num(&wrong, "correlation");
     assert!(c.abs() < 0.3, "correlation {c} with a wrong key");
     // and the wrong receiver never counts as locked
