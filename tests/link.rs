@@ -16,7 +16,7 @@ fn speech_over_tcp_f32_recovers_above_100_db_with_exact_length() {
         &["--output", &s(&out), "--reference", &s(&speech)],
         &["--input", &s(&speech)],
     );
-    let snr = num(&j, "snr_db");
+    let snr = num(&j, "signal_snr_db");
     assert!(snr >= 100.0, "SNR {snr} dB");
     assert!(num(&j, "correlation") > 0.999_999);
     assert_eq!(j["crc_ok"], serde_json::Value::Bool(true));
@@ -65,7 +65,7 @@ fn f32_transmission_file_recovers_like_the_network() {
     let speech = sample("tone-chord-16k-mono-s16.wav");
     tx_to_file(&tx_file, &["--input", &s(&speech), "--format", "f32"]);
     let j = rx_from_file(&tx_file, &["--reference", &s(&speech)]);
-    assert!(num(&j, "snr_db") >= 100.0, "{j}");
+    assert!(num(&j, "signal_snr_db") >= 100.0, "{j}");
 }
 
 #[test]
@@ -153,9 +153,12 @@ fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
         6,
     );
     // Measured here: 245.0 dB against -14.9 dB (correlation 0.18).
-    let (r, w) = (num(&right, "snr_db"), num(&wrong, "snr_db"));
+    let (r, w) = (num(&right, "signal_snr_db"), num(&wrong, "signal_snr_db"));
     assert!(r >= 100.0, "right key {r} dB");
     assert!(w < 0.0, "a 1 % wrong key still gives {w} dB");
+    // and in the 16-bit output: the original back, against noise
+    assert_eq!(right["identical_to_reference"], true, "{right}");
+    assert!(num(&wrong, "snr_db") < 0.0, "{wrong}");
     let c = num(&wrong, "correlation");
     assert!(c.abs() < 0.3, "correlation {c} with a wrong key");
     // and the wrong receiver never counts as locked
@@ -432,7 +435,7 @@ fn the_receiver_follows_the_headers_design_and_names_a_mismatch() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(!stderr(&o).contains("sized its lead-in"), "{}", stderr(&o));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
-    assert!(num(&j, "snr_db") > 100.0, "{j}");
+    assert!(num(&j, "signal_snr_db") > 100.0, "{j}");
     let o = rx(&["--sigma", "1"]);
     // Not locked when the message started: exit 6.
     assert_eq!(o.status.code(), Some(6), "{}", stderr(&o));
