@@ -363,6 +363,9 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         rows.push((*name, r.rx_json));
     }
     if a.verbosity.quiet {
+        if a.report {
+            crate::report::for_demo(&tx_file, &speech, &out.file("report"), a.force, a.verbosity)?;
+        }
         return Ok(());
     }
 
@@ -409,7 +412,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         s(&tx_file)
     );
     if a.report {
-        crate::report::for_demo(&tx_file, &speech, &out.file("report"), a.force)?;
+        crate::report::for_demo(&tx_file, &speech, &out.file("report"), a.force, a.verbosity)?;
     }
     println!(
         "chaotic masking is not encryption: see `chaomask attack` and the README's Security section."

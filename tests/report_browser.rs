@@ -415,6 +415,6 @@ fn demo_report_writes_the_page_for_its_transmission_file() {
     assert_eq!(m["receiver"]["status"], "ok", "{m}");
     // The demo's 16-bit transmission-file run.
     let wire = m["receiver"]["wire"].as_str().unwrap();
-    assert!(wire.starts_with("Pcm16"), "{wire}");
+    assert_eq!(wire, "pcm16", "{wire}");
     assert!(out.join("report/recovered.wav").is_file());
 }

@@ -57,6 +57,8 @@ pub struct ReportArgs {
     /// meant to be shared.
     #[arg(long)]
     pub show_key: bool,
+    #[command(flatten)]
+    pub verbosity: chaomask_cli::Verbosity,
 }
 
 /// The attack's flags for a report, its defaults taken from `AttackArgs`
@@ -96,6 +98,7 @@ pub fn run(r: &ReportArgs) -> Result<()> {
     let mut a = attack_args(&r.from, r.reference.as_deref(), Some(&r.model), &r.out)?;
     a.seed = r.seed;
     a.fit_starts = r.fit_starts;
+    a.verbosity = r.verbosity;
     let attacked = attack::attack(&a, &r.out, r.force)?;
     let w = build::build(&build::Spec {
         args: &a,
@@ -103,7 +106,9 @@ pub fn run(r: &ReportArgs) -> Result<()> {
         out: &attacked.out,
         show_key: r.show_key,
     })?;
-    summary(&w);
+    if r.verbosity.normal() {
+        summary(&w);
+    }
     Ok(())
 }
 
@@ -122,9 +127,16 @@ pub(crate) fn for_attack(a: &AttackArgs, attacked: &Attacked, dir: &Path) -> Res
 
 /// `demo --report`: the page for the demo's 16-bit transmission file (the
 /// default key, the bundled speech), in `dir`.
-pub(crate) fn for_demo(transmission: &Path, speech: &Path, dir: &Path, force: bool) -> Result<()> {
+pub(crate) fn for_demo(
+    transmission: &Path,
+    speech: &Path,
+    dir: &Path,
+    force: bool,
+    verbosity: chaomask_cli::Verbosity,
+) -> Result<()> {
     let from = format!("file:{}", transmission.display());
-    let a = attack_args(&from, Some(speech), None, dir)?;
+    let mut a = attack_args(&from, Some(speech), None, dir)?;
+    a.verbosity = verbosity;
     let attacked = attack::attack(&a, dir, force)?;
     let w = build::build(&build::Spec {
         args: &a,
@@ -132,6 +144,8 @@ pub(crate) fn for_demo(transmission: &Path, speech: &Path, dir: &Path, force: bo
         out: &attacked.out,
         show_key: false,
     })?;
-    summary(&w);
+    if verbosity.normal() {
+        summary(&w);
+    }
     Ok(())
 }
