@@ -11,10 +11,13 @@ use common::*;
 /// rx on `scheme` with `--json` (its listening line read from stderr),
 /// tx into it with `--json`; rx's report, parsed from the whole of its
 /// stdout as one JSON document.
-fn rx_json_over(scheme: &str) -> serde_json::Value {
+fn rx_json_over(scheme: &str, tx_extra: &[&str]) -> serde_json::Value {
     let speech = sample("speech-16k-mono-s16.wav");
     let rx = start_rx(scheme, &["--reference", &s(&speech)]);
-    let tx = run(&["tx", "--to", &rx.addr, "--input", &s(&speech), "--json"]);
+    let speech_s = s(&speech);
+    let mut tx_args = vec!["tx", "--to", &rx.addr, "--input", &speech_s, "--json"];
+    tx_args.extend_from_slice(tx_extra);
+    let tx = run(&tx_args);
     assert!(tx.status.success(), "tx: {}", stderr(&tx));
     let t: serde_json::Value =
         serde_json::from_slice(&tx.stdout).expect("tx stdout is one JSON document");
@@ -26,16 +29,26 @@ fn rx_json_over(scheme: &str) -> serde_json::Value {
     j
 }
 
+/// The target, `chaomask-rx --json … | jq .snr_db` prints a
+/// number: with noise on the masked signal the output differs from the
+/// original, and `snr_db` scores it.
 #[test]
 fn rx_json_stdout_is_one_document_over_tcp() {
-    let j = rx_json_over("tcp");
-    assert!(j["snr_db"].is_number(), "{j}");
+    let j = rx_json_over("tcp", &["--impair", "awgn:masked=60dB"]);
+    assert_eq!(j["identical_to_reference"], false, "{j}");
+    let snr = j["snr_db"].as_f64().expect("snr_db is a number");
+    assert!(snr > 10.0 && snr < 60.0, "{j}");
 }
 
+/// A clean f32 wire gives the original back sample for sample: `snr_db`
+/// is null (no finite figure), the report says identical, and the score
+/// before the output's rounding is still a number.
 #[test]
 fn rx_json_stdout_is_one_document_over_udp() {
-    let j = rx_json_over("udp");
-    assert!(j["snr_db"].is_number(), "{j}");
+    let j = rx_json_over("udp", &[]);
+    assert_eq!(j["identical_to_reference"], true, "{j}");
+    assert!(j["snr_db"].is_null(), "{j}");
+    assert!(j["signal_snr_db"].as_f64().unwrap() > 100.0, "{j}");
 }
 
 #[test]
