@@ -13,6 +13,7 @@ mod model;
 mod out;
 mod plot;
 mod report;
+mod scan;
 mod shell;
 mod sweep;
 
@@ -46,7 +47,7 @@ enum Cmd {
     /// Heat map of the largest Lyapunov exponent over two parameters.
     LyapunovMap(chaos::LyapunovMapArgs),
     /// Conditional Lyapunov exponent against a controller gain.
-    Scan(lab::ScanArgs),
+    Scan(scan::ScanArgs),
     /// Receiver and transmitter as two processes over loopback: speech, a
     /// 16-bit transmission file, text, and a wrong key.
     Demo(demo::DemoArgs),
@@ -88,7 +89,7 @@ fn main() {
         Cmd::Orbit(a) => chaos::orbit(a),
         Cmd::Bifurcation(a) => chaos::bifurcation(a),
         Cmd::LyapunovMap(a) => chaos::lyapunov_map(a),
-        Cmd::Scan(a) => lab::scan(a),
+        Cmd::Scan(a) => scan::scan(a),
         Cmd::Demo(a) => demo::run(a),
         Cmd::Sweep(a) => sweep::run(a),
         Cmd::Attack(a) => attack::run(a),
