@@ -8,6 +8,7 @@ mod chaos;
 mod cli_tests;
 mod demo;
 mod design_cmd;
+mod keygen;
 mod lab;
 mod model;
 mod out;
@@ -68,6 +69,10 @@ enum Cmd {
     Completions(shell::CompletionsArgs),
     /// Man pages of all three binaries, from their flag definitions.
     Man(shell::ManArgs),
+    /// A receiver identity for sealed transmissions (age X25519, mode
+    /// 0600) and its public recipient `age1…` (groundwork of issue 13:
+    /// tx/rx do not seal yet).
+    Keygen(keygen::KeygenArgs),
 }
 
 fn main() {
@@ -97,6 +102,7 @@ fn main() {
         Cmd::Tx(a) => chaomask_tx::run(a).map(|_| ()).map_err(Into::into),
         Cmd::Completions(a) => shell::completions(a),
         Cmd::Man(a) => shell::man(a),
+        Cmd::Keygen(a) => keygen::run(a),
         Cmd::Rx(_) => unreachable!("handled above"),
     };
     if let Err(e) = r {
