@@ -12,7 +12,7 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use common::*;
@@ -83,17 +83,14 @@ fn the_readmes_marked_commands_run_as_written() {
     for b in &blocks {
         let dir = tempfile::tempdir().unwrap();
         std::os::unix::fs::symlink(&samples, dir.path().join("samples")).unwrap();
-        let child = Command::new("bash")
-            .arg("-c")
-            .arg(format!("{PRELUDE}{}", b.text))
-            .current_dir(dir.path())
-            .env("CHAOMASK", exe())
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("spawn bash");
-        let o = wait(child, Duration::from_secs(300));
+        let o = output(
+            Command::new("bash")
+                .arg("-c")
+                .arg(format!("{PRELUDE}{}", b.text))
+                .current_dir(dir.path())
+                .env("CHAOMASK", exe()),
+            Duration::from_secs(300),
+        );
         assert!(
             o.status.success(),
             "README.md:{}: the block failed ({}):\n{}\n{}",

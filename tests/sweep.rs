@@ -5,22 +5,17 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use common::*;
 
 /// `chaomask ARGS` run in the folder `cwd`.
 fn run_in(cwd: &Path, args: &[&str]) -> std::process::Output {
-    let child = Command::new(exe())
-        .args(args)
-        .current_dir(cwd)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn chaomask");
-    wait(child, Duration::from_secs(120))
+    output(
+        Command::new(exe()).args(args).current_dir(cwd),
+        Duration::from_secs(120),
+    )
 }
 
 /// The data rows of a CSV (comment lines and the header skipped), split.
@@ -326,16 +321,13 @@ fn shards_that_do_not_belong_together_are_refused() {
 #[test]
 fn the_cluster_recipe_merges_to_the_single_run() {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("scripts/test-shards.sh");
-    let child = Command::new("bash")
-        .arg(&script)
-        .arg("6")
-        .env("CHAOMASK", exe())
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn bash");
-    let o = wait(child, Duration::from_secs(120));
+    let o = output(
+        Command::new("bash")
+            .arg(&script)
+            .arg("6")
+            .env("CHAOMASK", exe()),
+        Duration::from_secs(120),
+    );
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{out}{}", stderr(&o));
     assert!(

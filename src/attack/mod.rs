@@ -15,7 +15,7 @@
 //! - [`fit_params`] + a receiver with the fitted key: the six parameters
 //!   least-squared from the sync signal alone, the unknown integration
 //!   constant found by where f must switch (x1 = 0).
-//! - [`multi_start_with`] (`--fit-starts N`): keys drawn from a box of plausible
+//! - [`multi_start`] (`--fit-starts N`): keys drawn from a box of plausible
 //!   circuit values, polished on the receiver's own sync error, until that
 //!   error is at the wire's floor; finds the key where the least squares
 //!   start is too far off (the default 1 kHz carrier at 16 kHz).
@@ -37,7 +37,7 @@ use chaomask_core::Params;
 use chaomask_core::eavesdrop::search::max_abs_error;
 use chaomask_core::eavesdrop::{
     chaos_band_edge, comb_attack, differentiation_attack, fit_params, highpass, integration_attack,
-    integration6_attack, multi_start_with, no_attack, polish, receive, spectral_attack, sync_error,
+    integration6_attack, multi_start, no_attack, polish, receive, spectral_attack, sync_error,
 };
 use chaomask_core::link::MaskState;
 use chaomask_core::metrics::snr_db;
@@ -387,7 +387,7 @@ pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> R
             args.fit_starts as u64,
             args.verbosity,
         );
-        let ms = multi_start_with(
+        let ms = multi_start(
             &t.sync,
             h.dt,
             y0,

@@ -25,14 +25,21 @@ pub fn s(p: &Path) -> String {
 
 /// Run `chaomask ARGS` to completion (bounded).
 pub fn run(args: &[&str]) -> Output {
-    let child = Command::new(exe())
-        .args(args)
+    let mut cmd = Command::new(exe());
+    cmd.args(args);
+    output(&mut cmd, Duration::from_secs(120))
+}
+
+/// Run `cmd` with no stdin and its output captured, to completion or for
+/// at most `limit`.
+pub fn output(cmd: &mut Command, limit: Duration) -> Output {
+    let child = cmd
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
-        .expect("spawn chaomask");
-    wait(child, Duration::from_secs(120))
+        .expect("spawn");
+    wait(child, limit)
 }
 
 pub fn wait(mut child: Child, limit: Duration) -> Output {

@@ -37,7 +37,7 @@ pub mod search;
 pub use comb::{Comb, comb_attack, fit_comb, fundamental, integration6_attack};
 pub use dsp::{chaos_band_edge, differentiate, fft, highpass, integrate, power_spectrum};
 pub use fit::{Fit, fit_params};
-pub use search::{MultiStart, multi_start, multi_start_with, polish, sync_error};
+pub use search::{MultiStart, multi_start, polish, sync_error};
 
 use crate::error::CoreError;
 use crate::filter::Fir;

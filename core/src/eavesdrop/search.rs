@@ -279,22 +279,10 @@ fn batch_best(
 /// its best key by `batch_best`, until the receiver's sync error falls to
 /// [`FOUND_REL`] of the sync RMS over the same samples (the eavesdropper
 /// can see that: it is the wire's floor) or `max_starts` keys are drawn.
-pub fn multi_start(
-    sync: &[f64],
-    dt: f64,
-    y0: [f64; 3],
-    n: usize,
-    max_starts: usize,
-    keep: usize,
-    seed: u64,
-) -> MultiStart {
-    multi_start_with(sync, dt, y0, n, max_starts, keep, seed, &|_| {})
-}
-
-/// [`multi_start`], telling `drawn` how many keys are drawn after each
-/// batch (for a progress display; the search itself does no I/O).
+/// `drawn` is told how many keys are drawn after each batch (for a
+/// progress display; the search itself does no I/O).
 #[allow(clippy::too_many_arguments)]
-pub fn multi_start_with(
+pub fn multi_start(
     sync: &[f64],
     dt: f64,
     y0: [f64; 3],
