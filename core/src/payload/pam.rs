@@ -46,6 +46,16 @@ impl Pam {
         self.spacing
     }
 
+    /// RMS of the levels when every level is equally likely (as for
+    /// sealed or compressed bytes): `sqrt((M + 1) / (3 (M − 1)))`, from 1
+    /// at two levels down to `1/√3` for many. The transmitter scales the
+    /// levels so that this RMS sits at `--level-db` under the masked
+    /// state, the same rule as audio's RMS.
+    pub fn rms(&self) -> f64 {
+        let m = self.levels() as f64;
+        ((m + 1.0) / (3.0 * (m - 1.0))).sqrt()
+    }
+
     /// The level carrying Gray label `label` (its low `k` bits).
     #[inline]
     pub fn level(&self, label: u32) -> f64 {

@@ -312,3 +312,14 @@ fn uncoded_ber_is_within_a_factor_of_two_of_theory() {
         }
     }
 }
+
+#[test]
+fn pam_rms_is_the_rms_of_equally_likely_levels() {
+    for bits in [1u8, 2, 3, 8, 12] {
+        let pam = Pam::new(bits).unwrap();
+        let m = pam.levels();
+        let ms: f64 = (0..m).map(|i| pam.level(i).powi(2)).sum::<f64>() / m as f64;
+        assert!((ms.sqrt() - pam.rms()).abs() < 1e-12, "k = {bits}");
+    }
+    assert_eq!(Pam::new(1).unwrap().rms(), 1.0);
+}
