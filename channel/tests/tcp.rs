@@ -141,8 +141,10 @@ async fn wrong_version_is_rejected_with_both_versions() {
     let (mut rx, client) = feed_raw(bytes, true).await;
     let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();
     assert!(
-        err.to_string()
-            .contains("peer speaks wire version 7, this build speaks 2"),
+        err.to_string().contains(&format!(
+            "peer speaks wire version 7, this build speaks {}",
+            chaomask_channel::VERSION
+        )),
         "{err}"
     );
     client.await.unwrap();
@@ -150,7 +152,7 @@ async fn wrong_version_is_rejected_with_both_versions() {
 
 #[tokio::test]
 async fn oversized_frame_is_rejected_before_it_arrives() {
-    let mut bytes = b"CMSK\x02\x02".to_vec();
+    let mut bytes = b"CMSK\x03\x02".to_vec();
     bytes.extend_from_slice(&(64u32 << 20).to_le_bytes());
     let (mut rx, client) = feed_raw(bytes, false).await;
     let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();

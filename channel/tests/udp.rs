@@ -287,7 +287,11 @@ async fn garbage_wrong_versions_and_partial_datagrams_are_ignored_and_counted() 
         matches!(err, ChannelError::NoUdpStream { ignored: 1, .. }),
         "{err}"
     );
-    assert!(err.to_string().contains("version 3"), "{err}");
+    assert!(
+        err.to_string()
+            .contains(&format!("version {}", chaomask_channel::VERSION + 1)),
+        "{err}"
+    );
 }
 
 #[tokio::test]

@@ -31,8 +31,10 @@ pub(crate) fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
 /// Refuse output names whose extension the writers do not produce
 /// (`-` is standard output).
 pub(crate) fn check_outputs(args: &RxArgs) -> Result<()> {
-    if let Some(p) = &args.output {
-        chaomask_cli::output_extension("--output", p, &["wav", "txt"])?;
+    // A sealed payload can be any file: with a key to open one, any name.
+    let sealed = args.identity.is_some() || args.passphrase_file.is_some();
+    if let Some(p) = args.output.as_ref().filter(|_| !sealed) {
+        chaomask_cli::output_extension("--output", p, &["wav", "txt", "bin"])?;
     }
     if let Some(p) = &args.metrics_json {
         chaomask_cli::output_extension("--metrics-json", p, &["json"])?;

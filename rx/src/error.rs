@@ -42,6 +42,18 @@ pub enum RxError {
     /// The reference message is at another rate than the one sent.
     #[error("reference {} is at {rate} Hz but the message was sent from {sent} Hz", path.display())]
     ReferenceRate { path: PathBuf, rate: u32, sent: u32 },
+    /// A temporary file of the payload (its spool, its output's part file).
+    #[error("a temporary file for the payload")]
+    Spool(#[source] std::io::Error),
+    #[error("reference {}", path.display())]
+    Reference {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    /// An identity or passphrase file, or writing what was opened.
+    #[error(transparent)]
+    Seal(#[from] chaomask_seal::SealError),
     /// The stream said something a receiver cannot use.
     #[error("{0}")]
     Protocol(String),

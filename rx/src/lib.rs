@@ -20,6 +20,7 @@ mod checks;
 pub mod error;
 mod lock;
 pub mod outcome;
+pub mod payload;
 pub mod report;
 pub mod sink;
 
@@ -28,7 +29,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use chaomask_channel::{
-    Endpoint, Frame, FrameReceiver, Header, LinkDesign, RecvOptions, WireFormat,
+    Endpoint, Frame, FrameReceiver, Header, LinkDesign, MessageKind, RecvOptions, WireFormat,
 };
 use chaomask_cli::ModelArgs;
 use chaomask_core::Params;
@@ -56,8 +57,11 @@ use sink::Sink;
         3  nothing received\n  \
         4  incomplete: samples or the end of the stream were lost\n  \
         5  integrity: a CRC or checksum failed, or a frame broke the protocol\n  \
-        6  not locked before the message (wrong key?)\n\
-        On any code but 0 nothing is written to --output (see --keep-failed)."
+        6  not locked before the message (wrong key?)\n  \
+        7  sealed payload: not for this --identity (or a wrong passphrase)\n\
+        On any code but 0 nothing is written to --output (see --keep-failed;\n\
+        a payload's bytes are never written unless they decoded whole and, sealed,\n\
+        age authenticated them)."
 )]
 pub struct RxArgs {
     /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind),
@@ -95,9 +99,22 @@ pub struct RxArgs {
     /// differs from the header's design, gets a warning naming both.
     #[arg(long)]
     pub sigma: Option<f64>,
-    /// The original message (WAV or text file), for metrics.
+    /// The original message (WAV or text file), for metrics; for a
+    /// payload, the original file (compared byte for byte).
     #[arg(long)]
     pub reference: Option<PathBuf>,
+    /// Open a sealed payload with this age identity file (from
+    /// `chaomask keygen`, or age-keygen's).
+    #[arg(long, value_name = "FILE")]
+    pub identity: Option<PathBuf>,
+    /// Open a sealed payload with the passphrase on this file's first line.
+    #[arg(long, value_name = "FILE", conflicts_with = "identity")]
+    pub passphrase_file: Option<PathBuf>,
+    /// Also write the recovered sealed file (the age ciphertext as it
+    /// arrived), which the reference `age -d` opens; only when it decoded
+    /// whole (and, with a key, authenticated).
+    #[arg(long, value_name = "PATH")]
+    pub keep_ciphertext: Option<PathBuf>,
     /// Band-limit the recovered audio to the message band LOW-HIGH Hz
     /// (linear-phase FIR, 511 taps; default band 100-4000).
     #[arg(long, value_name = "LOW-HIGH", num_args = 0..=1, default_missing_value = "100-4000")]
@@ -246,7 +263,7 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         .as_ref()
         .filter(|_| args.keep_failed)
         .map(|p| failed_name(p));
-    for p in [&args.output, &args.metrics_json, &kept]
+    for p in [&args.output, &args.metrics_json, &kept, &args.keep_ciphertext]
         .into_iter()
         .flatten()
     {
@@ -263,14 +280,27 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
             ("--output", args.output.as_deref()),
             ("--metrics-json", args.metrics_json.as_deref()),
             ("--output (as .failed)", kept.as_deref()),
+            ("--keep-ciphertext", args.keep_ciphertext.as_deref()),
         ],
         &[
             ("--from", from_file),
             ("--reference", args.reference.as_deref()),
             ("--key", args.model.key.as_deref()),
+            ("--identity", args.identity.as_deref()),
+            ("--passphrase-file", args.passphrase_file.as_deref()),
         ],
     )?;
     let model = args.model.resolve()?;
+    // Read before anything is bound: a bad identity file is a flag error.
+    let opener = match (&args.identity, &args.passphrase_file) {
+        (Some(p), _) => Some(payload::Opener::Identity(
+            chaomask_seal::read_identity_file(p)?,
+        )),
+        (None, Some(p)) => Some(payload::Opener::Passphrase(
+            chaomask_seal::read_passphrase_file(p)?,
+        )),
+        (None, None) => None,
+    };
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -278,7 +308,16 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
     // The signal handlers go in (inside the runtime) before any work.
     let report = rt.block_on(async {
         let stop = os_shutdown();
-        receive_until(args, &endpoint, &opts, model.params, model.describe(), stop).await
+        receive_until(
+            args,
+            &endpoint,
+            &opts,
+            model.params,
+            model.describe(),
+            opener,
+            stop,
+        )
+        .await
     })?;
     Ok(report)
 }
@@ -371,10 +410,11 @@ pub async fn receive_until(
     opts: &RecvOptions,
     params: Params,
     model: String,
+    opener: Option<payload::Opener>,
     shutdown: impl std::future::Future<Output = String>,
 ) -> Result<RxReport> {
     tokio::select! {
-        r = receive(args, endpoint, opts, params, model) => r,
+        r = receive(args, endpoint, opts, params, model, opener) => r,
         why = shutdown => Err(RxError::Stopped(why)),
     }
 }
@@ -385,6 +425,7 @@ async fn receive(
     opts: &RecvOptions,
     params: Params,
     model: String,
+    opener: Option<payload::Opener>,
 ) -> Result<RxReport> {
     let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, opts, &audio::options(args))
         .await
@@ -439,6 +480,11 @@ async fn receive(
         slave: SlaveMap::with_coupling(params, coupling, header.dt, Quant::None, y0),
         mask,
     };
+    if let (MessageKind::Audio, Some(p)) = (header.kind, &args.output)
+        && p.as_os_str() != "-"
+    {
+        chaomask_cli::output_extension("--output (an audio message)", p, &["wav"])?;
+    }
     let post = match &args.postfilter {
         Some(band) => Some(sink::parse_band(band, header.sample_rate as f64)?),
         None => None,
@@ -449,6 +495,10 @@ async fn receive(
         args.reference.as_deref(),
         args.force,
         post,
+        payload::PayloadOptions {
+            opener,
+            keep_ciphertext: args.keep_ciphertext.clone(),
+        },
     )?;
     let mut lock = LockTracker {
         thr,
@@ -601,15 +651,43 @@ async fn receive(
         crc_failed: crc.ok == Some(false) || file_failed,
         text_failed: finished.scores.text_crc_ok == Some(false),
         locked: lock.locked_at_message == Some(true),
+        payload: finished.payload.as_ref().map(|p| p.verdict),
     }
     .outcome();
+    if let Some(p) = &finished.payload
+        && p.verdict == payload::Verdict::Ok
+        && (lost > 0 || crc.ok == Some(false) || file_failed)
+    {
+        notes.push(format!(
+            "the payload decoded whole{} despite the damage above: the error correction repaired it",
+            if p.authenticated == Some(true) {
+                " and age authenticated it"
+            } else {
+                ""
+            }
+        ));
+    }
+    let is_payload = finished.payload.is_some();
+    // The ciphertext, like the output, only from a good reception.
+    let kept_ciphertext = match (finished.ciphertext.take(), &args.keep_ciphertext) {
+        (Some(c), Some(path)) if status == Outcome::Ok => {
+            c.commit(path, args.force)?;
+            Some(path.clone())
+        }
+        _ => None,
+    };
+    if let Some(p) = finished.payload.as_mut()
+        && kept_ciphertext.is_none()
+    {
+        p.ciphertext = None;
+    }
     // Only a good reception is written under the name asked for.
     let written = match (finished.output.take(), &args.output) {
         (Some(o), Some(path)) if status == Outcome::Ok => {
             o.commit(path, args.force)?;
             Some(path.clone())
         }
-        (Some(o), Some(path)) if args.keep_failed => {
+        (Some(o), Some(path)) if args.keep_failed && !is_payload => {
             let kept = failed_name(path);
             o.commit(&kept, args.force)?;
             notes.push(format!(
@@ -617,6 +695,14 @@ async fn receive(
                 kept.display()
             ));
             Some(kept)
+        }
+        (_, Some(path)) if is_payload => {
+            notes.push(format!(
+                "nothing written to {}: the reception failed ({}); a payload is written only whole (--keep-failed does not apply)",
+                path.display(),
+                status.describe(),
+            ));
+            None
         }
         (_, Some(path)) => {
             notes.push(format!(
@@ -641,7 +727,7 @@ async fn receive(
         },
         coupling: coupling.to_string(),
         seed: args.seed,
-        kind: format!("{:?}", header.kind).to_lowercase(),
+        kind: header.kind.name().to_string(),
         masked_state: header.masked_state,
         sample_rate: header.sample_rate,
         dt: header.dt,
@@ -671,6 +757,7 @@ async fn receive(
         crc_ok: crc.ok,
         scores: finished.scores,
         scored: finished.scored,
+        payload: finished.payload,
         output: written.map(|p| p.display().to_string()),
         elapsed_s: elapsed,
         realtime_factor: expected as f64 / fs / elapsed.max(1e-9),

@@ -11,6 +11,13 @@
 //! | 4 | `incomplete` | samples or the end of the stream were lost |
 //! | 5 | `integrity` | what arrived was altered or malformed: a stream CRC or a text CRC failed, a frame broke the protocol |
 //! | 6 | `not-locked` | the receiver never locked before the message (wrong key?) |
+//! | 7 | `wrong-key` | a sealed payload is not for this `--identity` (or the passphrase is wrong) |
+//!
+//! A digital payload decides for itself once it arrived: decoded whole
+//! (and, sealed, authenticated by age) it is `ok` even if samples were
+//! lost or altered on the way, since the error correction repaired them
+//! and the repair is reported; beyond repair, or refused by age, it is
+//! `integrity` ("authentication failed" when sealed).
 //!
 //! On any status but `ok` the recovered message is not written (it would
 //! look like a success); `--keep-failed` writes it as `NAME.failed.EXT`.
@@ -31,6 +38,7 @@ pub enum Outcome {
     Incomplete,
     Integrity,
     NotLocked,
+    WrongKey,
 }
 
 /// Exit code of a receiver that could not run (flags, files, key).
@@ -44,6 +52,7 @@ impl Outcome {
             Outcome::Incomplete => 4,
             Outcome::Integrity => 5,
             Outcome::NotLocked => 6,
+            Outcome::WrongKey => 7,
         }
     }
 
@@ -54,6 +63,7 @@ impl Outcome {
             Outcome::Incomplete => "incomplete: samples were lost",
             Outcome::Integrity => "integrity failure: what arrived was altered",
             Outcome::NotLocked => "never locked before the message (wrong key?)",
+            Outcome::WrongKey => "the sealed payload is not for this identity or passphrase",
         }
     }
 }
@@ -71,6 +81,8 @@ pub struct Evidence {
     pub text_failed: bool,
     /// Locked when the message started.
     pub locked: bool,
+    /// A payload's verdict (payloads only).
+    pub payload: Option<crate::payload::Verdict>,
 }
 
 impl Evidence {
@@ -78,15 +90,23 @@ impl Evidence {
     /// data, no lock, a text that does not check (a wrong key also fails
     /// the text CRC; the lock is the cause named).
     pub fn outcome(&self) -> Outcome {
+        use crate::payload::Verdict;
         if self.received == 0 {
-            Outcome::Nothing
-        } else if self.lost > 0 {
+            return Outcome::Nothing;
+        }
+        match &self.payload {
+            Some(Verdict::Ok) => return Outcome::Ok,
+            Some(Verdict::WrongKey) => return Outcome::WrongKey,
+            Some(Verdict::AuthenticationFailed) => return Outcome::Integrity,
+            Some(Verdict::Unrepairable) | None => {}
+        }
+        if self.lost > 0 {
             Outcome::Incomplete
         } else if self.crc_failed {
             Outcome::Integrity
         } else if !self.locked {
             Outcome::NotLocked
-        } else if self.text_failed {
+        } else if self.text_failed || self.payload.is_some() {
             Outcome::Integrity
         } else {
             Outcome::Ok
@@ -169,6 +189,7 @@ mod tests {
             Outcome::Incomplete,
             Outcome::Integrity,
             Outcome::NotLocked,
+            Outcome::WrongKey,
         ]
         .iter()
         .map(|o| o.code())
@@ -176,7 +197,7 @@ mod tests {
         .collect();
         codes.sort();
         codes.dedup();
-        assert_eq!(codes.len(), 7);
+        assert_eq!(codes.len(), 8);
     }
 
     #[test]

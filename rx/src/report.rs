@@ -53,6 +53,9 @@ pub struct RxReport {
     /// What the scores are of (JSON keys at the top level too).
     #[serde(flatten)]
     pub scored: Scored,
+    /// A digital payload's decoding, repair and opening (payloads only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub payload: Option<crate::payload::PayloadReport>,
     pub output: Option<String>,
     pub elapsed_s: f64,
     pub realtime_factor: f64,
@@ -181,7 +184,55 @@ pub(crate) fn format_report(r: &RxReport) -> String {
             opt(r.scored.signal_seg_snr_db, " dB"),
         );
     }
-    if let Some(b) = r.scores.bits {
+    if let Some(p) = &r.payload {
+        let _ = writeln!(
+            s,
+            "  payload: {} bytes ({}), {} bits per symbol, depth {}, {:.3} bits per sample: {}",
+            p.bytes,
+            p.content,
+            p.bits_per_symbol,
+            p.depth,
+            p.bits_per_sample,
+            match p.verdict {
+                crate::payload::Verdict::Ok => "decoded whole",
+                crate::payload::Verdict::Unrepairable => "BEYOND REPAIR",
+                crate::payload::Verdict::AuthenticationFailed => "AUTHENTICATION FAILED",
+                crate::payload::Verdict::WrongKey => "NOT FOR THIS KEY",
+            }
+        );
+        let _ = writeln!(
+            s,
+            "  before the repair: symbol error rate {:.2e}, bit error rate {:.2e} ({} wrong decisions); noise floor {:.2e} of the level full scale",
+            p.uncoded_symbol_error_rate,
+            p.uncoded_bit_error_rate,
+            p.symbols_corrected,
+            p.noise_floor
+        );
+        if let Some(a) = p.authenticated {
+            let _ = writeln!(
+                s,
+                "  sealed (age): {}",
+                if a {
+                    format!(
+                        "authenticated, {} bytes of plaintext",
+                        p.plaintext_bytes.unwrap_or(0)
+                    )
+                } else {
+                    "authentication failed".into()
+                }
+            );
+        }
+        if let (Some(b), Some(e)) = (r.scores.bits, r.scores.bit_errors) {
+            let _ = writeln!(
+                s,
+                "  against the reference: {e} bit errors in {b} bits{}",
+                if e == 0 { " (byte-identical)" } else { "" }
+            );
+        }
+        if let Some(c) = &p.ciphertext {
+            let _ = writeln!(s, "  kept the sealed file (age ciphertext) as {c}");
+        }
+    } else if let Some(b) = r.scores.bits {
         let _ = writeln!(
             s,
             "  text: {} bit errors out of {b}; CRC {}",

@@ -15,6 +15,7 @@ use chaomask_core::filter::{Fir, FirStream};
 use chaomask_core::metrics::{Scores, StreamMetrics, bit_errors};
 use chaomask_core::text;
 
+use crate::payload::{PayloadOptions, PayloadSink};
 use crate::report::Scored;
 use crate::{Result, RxError};
 
@@ -30,6 +31,10 @@ pub struct Finished {
     /// end because they never arrived.
     pub padded: u64,
     pub output: Option<Output>,
+    /// A payload's decoding, repair and opening.
+    pub payload: Option<crate::payload::PayloadReport>,
+    /// `--keep-ciphertext`: the recovered age file, not yet in place.
+    pub ciphertext: Option<Output>,
 }
 
 /// A recovered message ready to be put in place. The receiver decides
@@ -38,6 +43,8 @@ pub struct Finished {
 pub enum Output {
     Audio(MessageWriter),
     Text(Vec<u8>),
+    /// A finished temporary file beside the destination.
+    Part(tempfile::NamedTempFile),
 }
 
 impl Output {
@@ -50,6 +57,9 @@ impl Output {
             Output::Text(bytes) => {
                 chaomask_channel::atomic::write_atomic(path, &bytes, force)?;
             }
+            Output::Part(t) => {
+                chaomask_channel::atomic::persist(t, path, force)?;
+            }
         }
         Ok(())
     }
@@ -58,6 +68,7 @@ impl Output {
 pub enum Sink {
     Audio(Box<AudioSink>),
     Text(TextSink),
+    Payload(Box<PayloadSink>),
 }
 
 pub struct AudioSink {
@@ -129,9 +140,20 @@ impl Sink {
         reference: Option<&Path>,
         force: bool,
         post: Option<Fir>,
+        payload: PayloadOptions,
     ) -> Result<Sink> {
         let msg_len = h.message_len.unwrap_or(0);
         match h.kind {
+            MessageKind::Payload(info) => {
+                if post.is_some() {
+                    return Err(RxError::usage(
+                        "--postfilter is for audio messages; a payload's levels are decided, not filtered",
+                    ));
+                }
+                Ok(Sink::Payload(Box::new(PayloadSink::new(
+                    info, h.lead_in, msg_len, h.msg_gain, output, reference, force, payload,
+                )?)))
+            }
             MessageKind::Audio => {
                 if h.orig_sample_rate == 0 {
                     return Err(RxError::protocol(
@@ -234,6 +256,7 @@ impl Sink {
         let (lead, len) = match self {
             Sink::Audio(a) => (a.lead_in, a.msg_len),
             Sink::Text(t) => (t.lead_in, t.msg_len),
+            Sink::Payload(p) => (p.lead_in, p.msg_len),
         };
         let end = first + rec.len() as u64;
         if end <= lead || first >= lead + len {
@@ -248,6 +271,7 @@ impl Sink {
                 t.sums.push_divided(part, t.gain);
                 Ok(())
             }
+            Sink::Payload(p) => p.push(part),
         }
     }
 
@@ -271,6 +295,7 @@ impl Sink {
         match self {
             Sink::Audio(a) => a.finish(pad_limit),
             Sink::Text(t) => t.finish(),
+            Sink::Payload(p) => p.finish(),
         }
     }
 }
@@ -410,6 +435,7 @@ impl AudioSink {
             notes,
             padded,
             output: self.writer.take().map(Output::Audio),
+            ..Finished::default()
         })
     }
 }

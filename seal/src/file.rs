@@ -42,7 +42,7 @@ pub fn open_to_file<R: Read>(
 /// 0600 (tempfile's default) — and it stays so: what is written here is
 /// private (a secret key, or plaintext that was sealed because it is),
 /// and nobody else reads it while it is unauthenticated.
-pub(crate) fn part_file(dest: &Path) -> Result<NamedTempFile, SealError> {
+pub fn part_file(dest: &Path) -> Result<NamedTempFile, SealError> {
     let dir = match dest.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),

@@ -51,7 +51,7 @@ pub mod stream;
 
 pub use age::secrecy::{ExposeSecret, SecretString};
 pub use error::SealError;
-pub use file::open_to_file;
+pub use file::{open_to_file, part_file as private_part_file};
 pub use keys::{
     Identity, Recipient, keygen, read_identity_file, read_passphrase_file, write_identity_file,
 };

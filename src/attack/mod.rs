@@ -204,6 +204,9 @@ pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> R
         (Some(p), MessageKind::Text) => Reference::Text(
             chaomask_cli::read_bounded(p, text::MAX_TEXT_BYTES as u64)?.into_bytes(),
         ),
+        (Some(_), MessageKind::Payload(_)) => {
+            bail!("attack on a digital payload: not built yet (issue 13, deliverable 6)")
+        }
     };
     let out = OutDir::open(out, force)?;
     let sc = Scorer {
@@ -426,10 +429,7 @@ pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> R
 
     let report = AttackReport {
         from: args.from.clone(),
-        kind: match h.kind {
-            MessageKind::Audio => "audio".into(),
-            MessageKind::Text => "text".into(),
-        },
+        kind: h.kind.name().into(),
         masked_state: h.masked_state,
         wire: wire_name(&h.wire).into(),
         sample_rate: h.sample_rate,

@@ -44,6 +44,9 @@ pub(super) fn receive(
     let name = match h.kind {
         MessageKind::Audio => "recovered.wav",
         MessageKind::Text => "recovered.txt",
+        MessageKind::Payload(_) => {
+            anyhow::bail!("a report of a digital payload transmission: not built yet (issue 13)")
+        }
     };
     let output = dir.join(name);
     // A reception that fails now must not leave last run's file looking
@@ -90,6 +93,7 @@ pub(super) fn receive(
         &RecvOptions::default(),
         model.params,
         model.describe(),
+        None,
         std::future::pending(),
     ))?;
     let file = report.output.as_ref().map(PathBuf::from);

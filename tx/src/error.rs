@@ -70,6 +70,22 @@ pub enum TxError {
     Runtime(#[source] std::io::Error),
     #[error("writing the report")]
     Report(#[source] serde_json::Error),
+    /// Sealing, a recipient or a passphrase file.
+    #[error(transparent)]
+    Seal(#[from] chaomask_seal::SealError),
+    /// The payload codec's parameters (bits per symbol, depth).
+    #[error(transparent)]
+    Payload(#[from] chaomask_core::payload::PayloadError),
+    #[error("{path}")]
+    Input {
+        path: std::path::PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("creating a temporary file for the sealed payload")]
+    Spool(#[source] std::io::Error),
+    #[error("reading the payload")]
+    PayloadRead(#[source] std::io::Error),
     /// The stream ended short of its plan (a bug, not a user error).
     #[error("sent {sent} samples but planned {planned}")]
     Shortfall { sent: u64, planned: u64 },

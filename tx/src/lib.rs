@@ -10,6 +10,7 @@
 
 pub mod audio;
 pub mod error;
+pub mod payload;
 pub mod plan;
 
 use std::path::PathBuf;
@@ -31,10 +32,38 @@ pub use plan::{MessageSource, TxPlan};
 )]
 pub struct TxArgs {
     /// Message WAV (PCM 8/16/24/32-bit or 32-bit float, any channels, any
-    /// rate); `-` reads it from standard input (a streamed WAV, as sox or
-    /// ffmpeg write to a pipe, is fine).
+    /// rate), masked as audio; with --seal, --seal-passphrase-file,
+    /// --sealed-input or --as-bytes, any file, sent byte for byte as a
+    /// digital payload. `-` reads it from standard input (a streamed WAV,
+    /// as sox or ffmpeg write to a pipe, is fine).
     #[arg(long, group = "message")]
     pub input: Option<PathBuf>,
+    /// Seal --input (any file) with age to this recipient (age1…, as
+    /// `chaomask keygen` prints it) and send the sealed file as a digital
+    /// payload; `chaomask-rx --identity` opens it.
+    #[arg(long, value_name = "AGE1…", requires = "input")]
+    pub seal: Option<String>,
+    /// Seal --input with age's scrypt passphrase mode instead; the
+    /// passphrase is this file's first line.
+    #[arg(long, conflicts_with = "seal", requires = "input")]
+    pub seal_passphrase_file: Option<PathBuf>,
+    /// --input is an age file already (sealed by `age` or `chaomask`):
+    /// send it as the sealed payload, unchanged.
+    #[arg(long, conflicts_with_all = ["seal", "seal_passphrase_file"], requires = "input")]
+    pub sealed_input: bool,
+    /// Send --input's bytes unsealed as a digital payload (any file; no
+    /// confidentiality, see README Security).
+    #[arg(long, conflicts_with_all = ["seal", "seal_passphrase_file", "sealed_input"], requires = "input")]
+    pub as_bytes: bool,
+    /// Payload bits per symbol (1 to 16), or `auto`: the most that the
+    /// wire's noise floor (measured by a trial run of this link) carries
+    /// with a 3 dB margin and a codeword failure rate under 1e-9.
+    #[arg(long, default_value = "auto")]
+    pub bits_per_symbol: String,
+    /// Payload interleaver depth in RS codewords (1 to 255): a burst of
+    /// bad samples is spread over this many codewords.
+    #[arg(long, default_value_t = chaomask_core::payload::DEFAULT_DEPTH)]
+    pub depth: u16,
     /// Message text (UTF-8).
     #[arg(long, group = "message")]
     pub text: Option<String>,
@@ -94,9 +123,10 @@ pub struct TxArgs {
     /// Override the lead-in (seconds of pure chaos before the message).
     #[arg(long)]
     pub lead_in_s: Option<f64>,
-    /// Text: samples per bit.
-    #[arg(long, default_value_t = 64)]
-    pub symbol_len: u32,
+    /// Text: send it as analog ±1 symbols of this many samples per bit
+    /// (the text mode before payloads) instead of as a payload.
+    #[arg(long)]
+    pub symbol_len: Option<u32>,
     /// Sample pairs per data frame.
     #[arg(long, default_value_t = 4096)]
     pub frame_pairs: usize,
@@ -161,6 +191,9 @@ pub struct TxReport {
     pub stream_id: Option<String>,
     pub impair: Option<String>,
     pub impair_seed: u64,
+    /// The digital payload's shape and rate (payloads only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub payload: Option<plan::PayloadPlan>,
     pub notes: Vec<String>,
     pub elapsed_s: f64,
     pub realtime_factor: f64,
@@ -359,6 +392,7 @@ async fn stream(
         stream_id: stream_id.map(|id| format!("{id:016x}")),
         impair: plan.impair_spec.as_ref().map(|s| s.to_string()),
         impair_seed: args.impair_seed,
+        payload: plan.payload.clone(),
         notes: plan.notes.clone(),
         elapsed_s: elapsed,
         realtime_factor: sent as f64 / fs / elapsed,
@@ -416,6 +450,31 @@ fn print_report(r: &TxReport) {
         "  sent {} samples ({} message) in {} frames, wire {}, crc32 {:08x}",
         r.total_samples, r.message_samples, r.frames, r.wire, r.crc32
     );
+    if let Some(p) = &r.payload {
+        println!(
+            "  payload: {} bytes ({}{}), {} bits per symbol ({}), interleaver depth {}, {:.3} bits per sample",
+            p.bytes,
+            p.content,
+            p.sealed_with
+                .map(|w| format!(", sealed to {w} from {} bytes", p.plain_bytes))
+                .unwrap_or_default(),
+            p.bits_per_symbol,
+            p.chosen,
+            p.depth,
+            p.bits_per_sample
+        );
+        if let (Some(f), Some(m), Some(ser), Some(fail)) = (
+            p.noise_floor,
+            p.noise_max,
+            p.trial_symbol_error_rate,
+            p.predicted_codeword_failure,
+        ) {
+            println!(
+                "  floor trial: recovery error RMS {f:.2e}, max {m:.2e} of the level full scale; symbol errors {ser:.1e} at {} bits, codeword failure {fail:.1e} expected",
+                p.bits_per_symbol
+            );
+        }
+    }
     if let Some(id) = &r.stream_id {
         println!("  UDP stream id {id} (chaomask-rx --stream-id {id} accepts only it)");
     }

@@ -2,13 +2,16 @@
 //! the time scale, the masking gain, the lead-in and the wire format.
 
 use chaomask_channel::message::{MessageReader, Resampler, WavInfo};
-use chaomask_channel::{Endpoint, Header, MessageKind, WireFormat};
+use chaomask_channel::{Endpoint, Header, ImpairSpec, Impairments, MessageKind, PayloadInfo, WireFormat};
 use chaomask_cli::{Model, finite, read_bounded};
 use chaomask_core::link::{
     AttractorStats, Design, FullScale, LinkPlan, MaskState, MasterMap, Quant, Transmitter,
     master_start,
 };
+use chaomask_core::payload::{PayloadParams, theory};
 use chaomask_core::text;
+
+use crate::payload::{self, PayloadSource, Trial, measure_floor};
 
 use crate::{Result, TxArgs, TxError};
 
@@ -30,6 +33,165 @@ pub enum MessageSource {
     },
     /// Text symbols, produced as they are sent.
     Text(text::Symbols),
+    /// A digital payload's levels, a superblock at a time.
+    Payload(Box<PayloadSource>),
+}
+
+/// Which message the flags name.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Sel {
+    Audio,
+    Text,
+    Payload,
+    PayloadText,
+}
+
+/// What the transmitter chose for a payload (in its report).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct PayloadPlan {
+    pub bits_per_symbol: u8,
+    /// `auto` (from the measured floor) or `set` (--bits-per-symbol N).
+    pub chosen: &'static str,
+    pub depth: u16,
+    /// Bytes sent (the sealed file's when sealed).
+    pub bytes: u64,
+    /// Bytes of the input before sealing.
+    pub plain_bytes: u64,
+    pub content: &'static str,
+    pub sealed_with: Option<&'static str>,
+    /// The floor trial's recovered-level error RMS and maximum (level
+    /// units, full scale ±1); none on the sound card.
+    pub noise_floor: Option<f64>,
+    pub noise_max: Option<f64>,
+    /// The trial's symbol error rate at the chosen bits per symbol (with
+    /// zero errors, the rule-of-three bound 3/n).
+    pub trial_symbol_error_rate: Option<f64>,
+    /// The codeword failure rate that symbol error rate implies.
+    pub predicted_codeword_failure: Option<f64>,
+    /// Payload bytes · 8 / samples: the rate, code and padding included.
+    pub bits_per_sample: f64,
+}
+
+/// Everything `--bits-per-symbol` is chosen from.
+struct PayloadChoice<'a> {
+    params: &'a chaomask_core::Params,
+    dt: f64,
+    x0: [f64; 3],
+    mask: MaskState,
+    coupling: chaomask_core::link::Coupling,
+    lead_in: u64,
+    stats: &'a AttractorStats,
+    level: f64,
+    wire: &'a WireFormat,
+    impair: Option<&'a str>,
+    impair_seed: u64,
+    fs: u32,
+    seed: u64,
+    audio: bool,
+}
+
+struct Chosen {
+    bits: u8,
+    gain: f64,
+    floor: Option<payload::Floor>,
+    auto: bool,
+}
+
+/// The RS codeword failure rate a trial's symbol errors imply at `bits`
+/// per symbol, the noise `margin` times larger.
+fn codeword_failure(f: &payload::Floor, bits: u8, margin: f64) -> f64 {
+    theory::block_error_rate(theory::byte_error_rate(
+        bits,
+        f.symbol_error_rate(bits, margin),
+    ))
+}
+
+impl PayloadChoice<'_> {
+    /// The payload's level full scale at `bits`: its levels' RMS sits
+    /// `--level-db` under the masked state's AC RMS (audio's rule).
+    fn gain(&self, bits: u8) -> Result<f64> {
+        let pam = chaomask_core::payload::Pam::new(bits)?;
+        Ok(self.level * self.stats.std[self.mask.index()] / pam.rms())
+    }
+
+    /// The floor a trial of this link measures at `bits`' level.
+    fn floor(&self, bits: u8) -> Result<payload::Floor> {
+        let gain = self.gain(bits)?;
+        let wire = match self.wire {
+            WireFormat::Pcm16 { .. } => {
+                let f = FullScale::of(self.stats, self.mask, gain);
+                WireFormat::Pcm16 {
+                    sync_scale: f.sync,
+                    masked_center: f.masked_center,
+                    masked_scale: f.masked,
+                }
+            }
+            w => *w,
+        };
+        let impairments = match self.impair {
+            Some(s) => {
+                let spec: ImpairSpec = s.parse()?;
+                build_impairments(&spec, self.stats, self.mask, gain, self.fs, self.impair_seed)?
+            }
+            None => None,
+        };
+        Ok(measure_floor(Trial {
+            params: *self.params,
+            dt: self.dt,
+            x0: self.x0,
+            mask: self.mask,
+            coupling: self.coupling,
+            lead_in: self.lead_in,
+            gain,
+            wire: &wire,
+            impairments,
+            seed: self.seed,
+        }))
+    }
+
+    fn choose(&self, bits: &str) -> Result<Chosen> {
+        if bits != "auto" {
+            let k: u8 = bits.parse().map_err(|_| {
+                TxError::usage(format!(
+                    "--bits-per-symbol `{bits}` is not a number from 1 to 16 or `auto`"
+                ))
+            })?;
+            PayloadParams::new(k, chaomask_core::payload::DEFAULT_DEPTH)?;
+            let floor = (!self.audio).then(|| self.floor(k)).transpose()?;
+            return Ok(Chosen {
+                bits: k,
+                gain: self.gain(k)?,
+                floor,
+                auto: false,
+            });
+        }
+        if self.audio {
+            let k = payload::AUDIO_AUTO_BITS;
+            return Ok(Chosen {
+                bits: k,
+                gain: self.gain(k)?,
+                floor: None,
+                auto: true,
+            });
+        }
+        let margin = 10f64.powf(theory::DEFAULT_MARGIN_DB / 20.0);
+        for k in (1..=chaomask_core::payload::MAX_BITS_PER_SYMBOL).rev() {
+            let floor = self.floor(k)?;
+            if codeword_failure(&floor, k, margin) <= theory::DEFAULT_TARGET_BLOCK_ERROR {
+                return Ok(Chosen {
+                    bits: k,
+                    gain: self.gain(k)?,
+                    floor: Some(floor),
+                    auto: true,
+                });
+            }
+        }
+        Err(TxError::usage(format!(
+            "--bits-per-symbol auto: even 1 bit per symbol fails on this link (recovery error RMS {:.3} of the level full scale at --level-db {}); raise --level-db or lower the impairments",
+            self.floor(1)?.rms(),
+            20.0 * self.level.log10()
+        )))
+    }
 }
 
 pub struct TxPlan {
@@ -48,6 +210,8 @@ pub struct TxPlan {
     /// Largest |scaled message sample| (for the sound card's headroom).
     pub msg_peak: f64,
     pub impair_spec: Option<chaomask_channel::ImpairSpec>,
+    /// What the payload carries and at what rate (payloads only).
+    pub payload: Option<PayloadPlan>,
     /// `--connect-timeout-s` and `--send-timeout-s`, validated.
     pub connect_timeout: std::time::Duration,
     pub send_timeout: std::time::Duration,
@@ -166,12 +330,20 @@ impl TxPlan {
         let p = model.params;
 
         // The message.
-        let (kind, audio) = match (&args.input, &args.text, &args.text_file) {
-            (Some(path), None, None) => (MessageKind::Audio, Some(scan_audio(path)?)),
-            (None, Some(_), None) | (None, None, Some(_)) => (MessageKind::Text, None),
+        let as_payload = args.seal.is_some()
+            || args.seal_passphrase_file.is_some()
+            || args.sealed_input
+            || args.as_bytes;
+        let (sel, audio) = match (&args.input, &args.text, &args.text_file) {
+            (Some(_), None, None) if as_payload => (Sel::Payload, None),
+            (Some(path), None, None) => (Sel::Audio, Some(scan_audio(path)?)),
+            (None, Some(_), None) | (None, None, Some(_)) if args.symbol_len.is_some() => {
+                (Sel::Text, None)
+            }
+            (None, Some(_), None) | (None, None, Some(_)) => (Sel::PayloadText, None),
             _ => {
                 return Err(TxError::usage(
-                    "give exactly one message: --input WAV, --text STRING or --text-file FILE",
+                    "give exactly one message: --input FILE, --text STRING or --text-file FILE",
                 ));
             }
         };
@@ -253,8 +425,83 @@ impl TxPlan {
         let level = 10f64.powf(args.level_db / 20.0);
 
         // Message samples, gain and lengths.
-        let (source, gain, msg_len, orig_len, text_amp, symbol_len, orig) = match kind {
-            MessageKind::Audio => {
+        let text_bytes = || -> Result<Vec<u8>> {
+            let bytes = match (&args.text, &args.text_file) {
+                (Some(t), _) => t.as_bytes().to_vec(),
+                (_, Some(path)) => read_bounded(path, MAX_TEXT_FILE)?.into_bytes(),
+                _ => unreachable!("checked above"),
+            };
+            if bytes.is_empty() {
+                return Err(TxError::usage("the text message is empty"));
+            }
+            Ok(bytes)
+        };
+        let mut payload_report = None;
+        let (kind, source, gain, msg_len, orig_len, text_amp, symbol_len, orig) = match sel {
+            Sel::Payload | Sel::PayloadText => {
+                let text = match sel {
+                    Sel::PayloadText => Some(text_bytes()?),
+                    _ => None,
+                };
+                let prepared = payload::prepare(args, text)?;
+                let choice = PayloadChoice {
+                    params: &p,
+                    dt,
+                    x0,
+                    mask,
+                    coupling: design,
+                    lead_in,
+                    stats: &stats,
+                    level,
+                    wire: &wire,
+                    impair: args.impair.as_deref(),
+                    impair_seed: args.impair_seed,
+                    fs,
+                    seed: args.seed,
+                    audio: matches!(endpoint, Endpoint::Audio { .. }),
+                }
+                .choose(&args.bits_per_symbol)?;
+                let params = PayloadParams::new(choice.bits, args.depth)?;
+                let info = PayloadInfo {
+                    bits_per_symbol: choice.bits,
+                    depth: args.depth,
+                    len: prepared.len,
+                    content: prepared.content,
+                };
+                let n = params.symbol_count(prepared.len);
+                let gain = choice.gain;
+                payload_report = Some(PayloadPlan {
+                    bits_per_symbol: choice.bits,
+                    chosen: if choice.auto { "auto" } else { "set" },
+                    depth: args.depth,
+                    bytes: prepared.len,
+                    plain_bytes: prepared.plain_len,
+                    content: MessageKind::Payload(info).name(),
+                    sealed_with: prepared.sealed_with,
+                    noise_floor: choice.floor.as_ref().map(|f| f.rms()),
+                    noise_max: choice.floor.as_ref().map(|f| f.max()),
+                    trial_symbol_error_rate: choice
+                        .floor
+                        .as_ref()
+                        .map(|f| f.symbol_error_rate(choice.bits, 1.0)),
+                    predicted_codeword_failure: choice
+                        .floor
+                        .as_ref()
+                        .map(|f| codeword_failure(f, choice.bits, 1.0)),
+                    bits_per_sample: 8.0 * prepared.len as f64 / n as f64,
+                });
+                (
+                    MessageKind::Payload(info),
+                    MessageSource::Payload(Box::new(PayloadSource::new(prepared, params))),
+                    gain,
+                    n,
+                    info.len,
+                    0.0,
+                    0u32,
+                    (0, 0, false, gain),
+                )
+            }
+            Sel::Audio => {
                 let a = audio.expect("audio scanned");
                 let path = args.input.as_ref().expect("audio path");
                 let reader = Box::new(MessageReader::open(path)?);
@@ -276,6 +523,7 @@ impl TxPlan {
                     ));
                 }
                 (
+                    MessageKind::Audio,
                     MessageSource::Audio {
                         reader,
                         resampler,
@@ -289,32 +537,26 @@ impl TxPlan {
                     (a.info.sample_rate, a.info.bits, a.info.float, gain * a.peak),
                 )
             }
-            MessageKind::Text => {
-                let bytes = match (&args.text, &args.text_file) {
-                    (Some(t), _) => t.as_bytes().to_vec(),
-                    (_, Some(path)) => read_bounded(path, MAX_TEXT_FILE)?.into_bytes(),
-                    _ => unreachable!("checked above"),
-                };
-                if bytes.is_empty() {
-                    return Err(TxError::usage("the text message is empty"));
-                }
-                if args.symbol_len == 0 || args.symbol_len > 1 << 16 {
+            Sel::Text => {
+                let bytes = text_bytes()?;
+                let symbol_len = args.symbol_len.expect("Sel::Text has a symbol length");
+                if symbol_len == 0 || symbol_len > 1 << 16 {
                     return Err(TxError::usage(format!(
-                        "--symbol-len = {} must be between 1 and 65536",
-                        args.symbol_len
+                        "--symbol-len = {symbol_len} must be between 1 and 65536"
                     )));
                 }
                 let amp = level * state_rms;
                 // Symbols of ±1, scaled by the gain like audio.
-                let symbols = text::Symbols::new(&bytes, args.symbol_len as usize)?;
+                let symbols = text::Symbols::new(&bytes, symbol_len as usize)?;
                 let n = symbols.len() as u64;
                 (
+                    MessageKind::Text,
                     MessageSource::Text(symbols),
                     amp,
                     n,
                     bytes.len() as u64,
                     amp,
-                    args.symbol_len,
+                    symbol_len,
                     (0, 0, false, amp),
                 )
             }
@@ -368,6 +610,7 @@ impl TxPlan {
         };
         Ok(TxPlan {
             impair_spec,
+            payload: payload_report,
             connect_timeout,
             send_timeout,
             stats,
@@ -395,27 +638,14 @@ impl TxPlan {
         let Some(spec) = &self.impair_spec else {
             return Ok(None);
         };
-        if spec.samples.is_empty() {
-            return Ok(None);
-        }
-        let k = self.tx.mask.index();
-        let s = &self.stats;
-        // The same full scales as the 16-bit wire, so `quantize:16`
-        // reproduces it exactly.
-        let f = FullScale::of(s, self.tx.mask, self.msg_peak);
-        let ctx = chaomask_channel::ImpairContext {
-            sample_rate: self.header.sample_rate as f64,
-            sync_rms: s.std[1],
-            masked_rms: s.std[k],
-            sync_full_scale: f.sync,
-            masked_center: f.masked_center,
-            masked_full_scale: f.masked,
-        };
-        Ok(Some(chaomask_channel::Impairments::new(
+        build_impairments(
             spec,
-            &ctx,
+            &self.stats,
+            self.tx.mask,
+            self.msg_peak,
+            self.header.sample_rate,
             args.impair_seed,
-        )?))
+        )
     }
 
     pub fn total_samples(&self) -> u64 {
@@ -463,6 +693,7 @@ impl TxPlan {
             MessageSource::Text(symbols) => {
                 symbols.fill(&mut self.pending, 1 << 15);
             }
+            MessageSource::Payload(p) => p.fill(&mut self.pending)?,
             MessageSource::Audio {
                 reader,
                 resampler,
@@ -486,6 +717,33 @@ impl TxPlan {
         }
         Ok(())
     }
+}
+
+/// The sample-level impairments for a stream of these statistics, mask
+/// and message peak: the same full scales as the 16-bit wire, so
+/// `quantize:16` reproduces it exactly.
+fn build_impairments(
+    spec: &ImpairSpec,
+    stats: &AttractorStats,
+    mask: MaskState,
+    msg_peak: f64,
+    fs: u32,
+    seed: u64,
+) -> Result<Option<Impairments>> {
+    if spec.samples.is_empty() {
+        return Ok(None);
+    }
+    let k = mask.index();
+    let f = FullScale::of(stats, mask, msg_peak);
+    let ctx = chaomask_channel::ImpairContext {
+        sample_rate: fs as f64,
+        sync_rms: stats.std[1],
+        masked_rms: stats.std[k],
+        sync_full_scale: f.sync,
+        masked_center: f.masked_center,
+        masked_full_scale: f.masked,
+    };
+    Ok(Some(Impairments::new(spec, &ctx, seed)?))
 }
 
 /// The coupling a link is planned for, as the header names it.

@@ -6,13 +6,14 @@ use bytes::{Buf, BufMut, BytesMut};
 
 use super::{
     DATA_FIXED_LEN, Data, End, Frame, FrameError, Header, LinkDesign, MAGIC, MAX_FRAME_BYTES,
-    MessageKind, PREFIX_LEN, SampleKind, VERSION, WireFormat, bad_field,
+    MessageKind, PREFIX_LEN, PayloadContent, PayloadInfo, SampleKind, VERSION, WireFormat,
+    bad_field,
 };
 
 const TYPE_HEADER: u8 = 1;
 const TYPE_DATA: u8 = 2;
 const TYPE_END: u8 = 3;
-const HEADER_LEN: usize = 80;
+const HEADER_LEN: usize = 96;
 const HEADER_PCM16_EXTRA: usize = 24;
 const END_LEN: usize = 20;
 
@@ -151,6 +152,7 @@ fn encode_header(h: &Header, dst: &mut BytesMut) {
     dst.put_u8(match h.kind {
         MessageKind::Audio => 0,
         MessageKind::Text => 1,
+        MessageKind::Payload(_) => 2,
     });
     dst.put_u8(h.masked_state);
     dst.put_u8(match h.wire {
@@ -176,6 +178,16 @@ fn encode_header(h: &Header, dst: &mut BytesMut) {
     dst.put_u8(tag);
     dst.put_bytes(0, 3);
     dst.put_f64_le(value);
+    match h.kind {
+        MessageKind::Payload(p) => {
+            dst.put_u8(p.bits_per_symbol);
+            dst.put_u8(p.content.tag());
+            dst.put_u16_le(p.depth);
+            dst.put_u32_le(0);
+            dst.put_u64_le(p.len);
+        }
+        _ => dst.put_bytes(0, 16),
+    }
     if let WireFormat::Pcm16 {
         sync_scale,
         masked_center,
@@ -198,11 +210,14 @@ fn decode_header(mut p: &[u8]) -> Result<Header, FrameError> {
     }
     let total = p.len();
     let sample_rate = p.get_u32_le();
-    let kind = match p.get_u8() {
-        0 => MessageKind::Audio,
-        1 => MessageKind::Text,
-        k => return Err(bad_field("kind", k, "must be 0 (audio) or 1 (text)")),
-    };
+    let kind_tag = p.get_u8();
+    if kind_tag > 2 {
+        return Err(bad_field(
+            "kind",
+            kind_tag,
+            "must be 0 (audio), 1 (text) or 2 (payload)",
+        ));
+    }
     let masked_state = p.get_u8();
     let wire_tag = p.get_u8();
     let expected = match wire_tag {
@@ -252,6 +267,32 @@ fn decode_header(mut p: &[u8]) -> Result<Header, FrameError> {
                 "must be 0 (designed injection) or 1 (held beta)",
             ));
         }
+    };
+    let bits_per_symbol = p.get_u8();
+    let content = p.get_u8();
+    let depth = p.get_u16_le();
+    p.advance(4);
+    let payload_len = p.get_u64_le();
+    let kind = match kind_tag {
+        0 => MessageKind::Audio,
+        1 => MessageKind::Text,
+        _ => MessageKind::Payload(PayloadInfo {
+            bits_per_symbol,
+            depth,
+            len: payload_len,
+            content: match content {
+                0 => PayloadContent::Text,
+                1 => PayloadContent::File,
+                2 => PayloadContent::Age,
+                c => {
+                    return Err(bad_field(
+                        "payload content",
+                        c,
+                        "must be 0 (text), 1 (file) or 2 (age)",
+                    ));
+                }
+            },
+        }),
     };
     let wire = match wire_tag {
         0 => WireFormat::F32,

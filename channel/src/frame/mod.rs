@@ -2,7 +2,7 @@
 //! [`Frame::encode`] / [`Frame::decode`] on [`bytes`], shared by the TCP
 //! codec, single UDP datagrams and the WAV file's `cmsk` chunk.
 //!
-//! # Byte layout (version 2, everything little-endian)
+//! # Byte layout (version 3, everything little-endian)
 //!
 //! Every frame is a 10-byte prefix followed by a payload:
 //!
@@ -14,12 +14,12 @@
 //! | 6      | 4    | payload length `u32` (≤ [`MAX_FRAME_BYTES`]) |
 //! | 10     | len  | payload                                 |
 //!
-//! **Header** payload (80 bytes, or 104 when the wire is `Pcm16`):
+//! **Header** payload (96 bytes, or 120 when the wire is `Pcm16`):
 //!
 //! | off | size | field |
 //! |----:|-----:|-------|
 //! | 0  | 4 | `sample_rate` u32 (1..=1 000 000) |
-//! | 4  | 1 | `kind`: 0 Audio, 1 Text |
+//! | 4  | 1 | `kind`: 0 Audio, 1 Text (analog symbols), 2 Payload (digital) |
 //! | 5  | 1 | `masked_state`: 1 or 3 |
 //! | 6  | 1 | wire tag: 0 F32, 1 F64, 2 Pcm16 |
 //! | 7  | 1 | flags: bit 0 `message_len` present, bit 1 `orig_float` (other bits must be 0) |
@@ -32,14 +32,20 @@
 //! | 46 | 2 | reserved: written 0, ignored on read |
 //! | 48 | 4 | `symbol_len` u32 |
 //! | 52 | 8 | `text_amplitude` f64 (finite) |
-//! | 60 | 8 | `orig_len` u64: message length in samples at the original rate (audio) or bytes (text) |
+//! | 60 | 8 | `orig_len` u64: message length in samples at the original rate (audio) or bytes (text, payload) |
 //! | 68 | 1 | `design`: the receiver coupling the lead-in was sized for: 0 designed injection, 1 the paper's held `u = beta e2` |
 //! | 69 | 3 | reserved: written 0, ignored on read |
 //! | 72 | 8 | `design` value f64: sigma (finite, > 0) for 0, beta (finite) for 1 |
-//! | 80 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
+//! | 80 | 1 | payload `bits_per_symbol` (1..=16; 0 unless Payload) |
+//! | 81 | 1 | payload `content`: 0 text, 1 file bytes, 2 an age file (sealed) |
+//! | 82 | 2 | payload interleaver `depth` u16 (1..=255) |
+//! | 84 | 4 | reserved: written 0, ignored on read |
+//! | 88 | 8 | payload length in bytes u64 (the ciphertext's when sealed) |
+//! | 96 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
 //!
 //! Version 2 added `design` (the contract between the transmitter's
-//! lead-in and the receiver's coupling).
+//! lead-in and the receiver's coupling); version 3 the digital payload
+//! (bytes under the chaos, [`PayloadInfo`]).
 //!
 //! **Data** payload (24 + count · 2 · width bytes):
 //!
@@ -78,7 +84,7 @@ mod tests;
 pub use crc::Crc;
 
 /// The wire version this build speaks.
-pub const VERSION: u8 = 2;
+pub const VERSION: u8 = 3;
 /// Every frame starts with these four bytes.
 pub const MAGIC: [u8; 4] = *b"CMSK";
 /// Bytes before the payload: magic, version, type, payload length.
@@ -144,7 +150,76 @@ pub enum FrameError {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MessageKind {
     Audio,
+    /// Text as analog ±1 symbols of `symbol_len` samples a bit (the
+    /// original text mode, `chaomask-tx --symbol-len`).
     Text,
+    /// Bytes as a digital payload (`chaomask_core::payload`): one PAM
+    /// level a sample, levels times `msg_gain`.
+    Payload(PayloadInfo),
+}
+
+impl MessageKind {
+    /// `audio`, `text`, `payload-text`, `payload-file` or `sealed`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            MessageKind::Audio => "audio",
+            MessageKind::Text => "text",
+            MessageKind::Payload(p) => match p.content {
+                PayloadContent::Text => "payload-text",
+                PayloadContent::File => "payload-file",
+                PayloadContent::Age => "sealed",
+            },
+        }
+    }
+}
+
+/// Longest payload a header may announce (bytes): 2^40.
+pub const MAX_PAYLOAD_BYTES: u64 = 1 << 40;
+
+/// A digital payload's shape: what its decoder must be told.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PayloadInfo {
+    /// Bits per PAM symbol (1..=16).
+    pub bits_per_symbol: u8,
+    /// Interleaver depth in codewords (1..=255).
+    pub depth: u16,
+    /// Bytes carried (for a sealed payload, the age file's).
+    pub len: u64,
+    pub content: PayloadContent,
+}
+
+impl PayloadInfo {
+    /// The codec parameters, once validated.
+    pub fn params(&self) -> Result<chaomask_core::payload::PayloadParams, FrameError> {
+        chaomask_core::payload::PayloadParams::new(self.bits_per_symbol, self.depth).map_err(|e| {
+            FrameError::BadField {
+                field: "payload",
+                value: format!("{} bits, depth {}", self.bits_per_symbol, self.depth),
+                why: e.to_string(),
+            }
+        })
+    }
+}
+
+/// What a payload's bytes are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PayloadContent {
+    /// UTF-8 text (the receiver writes a `.txt`).
+    Text,
+    /// A file's bytes, unsealed.
+    File,
+    /// An age file (age-encryption.org/v1): the receiver decrypts it.
+    Age,
+}
+
+impl PayloadContent {
+    pub(crate) fn tag(self) -> u8 {
+        match self {
+            PayloadContent::Text => 0,
+            PayloadContent::File => 1,
+            PayloadContent::Age => 2,
+        }
+    }
 }
 
 /// How a Data frame stores each value.
@@ -438,6 +513,34 @@ impl Header {
                         format!(
                             "a text of {} bytes at {} samples per bit is {want} samples",
                             self.orig_len, self.symbol_len
+                        ),
+                    ));
+                }
+            }
+            MessageKind::Payload(p) => {
+                let params = p.params()?;
+                if !(1..=MAX_PAYLOAD_BYTES).contains(&p.len) {
+                    return Err(bad_field(
+                        "payload length",
+                        p.len,
+                        format!("must be 1..={MAX_PAYLOAD_BYTES} bytes"),
+                    ));
+                }
+                if self.orig_len != p.len {
+                    return Err(bad_field(
+                        "orig_len",
+                        self.orig_len,
+                        format!("a payload's orig_len is its length, {} bytes", p.len),
+                    ));
+                }
+                let want = params.symbol_count(p.len);
+                if self.message_len.is_some_and(|n| n != want) {
+                    return Err(bad_field(
+                        "message_len",
+                        self.message_len.unwrap_or(0),
+                        format!(
+                            "a payload of {} bytes at {} bits per symbol, depth {}, is {want} samples",
+                            p.len, p.bits_per_symbol, p.depth
                         ),
                     ));
                 }

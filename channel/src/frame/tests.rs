@@ -58,6 +58,65 @@ fn header_round_trips_for_every_wire() {
     text.text_amplitude = 0.5;
     let f = Frame::Header(text);
     assert_eq!(round_trip(&f), f);
+    for content in [
+        PayloadContent::Text,
+        PayloadContent::File,
+        PayloadContent::Age,
+    ] {
+        let f = Frame::Header(payload_header(12, 1_000_003, content));
+        assert_eq!(round_trip(&f), f);
+    }
+}
+
+pub(crate) fn payload_header(bits: u8, len: u64, content: PayloadContent) -> Header {
+    let info = PayloadInfo {
+        bits_per_symbol: bits,
+        depth: 64,
+        len,
+        content,
+    };
+    Header {
+        kind: MessageKind::Payload(info),
+        message_len: Some(info.params().unwrap().symbol_count(len)),
+        orig_sample_rate: 0,
+        orig_bits: 0,
+        orig_len: len,
+        ..header(WireFormat::Pcm16 {
+            sync_scale: 20.0,
+            masked_center: 25.0,
+            masked_scale: 30.0,
+        })
+    }
+}
+
+#[test]
+fn payload_headers_must_agree_with_themselves() {
+    let good = payload_header(4, 5000, PayloadContent::Age);
+    good.validate().unwrap();
+    let mut bad = good.clone();
+    bad.message_len = Some(bad.message_len.unwrap() - 1);
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(e.contains("message_len") && e.contains("5000 bytes"), "{e}");
+    let mut bad = good.clone();
+    bad.orig_len = 4999;
+    assert!(bad.validate().unwrap_err().to_string().contains("orig_len"));
+    for (bits, depth) in [(0u8, 64u16), (17, 64), (4, 0), (4, 256)] {
+        let mut bad = good.clone();
+        bad.kind = MessageKind::Payload(PayloadInfo {
+            bits_per_symbol: bits,
+            depth,
+            len: 5000,
+            content: PayloadContent::Age,
+        });
+        let e = bad.validate().unwrap_err().to_string();
+        assert!(e.contains("payload"), "{bits} {depth}: {e}");
+    }
+    // An unknown content tag is refused on decode.
+    let mut buf = BytesMut::new();
+    Frame::Header(good).encode(&mut buf);
+    buf[PREFIX_LEN + 81] = 9;
+    let e = Frame::decode(&mut buf).unwrap_err().to_string();
+    assert!(e.contains("payload content"), "{e}");
 }
 
 #[test]
@@ -162,10 +221,9 @@ fn version_mismatch_names_both_versions() {
             expected: VERSION
         }
     );
-    assert!(
-        err.to_string()
-            .contains("peer speaks wire version 7, this build speaks 2")
-    );
+    assert!(err.to_string().contains(&format!(
+        "peer speaks wire version 7, this build speaks {VERSION}"
+    )));
 }
 
 #[test]
@@ -184,7 +242,7 @@ fn garbage_is_rejected_at_the_first_byte() {
 
 #[test]
 fn oversize_is_rejected_before_the_payload_arrives() {
-    let mut buf = BytesMut::from(&b"CMSK\x02\x02"[..]);
+    let mut buf = BytesMut::from(&b"CMSK\x03\x02"[..]);
     buf.put_u32_le(u32::MAX);
     assert_eq!(
         Frame::decode(&mut buf),
@@ -197,12 +255,12 @@ fn oversize_is_rejected_before_the_payload_arrives() {
 
 #[test]
 fn unknown_type_and_bad_lengths_are_errors() {
-    let mut buf = BytesMut::from(&b"CMSK\x02\x09"[..]);
+    let mut buf = BytesMut::from(&b"CMSK\x03\x09"[..]);
     assert_eq!(
         Frame::decode(&mut buf),
         Err(FrameError::UnknownFrameType { ty: 9 })
     );
-    let mut buf = BytesMut::from(&b"CMSK\x02\x03"[..]);
+    let mut buf = BytesMut::from(&b"CMSK\x03\x03"[..]);
     buf.put_u32_le(3);
     buf.put_slice(&[0; 3]);
     assert!(matches!(
@@ -310,7 +368,13 @@ fn arb_frame() -> impl Strategy<Value = Frame> {
             any::<bool>(),
             0u64..MAX_STREAM_SAMPLES / 2,
         ),
-        (any::<bool>(), MIN_DT..0.999f64, 1e-6..1e4f64, arb_wire()),
+        (
+            any::<bool>(),
+            MIN_DT..0.999f64,
+            1e-6..1e4f64,
+            arb_wire(),
+            (0u8..4, 1u8..=16, 1u16..=255, 1u64..1 << 36),
+        ),
         (
             1u32..=1_000_000,
             prop_oneof![Just(8u16), Just(16), Just(24), Just(32)],
@@ -321,8 +385,22 @@ fn arb_frame() -> impl Strategy<Value = Frame> {
         ),
     )
         .prop_map(
-            |((sr, text, x3, lead), (known, dt, g, wire), (osr, ob, of, sl, ta, n))| {
-                let (kind, orig_len, message_len, osr, ob, sl) = if text {
+            |((sr, text, x3, lead), (known, dt, g, wire, pay), (osr, ob, of, sl, ta, n))| {
+                let (pay_kind, bits, depth, len) = pay;
+                let (kind, orig_len, message_len, osr, ob, sl) = if text && pay_kind > 0 {
+                    let info = PayloadInfo {
+                        bits_per_symbol: bits,
+                        depth,
+                        len,
+                        content: [
+                            PayloadContent::Text,
+                            PayloadContent::File,
+                            PayloadContent::Age,
+                        ][pay_kind as usize - 1],
+                    };
+                    let m = info.params().unwrap().symbol_count(len);
+                    (MessageKind::Payload(info), len, m, 0, 0, 0)
+                } else if text {
                     let m = chaomask_core::text::symbols_len(n as usize, sl as usize) as u64;
                     (MessageKind::Text, n, m, 0, 0, sl)
                 } else {
@@ -428,7 +506,7 @@ proptest! {
         len in any::<u32>(),
         rest in proptest::collection::vec(any::<u8>(), 0..512),
     ) {
-        let mut buf = BytesMut::from(&b"CMSK\x02"[..]);
+        let mut buf = BytesMut::from(&b"CMSK\x03"[..]);
         buf.put_u8(ty);
         buf.put_u32_le(len);
         buf.put_slice(&rest);

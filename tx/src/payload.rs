@@ -1,0 +1,351 @@
+//! The digital payload (issue 13): a file's bytes, a text's bytes or a
+//! sealed (age) file, carried as PAM levels under the chaos by
+//! `chaomask_core::payload`.
+//!
+//! - [`prepare`]: what the bytes are and where they are read from. A
+//!   file to seal is sealed first, into an anonymous temporary file (the
+//!   header must carry the sealed length; memory stays flat however long
+//!   the file), and streamed from there.
+//! - [`PayloadSource`]: bytes → levels, a superblock at a time.
+//! - [`measure_floor`]: the wire's noise floor, measured by running this
+//!   very link (master, wire rounding, impairments, the designed
+//!   receiver) over a trial of random levels, for `--bits-per-symbol auto`.
+
+use std::fs::File;
+use std::io::{self, BufReader, Read, Seek};
+use std::path::Path;
+
+use chaomask_channel::{Impairments, PayloadContent, WireFormat, pcm16_quantize, pcm16_value};
+use chaomask_core::Params;
+use chaomask_core::link::{
+    Coupling, MaskState, MasterMap, Quant, Receiver, SlaveMap, Transmitter, receiver_start,
+};
+use chaomask_core::payload::{PayloadEncoder, PayloadParams};
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{Rng, SeedableRng};
+
+use crate::{Result, TxArgs, TxError};
+
+/// Bytes read from the payload's source at a time.
+const READ_CHUNK: usize = 1 << 16;
+
+/// Samples of random levels the floor trial runs after the lead-in.
+pub const FLOOR_TRIAL: usize = 1 << 16;
+
+/// The receiver seed the floor trial assumes (`chaomask-rx`'s default).
+pub const FLOOR_RX_SEED: u64 = 2;
+
+/// Bits per symbol `auto` picks on the sound card, where the floor cannot
+/// be simulated (an unknown path's gain, DC and noise): the rate measured
+/// to come through the test loopback with margin (README, Sealed
+/// transmissions).
+pub const AUDIO_AUTO_BITS: u8 = 3;
+
+/// What a payload carries and where its bytes come from.
+pub struct Prepared {
+    pub content: PayloadContent,
+    pub len: u64,
+    pub reader: Box<dyn Read + Send>,
+    /// Bytes of the file before sealing (equal to `len` unsealed).
+    pub plain_len: u64,
+    pub sealed_with: Option<&'static str>,
+}
+
+/// Open or seal the payload's bytes as the flags ask.
+pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
+    if let Some(bytes) = text {
+        let len = bytes.len() as u64;
+        return Ok(Prepared {
+            content: PayloadContent::Text,
+            len,
+            reader: Box::new(io::Cursor::new(bytes)),
+            plain_len: len,
+            sealed_with: None,
+        });
+    }
+    let path = args
+        .input
+        .as_deref()
+        .ok_or_else(|| TxError::usage("a payload needs --input FILE"))?;
+    let open = |p: &Path| {
+        File::open(p).map_err(|source| TxError::Input {
+            path: p.to_path_buf(),
+            source,
+        })
+    };
+    let file = open(path)?;
+    let plain_len = file
+        .metadata()
+        .map_err(|source| TxError::Input {
+            path: path.to_path_buf(),
+            source,
+        })?
+        .len();
+    let (content, sealed_with, file) = if let Some(r) = &args.seal {
+        let recipient: chaomask_seal::Recipient = r.parse()?;
+        let mut spool = spool()?;
+        chaomask_seal::seal_to(&recipient, BufReader::new(file), &mut spool)?;
+        (PayloadContent::Age, Some("an age X25519 recipient"), spool)
+    } else if let Some(pf) = &args.seal_passphrase_file {
+        let pass = chaomask_seal::read_passphrase_file(pf)?;
+        let mut spool = spool()?;
+        chaomask_seal::seal_passphrase(&pass, BufReader::new(file), &mut spool)?;
+        (PayloadContent::Age, Some("an age scrypt passphrase"), spool)
+    } else if args.sealed_input {
+        check_age_file(path, &file)?;
+        (PayloadContent::Age, None, file)
+    } else {
+        (PayloadContent::File, None, file)
+    };
+    let mut file = file;
+    file.rewind().map_err(|source| TxError::Input {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let len = file
+        .metadata()
+        .map_err(|source| TxError::Input {
+            path: path.to_path_buf(),
+            source,
+        })?
+        .len();
+    if len == 0 {
+        return Err(TxError::usage(format!(
+            "--input {} is empty: there is no payload to send",
+            path.display()
+        )));
+    }
+    Ok(Prepared {
+        content,
+        len,
+        // Exactly the length the header announces, even if the file grows.
+        reader: Box::new(BufReader::with_capacity(READ_CHUNK, file).take(len)),
+        plain_len,
+        sealed_with,
+    })
+}
+
+/// An anonymous temporary file (removed by the OS when closed).
+fn spool() -> Result<File> {
+    tempfile::tempfile().map_err(TxError::Spool)
+}
+
+/// `--sealed-input`: the file must at least start as an age file does.
+fn check_age_file(path: &Path, mut file: &File) -> Result<()> {
+    let magic = b"age-encryption.org/v1\n";
+    let mut head = [0u8; 22];
+    let mut got = 0;
+    while got < head.len() {
+        match file.read(&mut head[got..]) {
+            Ok(0) => break,
+            Ok(n) => got += n,
+            Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+            Err(source) => {
+                return Err(TxError::Input {
+                    path: path.to_path_buf(),
+                    source,
+                });
+            }
+        }
+    }
+    if head[..got] != magic[..] {
+        return Err(TxError::usage(format!(
+            "--sealed-input: {} is not an age file (it does not start with \"age-encryption.org/v1\"; armored files are not accepted)",
+            path.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Bytes in, levels (in [−1, 1]) out, as the transmitter asks for them.
+pub struct PayloadSource {
+    reader: Box<dyn Read + Send>,
+    encoder: Option<PayloadEncoder>,
+    buf: Vec<u8>,
+    expected: u64,
+    read: u64,
+}
+
+impl PayloadSource {
+    pub fn new(prepared: Prepared, params: PayloadParams) -> PayloadSource {
+        PayloadSource {
+            reader: prepared.reader,
+            encoder: Some(PayloadEncoder::new(params)),
+            buf: vec![0; READ_CHUNK],
+            expected: prepared.len,
+            read: 0,
+        }
+    }
+
+    /// Appends the levels of at least one more superblock to `out`
+    /// (nothing once all are out).
+    pub fn fill(&mut self, out: &mut Vec<f64>) -> Result<()> {
+        let start = out.len();
+        while out.len() == start {
+            let Some(enc) = self.encoder.as_mut() else {
+                return Ok(());
+            };
+            let n = loop {
+                match self.reader.read(&mut self.buf) {
+                    Ok(n) => break n,
+                    Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                    Err(e) => return Err(TxError::PayloadRead(e)),
+                }
+            };
+            if n == 0 {
+                if self.read != self.expected {
+                    return Err(TxError::PayloadRead(io::Error::new(
+                        io::ErrorKind::UnexpectedEof,
+                        format!(
+                            "the payload ended after {} of its {} bytes (the input changed while it was sent)",
+                            self.read, self.expected
+                        ),
+                    )));
+                }
+                let enc = self.encoder.take().expect("checked above");
+                enc.finish(out);
+                return Ok(());
+            }
+            self.read += n as u64;
+            enc.push(&self.buf[..n], out);
+        }
+        Ok(())
+    }
+}
+
+/// The wire's rounding, as the receiver will see the samples.
+fn wire_round(wire: &WireFormat, pairs: &mut [[f64; 2]]) {
+    match *wire {
+        WireFormat::F64 => {}
+        WireFormat::F32 => {
+            for p in pairs {
+                p[0] = p[0] as f32 as f64;
+                p[1] = p[1] as f32 as f64;
+            }
+        }
+        WireFormat::Pcm16 {
+            sync_scale,
+            masked_center,
+            masked_scale,
+        } => {
+            for p in pairs {
+                p[0] = pcm16_value(pcm16_quantize(p[0], sync_scale, 0.0), sync_scale, 0.0);
+                p[1] = pcm16_value(
+                    pcm16_quantize(p[1], masked_scale, masked_center),
+                    masked_scale,
+                    masked_center,
+                );
+            }
+        }
+    }
+}
+
+/// The link a floor trial runs.
+pub struct Trial<'a> {
+    pub params: Params,
+    pub dt: f64,
+    pub x0: [f64; 3],
+    pub mask: MaskState,
+    pub coupling: Coupling,
+    pub lead_in: u64,
+    /// Level full scale on the masked state (the payload's `msg_gain`).
+    pub gain: f64,
+    pub wire: &'a WireFormat,
+    pub impairments: Option<Impairments>,
+    /// Seed of the trial's random levels.
+    pub seed: u64,
+}
+
+/// The noise floor of this link: the receiver's recovered level minus
+/// the sent one, in level units (full scale ±1), over [`FLOOR_TRIAL`]
+/// samples of uniformly random levels after the lead-in.
+pub fn measure_floor(mut t: Trial<'_>) -> Floor {
+    let mut tx = Transmitter {
+        master: MasterMap::new(t.params, t.dt, Quant::None, t.x0),
+        mask: t.mask,
+    };
+    let mut rx = Receiver {
+        slave: SlaveMap::with_coupling(
+            t.params,
+            t.coupling,
+            t.dt,
+            Quant::None,
+            receiver_start(FLOOR_RX_SEED),
+        ),
+        mask: t.mask,
+    };
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(t.seed);
+    // Uniform in [-1, 1): 53 random bits.
+    let mut level = move || (rng.next_u64() >> 11) as f64 * (2.0 / (1u64 << 53) as f64) - 1.0;
+    const BLOCK: usize = 4096;
+    let total = t.lead_in as usize + FLOOR_TRIAL;
+    let (mut msg, mut sent) = (Vec::with_capacity(BLOCK), Vec::with_capacity(BLOCK));
+    let mut pairs = vec![[0.0; 2]; BLOCK];
+    let (mut out, mut e2) = (vec![0.0; BLOCK], vec![0.0; BLOCK]);
+    let mut at = 0usize;
+    let mut dev = Vec::with_capacity(FLOOR_TRIAL);
+    while at < total {
+        let k = BLOCK.min(total - at);
+        msg.clear();
+        sent.clear();
+        for i in at..at + k {
+            let level = if i < t.lead_in as usize {
+                0.0
+            } else {
+                level()
+            };
+            sent.push(level);
+            msg.push(level * t.gain);
+        }
+        tx.process_into(&msg, &mut pairs[..k]);
+        wire_round(t.wire, &mut pairs[..k]);
+        if let Some(imp) = t.impairments.as_mut() {
+            imp.process(&mut pairs[..k]);
+        }
+        rx.process_into(&pairs[..k], &mut out[..k], &mut e2[..k]);
+        for i in 0..k {
+            if at + i >= t.lead_in as usize {
+                let d = out[i] / t.gain - sent[i];
+                dev.push(if d.is_finite() { d.abs() } else { f64::INFINITY });
+            }
+        }
+        at += k;
+    }
+    dev.sort_by(f64::total_cmp);
+    Floor { dev }
+}
+
+/// What a floor trial saw: every recovered level's distance from the one
+/// sent (level units, full scale ±1), sorted.
+pub struct Floor {
+    dev: Vec<f64>,
+}
+
+impl Floor {
+    /// The RMS distance (what a Gaussian model would call the noise std).
+    pub fn rms(&self) -> f64 {
+        let s: f64 = self.dev.iter().map(|d| d * d).sum();
+        (s / self.dev.len().max(1) as f64).sqrt()
+    }
+
+    /// The largest distance.
+    pub fn max(&self) -> f64 {
+        self.dev.last().copied().unwrap_or(0.0)
+    }
+
+    /// The trial's symbol error rate at `bits` per symbol with the noise
+    /// `margin` times larger: the fraction of samples whose distance
+    /// times `margin` reaches half the level spacing. The recovery error
+    /// is not Gaussian (bursts where x1 crosses a switching plane, tails
+    /// far heavier than the RMS implies), so the rate is counted, not
+    /// modelled; a count of zero is reported as the rule-of-three bound
+    /// `3 / n` (95 % confidence).
+    pub fn symbol_error_rate(&self, bits: u8, margin: f64) -> f64 {
+        let half = 1.0 / ((1u64 << bits) - 1) as f64;
+        let limit = half / margin;
+        let first_bad = self.dev.partition_point(|&d| d < limit);
+        let bad = self.dev.len() - first_bad;
+        let n = self.dev.len().max(1) as f64;
+        (bad as f64 / n).max(3.0 / n)
+    }
+}
