@@ -139,6 +139,9 @@ fn differentiation_attack_and_text_bits_on_x3_masked_text() {
         &[
             "--text-file",
             &s(&sample("message.txt")),
+            // The analog text mode (a payload's symbols are another test).
+            "--symbol-len",
+            "64",
             "--mask",
             "x3",
             "--format",
