@@ -22,7 +22,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("payload");
     g.throughput(Throughput::Bytes(LEN as u64));
     g.sample_size(10);
-    for bits in [4u8, 12] {
+    for bits in [4u8, 12, 16] {
         let p = PayloadParams::new(bits, DEFAULT_DEPTH).unwrap();
         let mut clean = Vec::new();
         let mut enc = PayloadEncoder::new(p);

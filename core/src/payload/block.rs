@@ -39,6 +39,15 @@ impl Superblock {
         self.rows
     }
 
+    /// Rows with a full 255-byte codeword: all, or all but the last.
+    pub fn full_rows(&self) -> usize {
+        if self.last_row_len == RS_N {
+            self.rows
+        } else {
+            self.rows - 1
+        }
+    }
+
     /// Codeword length of row `r`.
     pub fn row_len(&self, r: usize) -> usize {
         if r + 1 == self.rows {
@@ -75,38 +84,114 @@ impl Superblock {
 
     /// The inverse of [`Superblock::interleave`].
     pub fn deinterleave(&self, stream: &[u8], codewords: &mut [u8]) {
-        let mut bytes = stream.iter();
+        let mut at = 0;
         for j in 0..RS_N {
             let rows = if j < self.last_row_len {
                 self.rows
             } else {
                 self.rows - 1
             };
-            for r in 0..rows {
-                codewords[r * RS_N + j] = *bytes.next().expect("stream holds stream_len bytes");
+            for (r, &b) in stream[at..at + rows].iter().enumerate() {
+                codewords[r * RS_N + j] = b;
             }
+            at += rows;
         }
     }
 }
 
 /// Splits `stream` into `bits`-bit labels, most significant bit first,
 /// the last label padded with zero bits.
-pub fn pack(stream: &[u8], bits: u8, mut emit: impl FnMut(u32)) {
-    let k = bits as u32;
-    let mask = (1u64 << k) - 1;
-    let (mut acc, mut have) = (0u64, 0u32);
-    for &b in stream {
-        acc = (acc << 8) | b as u64;
-        have += 8;
-        while have >= k {
-            have -= k;
-            emit(((acc >> have) & mask) as u32);
+pub fn pack(stream: &[u8], bits: u8, emit: impl FnMut(u32)) {
+    Labels::new(stream, bits).for_each(emit)
+}
+
+/// The labels [`pack`] emits, as an iterator (what the encoder maps to
+/// levels). It takes the stream 32 bits at a time, so most labels cost a
+/// shift and a mask.
+#[derive(Clone, Debug)]
+pub struct Labels<'a> {
+    rest: &'a [u8],
+    acc: u64,
+    have: u32,
+    bits: u32,
+    mask: u64,
+    left: usize,
+}
+
+impl<'a> Labels<'a> {
+    pub fn new(stream: &'a [u8], bits: u8) -> Self {
+        let bits = bits as u32;
+        Self {
+            rest: stream,
+            acc: 0,
+            have: 0,
+            bits,
+            mask: (1u64 << bits) - 1,
+            left: (stream.len() * 8).div_ceil(bits as usize),
         }
-        acc &= (1u64 << have) - 1;
     }
-    if have > 0 {
-        emit(((acc << (k - have)) & mask) as u32);
+
+    /// The next 32 bits of the stream, zeros past its end.
+    #[inline]
+    fn word(&mut self) -> u64 {
+        let n = self.rest.len().min(4);
+        let mut w = [0u8; 4];
+        w[..n].copy_from_slice(&self.rest[..n]);
+        self.rest = &self.rest[n..];
+        u32::from_be_bytes(w) as u64
     }
+}
+
+impl Iterator for Labels<'_> {
+    type Item = u32;
+
+    #[inline]
+    fn next(&mut self) -> Option<u32> {
+        if self.left == 0 {
+            return None;
+        }
+        self.left -= 1;
+        if self.have < self.bits {
+            // At most 16 bits are kept, so the shift loses nothing.
+            self.acc = (self.acc << 32) | self.word();
+            self.have += 32;
+        }
+        self.have -= self.bits;
+        Some(((self.acc >> self.have) & self.mask) as u32)
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        (self.left, Some(self.left))
+    }
+}
+
+impl ExactSizeIterator for Labels<'_> {}
+
+/// The inverse of [`pack`] for a whole superblock: `labels` (each
+/// `bits` bits) collected back into bytes, of which the first `len` are
+/// appended to `out` (the pad bits after them are dropped). Bytes leave
+/// four at a time; [`Unpacker`] is the one-label-at-a-time form.
+pub fn unpack(labels: &[u16], bits: u8, len: usize, out: &mut Vec<u8>) {
+    let end = out.len() + len;
+    debug_assert!(labels.len() * bits as usize >= 8 * len);
+    out.reserve(len + 4);
+    let k = bits as u32;
+    let (mut acc, mut have) = (0u64, 0u32);
+    for &l in labels {
+        // At most 31 + 16 bits are pending: they fit, and older bits
+        // shifted out of the top are never read again.
+        acc = (acc << k) | l as u64;
+        have += k;
+        if have >= 32 {
+            have -= 32;
+            out.extend_from_slice(&((acc >> have) as u32).to_be_bytes());
+        }
+    }
+    while have >= 8 {
+        have -= 8;
+        out.push((acc >> have) as u8);
+    }
+    out.truncate(end);
 }
 
 /// Collects `bits`-bit labels back into bytes, up to a fixed length (the
@@ -227,6 +312,22 @@ mod tests {
                 un.push(l, &mut out, stream.len());
             }
             assert_eq!(out, stream, "k = {bits}");
+        }
+    }
+
+    #[test]
+    fn bulk_unpacking_is_the_inverse_of_packing() {
+        let stream: Vec<u8> = (0..203u32).map(|i| (i * 89 + 5) as u8).collect();
+        for bits in 1..=16u8 {
+            for len in [0, 1, 2, 3, 4, 5, 17, 200, 203] {
+                let labels: Vec<u16> = Labels::new(&stream[..len], bits)
+                    .map(|l| l as u16)
+                    .collect();
+                let mut out = vec![9u8];
+                unpack(&labels, bits, len, &mut out);
+                assert_eq!(out[0], 9);
+                assert_eq!(&out[1..], &stream[..len], "k = {bits}, len = {len}");
+            }
         }
     }
 

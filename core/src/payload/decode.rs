@@ -1,6 +1,13 @@
 //! [`PayloadDecoder`]: recovered samples in, checked bytes out, one
 //! superblock at a time, counting what the error correction repaired.
 //!
+//! The samples' decisions (Gray labels) are kept until their superblock
+//! is complete, then unpacked into bytes and deinterleaved into rows. A
+//! row whose parity is that of its data (re-encoded with [`Parity`], all
+//! rows of a superblock at once) arrived as sent, or as another codeword,
+//! which no error correction could tell apart, and is taken as it is;
+//! only the others go to `fec`'s decoder.
+//!
 //! A superblock's bytes are released only when all its codewords decode;
 //! a codeword beyond repair is an error, and the decoder stops there
 //! (never silently wrong bytes). Each repaired codeword is checked by
@@ -8,10 +15,10 @@
 //! of what was received (which rules out a decoder "repair" that lands in
 //! a shortened codeword's implicit zero padding).
 
-use fec::{RsDecoder, RsEncoder};
+use fec::RsDecoder;
 
-use super::block::{Superblock, Unpacker, pack};
-use super::encode::rs_encoder;
+use super::block::{Labels, Superblock, unpack};
+use super::rs::{self, Parity, rs_decoder};
 use super::{Pam, PayloadError, PayloadParams, RS_K, RS_N, RS_PARITY, RS_T};
 
 /// What a decode saw and repaired.
@@ -38,7 +45,7 @@ pub struct PayloadDecoder {
     params: PayloadParams,
     pam: Pam,
     dec: RsDecoder,
-    enc: RsEncoder,
+    rs: Parity,
     len: u64,
     expected: u64,
     stats: DecodeStats,
@@ -46,11 +53,14 @@ pub struct PayloadDecoder {
     current: Superblock,
     got: usize,
     index: u64,
-    unpacker: Unpacker,
+    /// The current superblock's decisions so far.
+    labels: Vec<u16>,
     /// Received interleaved bytes, then (XORed) what was repaired.
     stream: Vec<u8>,
     corrected: Vec<u8>,
     codewords: Vec<u8>,
+    regs: Vec<[u64; 4]>,
+    clean: Vec<bool>,
     check: [u8; RS_N],
     msg: [u8; RS_K],
     failed: Option<PayloadError>,
@@ -63,23 +73,26 @@ impl PayloadDecoder {
         let mut d = Self {
             params,
             pam: params.pam(),
-            dec: RsDecoder::new_ccsds(),
-            enc: rs_encoder(),
+            dec: rs_decoder(),
+            rs: Parity::new(),
             len,
             expected: params.symbol_count(len),
             stats: DecodeStats::default(),
             current: Superblock::new(1, params),
             got: 0,
             index: 0,
-            unpacker: Unpacker::new(params.bits_per_symbol()),
-            stream: Vec::with_capacity(depth * RS_N),
+            labels: Vec::new(),
+            stream: Vec::with_capacity(depth * RS_N + 4),
             corrected: Vec::with_capacity(depth * RS_N),
             codewords: vec![0; depth * RS_N],
+            regs: rs::registers(depth),
+            clean: Vec::with_capacity(depth),
             check: [0; RS_N],
             msg: [0; RS_K],
             failed: None,
         };
         d.current = d.superblock(0);
+        d.labels.reserve(d.current.symbols());
         d
     }
 
@@ -121,11 +134,10 @@ impl PayloadDecoder {
         let mut rest = samples;
         while !rest.is_empty() {
             let take = (self.current.symbols() - self.got).min(rest.len());
-            let stream_len = self.current.stream_len();
-            for &x in &rest[..take] {
-                let label = self.pam.decide(x);
-                self.unpacker.push(label, &mut self.stream, stream_len);
-            }
+            let pam = self.pam;
+            // A label has at most 16 bits.
+            self.labels
+                .extend(rest[..take].iter().map(|&x| pam.decide(x) as u16));
             rest = &rest[take..];
             self.got += take;
             self.stats.symbols += take as u64;
@@ -167,41 +179,51 @@ impl PayloadDecoder {
 
     fn decode_superblock(&mut self, out: &mut Vec<u8>) -> Result<(), PayloadError> {
         let sb = self.current;
+        self.stream.clear();
+        unpack(
+            &self.labels,
+            self.params.bits_per_symbol(),
+            sb.stream_len(),
+            &mut self.stream,
+        );
         sb.deinterleave(&self.stream, &mut self.codewords);
+        let full = sb.full_rows();
+        self.rs
+            .check_rows(&self.codewords, &mut self.regs[..full], &mut self.clean);
         let start = out.len();
         let mut repaired = false;
         for r in 0..sb.rows() {
             let n = sb.row_len(r);
             let data = n - RS_PARITY;
             let row = &mut self.codewords[r * RS_N..r * RS_N + n];
+            let clean = match self.clean.get(r) {
+                Some(&clean) => clean,
+                None => row[data..] == self.rs.parity(&row[..data]),
+            };
+            if clean {
+                out.extend_from_slice(&row[..data]);
+                continue;
+            }
             let unrepairable = PayloadError::Unrepairable {
                 superblock: self.index,
                 codeword: r,
                 offset: self.index * self.params.superblock_data() as u64 + (r * RS_K) as u64,
             };
-            let fixed = match self.dec.decode(row, &mut self.msg) {
-                Ok(0) => 0,
-                Ok(_) => {
-                    self.enc
-                        .encode(&self.msg[..data], &mut self.check[..n])
-                        .expect("a row holds at most 223 data bytes");
-                    let wrong = row
-                        .iter()
-                        .zip(&self.check[..n])
-                        .filter(|(a, b)| a != b)
-                        .count();
-                    if wrong > RS_T {
-                        out.truncate(start);
-                        return Err(unrepairable);
-                    }
-                    row.copy_from_slice(&self.check[..n]);
-                    wrong
-                }
-                Err(_) => {
-                    out.truncate(start);
-                    return Err(unrepairable);
-                }
-            };
+            if self.dec.decode(row, &mut self.msg).is_err() {
+                out.truncate(start);
+                return Err(unrepairable);
+            }
+            self.rs.encode(&self.msg[..data], &mut self.check[..n]);
+            let fixed = row
+                .iter()
+                .zip(&self.check[..n])
+                .filter(|(a, b)| a != b)
+                .count();
+            if fixed > RS_T {
+                out.truncate(start);
+                return Err(unrepairable);
+            }
+            row.copy_from_slice(&self.check[..n]);
             if fixed > 0 {
                 repaired = true;
                 self.stats.bytes_corrected += fixed as u64;
@@ -217,8 +239,7 @@ impl PayloadDecoder {
         self.index += 1;
         self.current = self.superblock(self.index);
         self.got = 0;
-        self.stream.clear();
-        self.unpacker.reset();
+        self.labels.clear();
         Ok(())
     }
 
@@ -235,10 +256,8 @@ impl PayloadDecoder {
             .iter()
             .map(|b| b.count_ones() as u64)
             .sum::<u64>();
-        let mut wrong = 0u64;
-        pack(&self.corrected, self.params.bits_per_symbol(), |l| {
-            wrong += (l != 0) as u64
-        });
-        self.stats.symbols_corrected += wrong;
+        self.stats.symbols_corrected += Labels::new(&self.corrected, self.params.bits_per_symbol())
+            .filter(|&l| l != 0)
+            .count() as u64;
     }
 }

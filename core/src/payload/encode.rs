@@ -1,17 +1,9 @@
 //! [`PayloadEncoder`]: bytes in, PAM levels out, one superblock at a time
 //! (memory is one superblock, whatever the payload's length).
 
-use fec::RsEncoder;
-
-use super::block::{Superblock, pack};
+use super::block::{Labels, Superblock};
+use super::rs::{self, Parity};
 use super::{Pam, PayloadParams, RS_K, RS_N};
-
-/// The RS(255, 223) code both ends use: CCSDS's generator (field
-/// polynomial x^8 + x^7 + x^2 + x + 1, first root 112, root gap 11) in the
-/// conventional basis.
-pub(crate) fn rs_encoder() -> RsEncoder {
-    RsEncoder::new_ccsds()
-}
 
 /// Streaming payload encoder. Push bytes as they come; each completed
 /// superblock's levels are appended to the caller's buffer; [`finish`]
@@ -21,11 +13,13 @@ pub(crate) fn rs_encoder() -> RsEncoder {
 pub struct PayloadEncoder {
     params: PayloadParams,
     pam: Pam,
-    rs: RsEncoder,
-    /// Data of the superblock being filled.
-    data: Vec<u8>,
-    /// Codewords, row `r` at `r · 255`.
+    rs: Parity,
+    /// Codewords, row `r` at `r · 255`; pushed bytes land straight in
+    /// their rows' data parts.
     codewords: Vec<u8>,
+    /// Data bytes of the superblock being filled.
+    filled: usize,
+    regs: Vec<[u64; 4]>,
     /// The interleaved superblock.
     stream: Vec<u8>,
     total: u64,
@@ -37,9 +31,10 @@ impl PayloadEncoder {
         Self {
             params,
             pam: params.pam(),
-            rs: rs_encoder(),
-            data: Vec::with_capacity(params.superblock_data()),
+            rs: Parity::new(),
             codewords: vec![0; depth * RS_N],
+            filled: 0,
+            regs: rs::registers(depth),
             stream: Vec::with_capacity(depth * RS_N),
             total: 0,
         }
@@ -64,10 +59,13 @@ impl PayloadEncoder {
         self.total += bytes.len() as u64;
         let cap = self.params.superblock_data();
         while !bytes.is_empty() {
-            let take = (cap - self.data.len()).min(bytes.len());
-            self.data.extend_from_slice(&bytes[..take]);
+            let (row, col) = (self.filled / RS_K, self.filled % RS_K);
+            let take = (RS_K - col).min(bytes.len());
+            let at = row * RS_N + col;
+            self.codewords[at..at + take].copy_from_slice(&bytes[..take]);
             bytes = &bytes[take..];
-            if self.data.len() == cap {
+            self.filled += take;
+            if self.filled == cap {
                 self.flush(out);
             }
         }
@@ -76,26 +74,26 @@ impl PayloadEncoder {
     /// Flushes the last superblock and returns the payload's length in
     /// bytes (what the decoder must be told).
     pub fn finish(mut self, out: &mut Vec<f64>) -> u64 {
-        if !self.data.is_empty() {
+        if self.filled > 0 {
             self.flush(out);
         }
         self.total
     }
 
     fn flush(&mut self, out: &mut Vec<f64>) {
-        let sb = Superblock::new(self.data.len(), self.params);
-        for (r, chunk) in self.data.chunks(RS_K).enumerate() {
-            let row = &mut self.codewords[r * RS_N..r * RS_N + sb.row_len(r)];
-            self.rs
-                .encode(chunk, row)
-                .expect("a row holds at most 223 data bytes");
+        let sb = Superblock::new(self.filled, self.params);
+        let full = sb.full_rows();
+        self.rs
+            .encode_rows(&mut self.codewords, &mut self.regs[..full]);
+        if full < sb.rows() {
+            let at = full * RS_N;
+            let data = self.filled - full * RS_K;
+            let parity = self.rs.parity(&self.codewords[at..at + data]);
+            self.codewords[at + data..at + sb.row_len(full)].copy_from_slice(&parity);
         }
         sb.interleave(&self.codewords, &mut self.stream);
-        out.reserve(sb.symbols());
         let pam = self.pam;
-        pack(&self.stream, self.params.bits_per_symbol(), |label| {
-            out.push(pam.level(label))
-        });
-        self.data.clear();
+        out.extend(Labels::new(&self.stream, self.params.bits_per_symbol()).map(|l| pam.level(l)));
+        self.filled = 0;
     }
 }

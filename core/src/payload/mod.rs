@@ -35,6 +35,7 @@ pub mod block;
 pub mod decode;
 pub mod encode;
 pub mod pam;
+mod rs;
 pub mod theory;
 
 #[cfg(test)]

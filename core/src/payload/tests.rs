@@ -323,3 +323,39 @@ fn pam_rms_is_the_rms_of_equally_likely_levels() {
     }
     assert_eq!(Pam::new(1).unwrap().rms(), 1.0);
 }
+
+/// The levels as the format describes them, built with `fec`'s own
+/// encoder: rows of 223, RS codewords, column by column, labels, levels.
+fn reference_levels(p: PayloadParams, data: &[u8]) -> Vec<f64> {
+    let mut rs = fec::RsEncoder::new_ccsds();
+    let pam = p.pam();
+    let mut levels = Vec::new();
+    for chunk in data.chunks(p.superblock_data()) {
+        let sb = block::Superblock::new(chunk.len(), p);
+        let mut codewords = vec![0u8; sb.rows() * RS_N];
+        for (r, row) in chunk.chunks(RS_K).enumerate() {
+            rs.encode(row, &mut codewords[r * RS_N..r * RS_N + sb.row_len(r)])
+                .unwrap();
+        }
+        let mut stream = Vec::new();
+        sb.interleave(&codewords, &mut stream);
+        block::pack(&stream, p.bits_per_symbol(), |l| levels.push(pam.level(l)));
+    }
+    levels
+}
+
+#[test]
+fn the_levels_are_those_of_fecs_encoder() {
+    for (bits, depth) in [(1, 1), (4, 3), (7, 2), (12, DEFAULT_DEPTH), (16, 5)] {
+        let p = params(bits, depth);
+        let sb = p.superblock_data();
+        for len in [1, RS_K - 1, RS_K + 1, sb, 2 * sb + 3 * RS_K + 17] {
+            let data = bytes(len, 1000 + len as u64);
+            assert_eq!(
+                encode(p, &data),
+                reference_levels(p, &data),
+                "k = {bits}, depth {depth}, len = {len}"
+            );
+        }
+    }
+}
