@@ -102,70 +102,35 @@ impl Superblock {
 /// Splits `stream` into `bits`-bit labels, most significant bit first,
 /// the last label padded with zero bits.
 pub fn pack(stream: &[u8], bits: u8, emit: impl FnMut(u32)) {
-    Labels::new(stream, bits).for_each(emit)
+    labels(stream, bits).for_each(emit)
 }
 
-/// The labels [`pack`] emits, as an iterator (what the encoder maps to
-/// levels). It takes the stream 32 bits at a time, so most labels cost a
-/// shift and a mask.
-#[derive(Clone, Debug)]
-pub struct Labels<'a> {
-    rest: &'a [u8],
-    acc: u64,
-    have: u32,
-    bits: u32,
-    mask: u64,
-    left: usize,
+/// The labels [`pack`] emits, as an iterator of known length (what the
+/// encoder maps to levels). Label `i` starts at bit `i · bits` and lies
+/// within the 4 bytes from byte `i · bits / 8`, so it is one unaligned
+/// read, a shift and a mask; only the last few, whose 4 bytes would run
+/// past the end, read byte by byte.
+pub fn labels(stream: &[u8], bits: u8) -> impl ExactSizeIterator<Item = u32> + '_ {
+    let k = bits as usize;
+    let mask = (1u32 << k) - 1;
+    let n = (stream.len() * 8).div_ceil(k);
+    // Labels whose 4 bytes are all inside the stream.
+    let whole = match stream.len().checked_sub(4) {
+        Some(last) => (last * 8 / k + 1).min(n),
+        None => 0,
+    };
+    (0..n).map(move |i| {
+        let (byte, bit) = (i * k / 8, i * k % 8);
+        let word = if i < whole {
+            u32::from_be_bytes(stream[byte..byte + 4].try_into().expect("a 4-byte slice"))
+        } else {
+            (0..4).fold(0u32, |w, b| {
+                (w << 8) | *stream.get(byte + b).unwrap_or(&0) as u32
+            })
+        };
+        (word >> (32 - k - bit)) & mask
+    })
 }
-
-impl<'a> Labels<'a> {
-    pub fn new(stream: &'a [u8], bits: u8) -> Self {
-        let bits = bits as u32;
-        Self {
-            rest: stream,
-            acc: 0,
-            have: 0,
-            bits,
-            mask: (1u64 << bits) - 1,
-            left: (stream.len() * 8).div_ceil(bits as usize),
-        }
-    }
-
-    /// The next 32 bits of the stream, zeros past its end.
-    #[inline]
-    fn word(&mut self) -> u64 {
-        let n = self.rest.len().min(4);
-        let mut w = [0u8; 4];
-        w[..n].copy_from_slice(&self.rest[..n]);
-        self.rest = &self.rest[n..];
-        u32::from_be_bytes(w) as u64
-    }
-}
-
-impl Iterator for Labels<'_> {
-    type Item = u32;
-
-    #[inline]
-    fn next(&mut self) -> Option<u32> {
-        if self.left == 0 {
-            return None;
-        }
-        self.left -= 1;
-        if self.have < self.bits {
-            // At most 16 bits are kept, so the shift loses nothing.
-            self.acc = (self.acc << 32) | self.word();
-            self.have += 32;
-        }
-        self.have -= self.bits;
-        Some(((self.acc >> self.have) & self.mask) as u32)
-    }
-
-    fn size_hint(&self) -> (usize, Option<usize>) {
-        (self.left, Some(self.left))
-    }
-}
-
-impl ExactSizeIterator for Labels<'_> {}
 
 /// The inverse of [`pack`] for a whole superblock: `labels` (each
 /// `bits` bits) collected back into bytes, of which the first `len` are
@@ -320,9 +285,7 @@ mod tests {
         let stream: Vec<u8> = (0..203u32).map(|i| (i * 89 + 5) as u8).collect();
         for bits in 1..=16u8 {
             for len in [0, 1, 2, 3, 4, 5, 17, 200, 203] {
-                let labels: Vec<u16> = Labels::new(&stream[..len], bits)
-                    .map(|l| l as u16)
-                    .collect();
+                let labels: Vec<u16> = labels(&stream[..len], bits).map(|l| l as u16).collect();
                 let mut out = vec![9u8];
                 unpack(&labels, bits, len, &mut out);
                 assert_eq!(out[0], 9);

@@ -17,7 +17,7 @@
 
 use fec::RsDecoder;
 
-use super::block::{Labels, Superblock, unpack};
+use super::block::{Superblock, labels, unpack};
 use super::rs::{self, Parity, rs_decoder};
 use super::{Pam, PayloadError, PayloadParams, RS_K, RS_N, RS_PARITY, RS_T};
 
@@ -256,7 +256,7 @@ impl PayloadDecoder {
             .iter()
             .map(|b| b.count_ones() as u64)
             .sum::<u64>();
-        self.stats.symbols_corrected += Labels::new(&self.corrected, self.params.bits_per_symbol())
+        self.stats.symbols_corrected += labels(&self.corrected, self.params.bits_per_symbol())
             .filter(|&l| l != 0)
             .count() as u64;
     }

@@ -1,7 +1,7 @@
 //! [`PayloadEncoder`]: bytes in, PAM levels out, one superblock at a time
 //! (memory is one superblock, whatever the payload's length).
 
-use super::block::{Labels, Superblock};
+use super::block::{Superblock, labels};
 use super::rs::{self, Parity};
 use super::{Pam, PayloadParams, RS_K, RS_N};
 
@@ -20,8 +20,9 @@ pub struct PayloadEncoder {
     /// Data bytes of the superblock being filled.
     filled: usize,
     regs: Vec<[u64; 4]>,
-    /// The interleaved superblock.
+    /// The interleaved superblock and its labels.
     stream: Vec<u8>,
+    labels: Vec<u16>,
     total: u64,
 }
 
@@ -36,6 +37,7 @@ impl PayloadEncoder {
             filled: 0,
             regs: rs::registers(depth),
             stream: Vec::with_capacity(depth * RS_N),
+            labels: Vec::new(),
             total: 0,
         }
     }
@@ -92,8 +94,13 @@ impl PayloadEncoder {
             self.codewords[at + data..at + sb.row_len(full)].copy_from_slice(&parity);
         }
         sb.interleave(&self.codewords, &mut self.stream);
+        // Labels first, then levels: the second loop has no carried state
+        // and runs several labels per instruction.
+        self.labels.clear();
+        self.labels
+            .extend(labels(&self.stream, self.params.bits_per_symbol()).map(|l| l as u16));
         let pam = self.pam;
-        out.extend(Labels::new(&self.stream, self.params.bits_per_symbol()).map(|l| pam.level(l)));
+        out.extend(self.labels.iter().map(|&l| pam.level(l as u32)));
         self.filled = 0;
     }
 }

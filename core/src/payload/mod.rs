@@ -21,12 +21,28 @@
 //! `depth`: the decoder is told all three (the link header will carry
 //! them) and knows where every superblock ends.
 //!
+//! # Speed
+//! Both ends work a superblock at a time and touch each byte a few
+//! times: RS parity from a 256-entry table of 32-byte register updates,
+//! all rows of a superblock stepped together (the rows are independent,
+//! so many look-ups are in flight); labels read 4 bytes at a time;
+//! levels and decisions in loops without carried state, which the
+//! compiler runs several samples per instruction. The decoder hands a
+//! codeword to `fec` only when its parity is not that of its data, so
+//! clean codewords cost one re-encoding; repairs cost what `fec`'s
+//! decoder costs (its syndromes, mostly), which bounds the decode speed
+//! under noise. `cargo bench -p chaomask-core --bench payload` measures
+//! it.
+//!
 //! # Layout
 //! - [`pam`]: Gray M-PAM levels and nearest-level decisions.
 //! - [`theory`]: symbol/bit error rates of Gray M-PAM in Gaussian noise,
 //!   RS block failure, and the choice of bits per symbol from a measured
 //!   noise floor.
 //! - [`block`]: the superblock layout, the interleaver and bit packing.
+//! - `rs`: the RS code: our table-driven encoder (the same codewords as
+//!   `fec`'s) for encoding and for the clean-codeword test, `fec`'s
+//!   decoder for repairs.
 //! - [`encode`]: [`PayloadEncoder`], bytes in, levels out, streaming.
 //! - [`decode`]: [`PayloadDecoder`], levels in, checked bytes out, with
 //!   the count of what the error correction repaired.

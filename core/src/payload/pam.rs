@@ -16,6 +16,8 @@ pub struct Pam {
     spacing: f64,
     /// `(M − 1) / 2`, levels per unit.
     scale: f64,
+    /// `M − 1` as a float, for the clamp in [`Pam::decide`].
+    top_level: f64,
 }
 
 impl Pam {
@@ -29,6 +31,7 @@ impl Pam {
             top,
             spacing: 2.0 / top as f64,
             scale: top as f64 / 2.0,
+            top_level: top as f64,
         })
     }
 
@@ -68,11 +71,24 @@ impl Pam {
     /// for the error correction to repair, never a panic.
     #[inline]
     pub fn decide(&self, x: f64) -> u32 {
-        // Rounding by `+ 0.5` and truncation: `as u32` saturates
-        // (negative and NaN to 0), so only the top needs clamping, and it
-        // is one instruction where `f64::round` is a libm call on
-        // baseline x86-64.
-        let index = (((x + 1.0) * self.scale + 0.5) as u32).min(self.top);
+        // The index is `trunc((x + 1) · scale + 0.5)` clamped to
+        // `0..=top`, NaN to 0; written so that a loop over many samples
+        // runs several per instruction: the comparisons clamp (and send
+        // NaN to 0, as `>` is false for it), and the truncation adds 2^52,
+        // which leaves the rounded value in the low mantissa bits, then
+        // steps down by one where that rounding went up. (`as u32` would
+        // be one saturating conversion at a time, and `f64::floor` is a
+        // libm call on baseline x86-64.)
+        const TWO_52: f64 = 4_503_599_627_370_496.0;
+        let v = (x + 1.0) * self.scale + 0.5;
+        let v = if v > 0.0 { v } else { 0.0 };
+        let v = if v < self.top_level {
+            v
+        } else {
+            self.top_level
+        };
+        let m = v + TWO_52;
+        let index = m.to_bits() as u32 - ((m - TWO_52) > v) as u32;
         gray_encode(index)
     }
 }
@@ -153,6 +169,32 @@ mod tests {
         assert_eq!(pam.decide(-7.0), gray_encode(0));
         assert_eq!(pam.decide(f64::NEG_INFINITY), gray_encode(0));
         assert_eq!(pam.decide(f64::NAN), gray_encode(0));
+    }
+
+    /// The vectorisable decision is the plain rounding it replaces, on
+    /// levels, between them and near every rounding boundary.
+    #[test]
+    fn decisions_are_truncation_of_the_scaled_value() {
+        use rand::rngs::Xoshiro256PlusPlus;
+        use rand::{RngExt, SeedableRng};
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(17);
+        for bits in 1..=MAX_BITS_PER_SYMBOL {
+            let pam = Pam::new(bits).unwrap();
+            let plain = |x: f64| {
+                let index = (((x + 1.0) * pam.scale + 0.5) as u32).min(pam.top);
+                gray_encode(index)
+            };
+            for _ in 0..20_000 {
+                let x: f64 = rng.random_range(-1.2..1.2);
+                assert_eq!(pam.decide(x), plain(x), "k = {bits}, x = {x:e}");
+                // Half-way between two levels, and one ulp either side.
+                let i = rng.random_range(0..pam.top) as f64;
+                let mid = (i + 0.5) * pam.spacing - 1.0;
+                for y in [mid, mid.next_up(), mid.next_down()] {
+                    assert_eq!(pam.decide(y), plain(y), "k = {bits}, x = {y:e}");
+                }
+            }
+        }
     }
 
     #[test]

@@ -3,8 +3,8 @@
 //! conventional basis. Error correction is the `fec` crate's decoder;
 //! encoding, and the decoder's test that a codeword arrived clean, are
 //! [`Parity`]: a table-driven systematic encoder that gives the same
-//! codewords as `fec`'s (checked by a property test), about ten times
-//! faster, and faster still over many rows at once.
+//! codewords as `fec`'s (checked by a property test) at a byte per table
+//! look-up, with many rows stepped together.
 
 use fec::RsDecoder;
 
@@ -110,8 +110,9 @@ impl Parity {
     }
 
     /// For each of the first `regs.len()` full rows of `codewords`,
-    /// whether its parity is that of its data (a codeword as sent, or
-    /// one no error pattern of 16 bytes or fewer can reach).
+    /// whether its parity is that of its data: a codeword, the one sent
+    /// or another at least 33 bytes from it (which no decoder could tell
+    /// apart), so there is nothing to repair.
     pub(crate) fn check_rows(
         &self,
         codewords: &[u8],
