@@ -19,12 +19,16 @@ fn a_stalled_receiver_stops_the_transmitter_at_the_send_timeout() {
         std::thread::sleep(Duration::from_secs(20));
         drop(sock);
     });
+    // The analog text mode: 115 s of symbols, 15 MB of f32 pairs, far
+    // more than the socket buffers hold.
     let text = sample("message.txt");
     let t0 = Instant::now();
     let o = run(&[
         "tx",
         "--text-file",
         &s(&text),
+        "--symbol-len",
+        "64",
         "--to",
         &format!("tcp://{addr}"),
         "--send-timeout-s",
@@ -434,7 +438,8 @@ fn signals_stop_tx_and_rx_and_leave_no_temporary_file() {
         let dir = tempfile::tempdir().unwrap();
         let t = dir.path().join("t.wav");
         let child = Command::new(exe())
-            .args(["tx", "--text-file", &s(&text), "--realtime", "--quiet"])
+            .args(["tx", "--text-file", &s(&text), "--symbol-len", "64"])
+            .args(["--realtime", "--quiet"])
             .args(["--to", &format!("file:{}", s(&t))])
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
@@ -458,7 +463,8 @@ fn signals_stop_tx_and_rx_and_leave_no_temporary_file() {
         let out = dir.path().join("rec.txt");
         let rx = start_rx("tcp", &["--output", &s(&out)]);
         let tx = Command::new(exe())
-            .args(["tx", "--text-file", &s(&text), "--realtime", "--quiet"])
+            .args(["tx", "--text-file", &s(&text), "--symbol-len", "64"])
+            .args(["--realtime", "--quiet"])
             .args(["--to", &rx.addr])
             .stdout(Stdio::null())
             .stderr(Stdio::null())

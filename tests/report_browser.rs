@@ -343,7 +343,8 @@ fn a_text_report_shows_the_text_and_the_key_only_when_asked() {
     let t = tmp.path().join("t.wav");
     let text = tmp.path().join("m.txt");
     std::fs::write(&text, "a <b> & c: masked, not secret\n".repeat(4)).unwrap();
-    tx_to_file(&t, &["--text-file", &s(&text)]);
+    // The analog text mode (a payload transmission's report is not built).
+    tx_to_file(&t, &["--text-file", &s(&text), "--symbol-len", "64"]);
     let from = format!("file:{}", s(&t));
     let dir = tmp.path().join("r");
     report(&dir, &["--from", &from, "--reference", &s(&text)]);

@@ -141,12 +141,7 @@ fn a_passphrase_sealed_file_and_a_text_arrive_whole() {
     let t = dir.path().join("t.wav");
     tx_to_file(
         &t,
-        &[
-            "--input",
-            &s(&input),
-            "--seal-passphrase-file",
-            &s(&pass),
-        ],
+        &["--input", &s(&input), "--seal-passphrase-file", &s(&pass)],
     );
     let out = dir.path().join("out.wav");
     let json = rx_from_file(
@@ -301,10 +296,7 @@ fn an_altered_or_cut_age_file_sent_as_is_fails_authentication() {
     let t = dir.path().join("t.wav");
     tx_to_file(&t, &["--input", &s(&input), "--seal", &rcpt]);
     let ct = dir.path().join("ct.age");
-    rx_from_file(
-        &t,
-        &["--identity", &s(&id), "--keep-ciphertext", &s(&ct)],
-    );
+    rx_from_file(&t, &["--identity", &s(&id), "--keep-ciphertext", &s(&ct)]);
     let sealed = std::fs::read(&ct).unwrap();
     let mut flipped = sealed.clone();
     let at = sealed.len() - 1000;
@@ -316,11 +308,7 @@ fn an_altered_or_cut_age_file_sent_as_is_fails_authentication() {
         let tn = dir.path().join(format!("{name}.wav"));
         tx_to_file(&tn, &["--input", &s(&f), "--sealed-input"]);
         let out = dir.path().join(format!("{name}-out.wav"));
-        let json = rx_from_file_expect(
-            &tn,
-            &["--identity", &s(&id), "--output", &s(&out)],
-            5,
-        );
+        let json = rx_from_file_expect(&tn, &["--identity", &s(&id), "--output", &s(&out)], 5);
         assert_eq!(
             payload(&json)["verdict"],
             "authentication-failed",
@@ -349,7 +337,9 @@ fn the_kept_ciphertext_opens_with_the_reference_age_command() {
             Ok("1"),
             "CHAOMASK_REQUIRE_AGE=1 but `age` is not on PATH (apt-get install age)"
         );
-        eprintln!("\n*** SKIPPED: `age` is not on PATH: the interoperability test did not run ***\n");
+        eprintln!(
+            "\n*** SKIPPED: `age` is not on PATH: the interoperability test did not run ***\n"
+        );
         return;
     }
     let dir = tempfile::tempdir().unwrap();

@@ -29,7 +29,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use chaomask_channel::{
-    Endpoint, Frame, FrameReceiver, Header, LinkDesign, MessageKind, RecvOptions, WireFormat,
+    Endpoint, Frame, FrameReceiver, Header, LinkDesign, RecvOptions, WireFormat,
 };
 use chaomask_cli::ModelArgs;
 use chaomask_core::Params;
@@ -263,9 +263,14 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         .as_ref()
         .filter(|_| args.keep_failed)
         .map(|p| failed_name(p));
-    for p in [&args.output, &args.metrics_json, &kept, &args.keep_ciphertext]
-        .into_iter()
-        .flatten()
+    for p in [
+        &args.output,
+        &args.metrics_json,
+        &kept,
+        &args.keep_ciphertext,
+    ]
+    .into_iter()
+    .flatten()
     {
         if p.exists() && !args.force {
             return Err(RxError::Exists(p.clone()));
@@ -480,11 +485,6 @@ async fn receive(
         slave: SlaveMap::with_coupling(params, coupling, header.dt, Quant::None, y0),
         mask,
     };
-    if let (MessageKind::Audio, Some(p)) = (header.kind, &args.output)
-        && p.as_os_str() != "-"
-    {
-        chaomask_cli::output_extension("--output (an audio message)", p, &["wav"])?;
-    }
     let post = match &args.postfilter {
         Some(band) => Some(sink::parse_band(band, header.sample_rate as f64)?),
         None => None,

@@ -231,6 +231,11 @@ impl PayloadSink {
             ciphertext: None,
         };
         let mut f = Finished::default();
+        // A text's integrity check, as scripts of the analog text mode read
+        // it: for a payload text, that it decoded whole.
+        if self.info.content == PayloadContent::Text {
+            f.scores.text_crc_ok = Some(self.failure.is_none());
+        }
         if let Some(e) = &self.failure {
             report.verdict = Verdict::Unrepairable;
             report.why = Some(if sealed {

@@ -32,6 +32,9 @@ const READ_CHUNK: usize = 1 << 16;
 /// Samples of random levels the floor trial runs after the lead-in.
 pub const FLOOR_TRIAL: usize = 1 << 16;
 
+/// Most lead-in samples a floor trial runs (2^20).
+pub const FLOOR_MAX_LEAD: u64 = 1 << 20;
+
 /// The receiver seed the floor trial assumes (`chaomask-rx`'s default).
 pub const FLOOR_RX_SEED: u64 = 2;
 
@@ -278,7 +281,10 @@ pub fn measure_floor(mut t: Trial<'_>) -> Floor {
     // Uniform in [-1, 1): 53 random bits.
     let mut level = move || (rng.next_u64() >> 11) as f64 * (2.0 / (1u64 << 53) as f64) - 1.0;
     const BLOCK: usize = 4096;
-    let total = t.lead_in as usize + FLOOR_TRIAL;
+    // The receiver locks well inside the lead-in (it is sized for several
+    // decades of decay); a lead-in set by hand to an hour is not run.
+    let lead = t.lead_in.min(FLOOR_MAX_LEAD) as usize;
+    let total = lead + FLOOR_TRIAL;
     let (mut msg, mut sent) = (Vec::with_capacity(BLOCK), Vec::with_capacity(BLOCK));
     let mut pairs = vec![[0.0; 2]; BLOCK];
     let (mut out, mut e2) = (vec![0.0; BLOCK], vec![0.0; BLOCK]);
@@ -289,11 +295,7 @@ pub fn measure_floor(mut t: Trial<'_>) -> Floor {
         msg.clear();
         sent.clear();
         for i in at..at + k {
-            let level = if i < t.lead_in as usize {
-                0.0
-            } else {
-                level()
-            };
+            let level = if i < lead { 0.0 } else { level() };
             sent.push(level);
             msg.push(level * t.gain);
         }
@@ -304,9 +306,13 @@ pub fn measure_floor(mut t: Trial<'_>) -> Floor {
         }
         rx.process_into(&pairs[..k], &mut out[..k], &mut e2[..k]);
         for i in 0..k {
-            if at + i >= t.lead_in as usize {
+            if at + i >= lead {
                 let d = out[i] / t.gain - sent[i];
-                dev.push(if d.is_finite() { d.abs() } else { f64::INFINITY });
+                dev.push(if d.is_finite() {
+                    d.abs()
+                } else {
+                    f64::INFINITY
+                });
             }
         }
         at += k;
