@@ -30,10 +30,14 @@
 //! - [`encode`]: [`PayloadEncoder`], bytes in, levels out, streaming.
 //! - [`decode`]: [`PayloadDecoder`], levels in, checked bytes out, with
 //!   the count of what the error correction repaired.
+//! - [`measure`]: error counts for experiments: decisions against the
+//!   sent labels, a decode that counts codewords beyond repair and goes
+//!   on, and the uncoded format (bytes straight into labels).
 
 pub mod block;
 pub mod decode;
 pub mod encode;
+pub mod measure;
 pub mod pam;
 pub mod theory;
 
