@@ -98,6 +98,9 @@ pub struct Plot {
     pub log_x: bool,
     /// Text notes at data points `(x, y, text)`, written beside the point.
     pub notes: Vec<(f64, f64, String)>,
+    /// The y tick labels' text (default: the numbers); e.g. `10^y` for
+    /// data given as log10 of a rate.
+    pub y_fmt: Option<fn(&f64) -> String>,
 }
 
 static FONT: Once = Once::new();

@@ -487,3 +487,151 @@ fn every_sweep_gets_its_own_folder() {
         single
     );
 }
+
+/// A payload sweep's points from `--json`, with the column they came
+/// from as a number (`None` for an empty cell).
+fn payload_points(args: &[&str], dir: &Path) -> Vec<serde_json::Value> {
+    let o = run(&[&["sweep"][..], args, &["--json", "--out", &s(dir)]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    j["points"].as_array().unwrap().clone()
+}
+
+fn count(p: &serde_json::Value, k: &str) -> u64 {
+    p[k].as_u64().unwrap_or_else(|| panic!("{k} in {p}"))
+}
+
+/// Issue 13's target: the uncoded bit error rate within a factor of 2 of
+/// the Gray M-PAM theory (at the noise the channel SNR implies) wherever
+/// the theory is between 1e-1 and 1e-5; the code repairing everything at
+/// a raw rate of about 1e-3 and failing at 1e-1; no code leaving exactly
+/// the uncoded errors.
+#[test]
+fn payload_bit_error_rates_follow_the_pam_theory() {
+    let dir = tempfile::tempdir().unwrap();
+    let pts = payload_points(
+        &[
+            "--axis",
+            "bits_per_symbol=1,4",
+            "--axis",
+            "coding=on,off",
+            "--axis",
+            "snr_masked=32,36,40,42,50,54,58",
+            "--replicates",
+            "2",
+            "--payload-bytes",
+            "65536",
+            "--seed",
+            "13",
+        ],
+        dir.path(),
+    );
+    assert_eq!(pts.len(), 28);
+    let mut compared = 0;
+    for p in &pts {
+        assert_eq!(p["status"], "ok", "{p}");
+        let theory = p["theory_ber_nominal"].as_f64().unwrap();
+        let ber = p["ber"].as_f64().unwrap();
+        // the masked channel's noise is all there is (the f32 wire's is
+        // 30 dB or more under it here)
+        let (sg, nominal) = (
+            p["sigma"].as_f64().unwrap(),
+            p["sigma_nominal"].as_f64().unwrap(),
+        );
+        assert!((sg / nominal - 1.0).abs() < 0.01, "sigma {sg} vs {nominal}: {p}");
+        if (1e-5..=1e-1).contains(&theory) {
+            assert!(
+                ber > theory / 2.0 && ber < theory * 2.0,
+                "measured BER {ber:e} vs theory {theory:e}: {p}"
+            );
+            compared += 1;
+        }
+        let coded = p["coding"].as_bool().unwrap();
+        if !coded {
+            // 65536 bytes fill whole symbols at 1 and 4 bits: no pad bits
+            assert_eq!(count(p, "residual_bit_errors"), count(p, "bit_errors"), "{p}");
+            assert_eq!(count(p, "data_bits"), count(p, "coded_bits"), "{p}");
+        } else if theory < 2e-3 {
+            assert_eq!(count(p, "residual_bit_errors"), 0, "{p}");
+            assert_eq!(count(p, "codewords_failed"), 0, "{p}");
+            assert!(theory < 1e-4 || count(p, "bit_errors") > 100, "{p}");
+        } else if theory > 0.05 {
+            assert!(count(p, "codewords_failed") > 0, "{p}");
+        }
+    }
+    // k = 1 at 32..42 dB and k = 4 at 50..58 dB (theory 1e-1 to 3e-5)
+    assert!(compared >= 12, "only {compared} points between 1e-1 and 1e-5");
+    for f in ["sweep.csv", "sweep-runs.csv", "sweep.svg", "sweep.png"] {
+        assert!(dir.path().join(f).exists(), "{f}");
+    }
+    let runs = std::fs::read_to_string(dir.path().join("sweep-runs.csv")).unwrap();
+    assert!(runs.contains("sigma_nominal = Pam::rms"), "{runs}");
+    assert!(runs.lines().any(|l| l.starts_with("point,rep,seed,payload_seed,")));
+}
+
+/// A sharded payload sweep merges into exactly the single run; bad
+/// payload flags name the value.
+#[test]
+fn payload_shards_merge_to_the_single_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = [
+        "--axis",
+        "bits_per_symbol=2,3",
+        "--axis",
+        "coding=on,off",
+        "--axis",
+        "snr_masked=40,46",
+        "--replicates",
+        "2",
+        "--payload-bytes",
+        "3000",
+    ];
+    let single = dir.path().join("single");
+    let o = run(&[&["sweep"][..], &args, &["--out", &s(&single)]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut shards = Vec::new();
+    for i in 0..3 {
+        let d = dir.path().join(format!("shard{i}"));
+        let sh = format!("{i}/3");
+        let o = run(&[&["sweep"][..], &args, &["--shard", &sh, "--out", &s(&d)]].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        shards.push(s(&d));
+    }
+    let merged = dir.path().join("merged");
+    let mut a = vec!["sweep", "merge"];
+    a.extend(shards.iter().map(String::as_str));
+    let m = s(&merged);
+    a.extend(["--out", &m]);
+    let o = run(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["sweep-runs.csv", "sweep.csv"] {
+        assert_eq!(
+            std::fs::read(single.join(f)).unwrap(),
+            std::fs::read(merged.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+    assert_eq!(rows(&single.join("sweep-runs.csv")).len(), 16);
+    let out = s(&dir.path().join("bad"));
+    for (extra, needle) in [
+        (&["--axis", "bits_per_symbol=0"][..], "bits per symbol 0"),
+        (&["--axis", "bits_per_symbol=17"][..], "bits per symbol 17"),
+        (
+            &["--axis", "bits_per_symbol=2", "--axis", "coding=maybe"][..],
+            "coding `maybe` is not on or off",
+        ),
+        (&["--axis", "coding=on"][..], "bits_per_symbol axis"),
+        (
+            &["--axis", "bits_per_symbol=2", "--payload-bytes", "0"][..],
+            "--payload-bytes = 0",
+        ),
+        (
+            &["--axis", "snr_masked=40", "--payload-bytes", "100"][..],
+            "--payload-bytes = 100 needs",
+        ),
+    ] {
+        let o = run(&[&["sweep"][..], extra, &["--out", &out, "--force"]].concat());
+        assert!(!o.status.success(), "{extra:?}");
+        assert!(stderr(&o).contains(needle), "{extra:?}: {}", stderr(&o));
+    }
+}

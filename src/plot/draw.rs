@@ -319,6 +319,10 @@ impl Plot {
         if let Some(f) = x_fmt {
             mesh.x_label_formatter(f);
         }
+        let y_fmt = self.y_fmt;
+        if let Some(f) = &y_fmt {
+            mesh.y_label_formatter(f);
+        }
         mesh.draw().map_err(e)?;
         if let Some((a, b, _)) = &self.x_band {
             let (a, b) = (a.max(x0), b.min(x1));

@@ -98,6 +98,7 @@ pub(super) fn quantity(name: &str) -> (&'static str, &'static str) {
         "bits" => ("quantisation", " (bits)"),
         "mismatch" => ("relative key error", ""),
         "carrier_hz" => ("carrier frequency", " (Hz)"),
+        "bits_per_symbol" => ("bits per PAM symbol", ""),
         _ => ("value", ""),
     }
 }
@@ -121,6 +122,9 @@ pub(super) fn value_text(name: &str, v: &str) -> String {
         "mismatch_param" => format!("error in {v}"),
         "carrier_hz" => format!("carrier {v} Hz"),
         "wire" => format!("{v} wire"),
+        "bits_per_symbol" => format!("{v} bits/symbol"),
+        "coding" if v == "on" => "RS(255,223) coded".into(),
+        "coding" => "no code".into(),
         _ => format!("{name} {v}"),
     }
 }

@@ -5,7 +5,7 @@ use chaomask_core::Params;
 use chaomask_core::link::MaskState;
 
 /// Axis names in the order the CSV lists them.
-pub(super) const AXES: [&str; 12] = [
+pub(super) const AXES: [&str; 14] = [
     "snr_masked",
     "snr_sync",
     "snr_both",
@@ -18,6 +18,8 @@ pub(super) const AXES: [&str; 12] = [
     "mismatch_param",
     "carrier_hz",
     "wire",
+    "bits_per_symbol",
+    "coding",
 ];
 
 #[derive(Clone, Debug, PartialEq)]
@@ -63,7 +65,7 @@ pub(super) fn parse_axis(s: &str) -> Result<Axis> {
             )
         })?;
     let bad = |why: String| anyhow::anyhow!("bad axis `{s}`: {why}");
-    let words = matches!(name, "mask" | "mismatch_param" | "wire");
+    let words = matches!(name, "mask" | "mismatch_param" | "wire" | "coding");
     let values: Vec<Value> = if words {
         vals.split(',')
             .map(|w| w.trim().to_string())
@@ -124,6 +126,18 @@ pub(super) fn parse_axis(s: &str) -> Result<Axis> {
             ("wire", Value::Word(w)) if w != "f32" && w != "f64" => {
                 return Err(bad(format!("wire `{w}` is not f32 or f64")));
             }
+            ("coding", Value::Word(w)) if w != "on" && w != "off" => {
+                return Err(bad(format!("coding `{w}` is not on or off")));
+            }
+            ("bits_per_symbol", Value::Num(b))
+                if !(b.fract() == 0.0
+                    && (1.0..=f64::from(chaomask_core::payload::MAX_BITS_PER_SYMBOL)).contains(b)) =>
+            {
+                return Err(bad(format!(
+                    "bits per symbol {b} must be a whole number from 1 to {}",
+                    chaomask_core::payload::MAX_BITS_PER_SYMBOL
+                )));
+            }
             ("mismatch_param", Value::Word(w)) if Params::PAPER.perturbed(w, 0.0).is_err() => {
                 return Err(bad(format!(
                     "parameter `{w}` is not one of a, a_pos, b, c, u0, u1"
@@ -168,6 +182,12 @@ pub(super) struct Point {
     pub(super) carrier_hz: f64,
     /// The pairs cross an f64 wire (else f32).
     pub(super) wire_f64: bool,
+    /// A digital payload of this many bits per PAM symbol instead of the
+    /// message WAV.
+    pub(super) bits_per_symbol: Option<u8>,
+    /// The payload's RS code and interleaver (else the bytes straight
+    /// into PAM labels).
+    pub(super) coding: bool,
 }
 
 pub(super) fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
@@ -183,6 +203,8 @@ pub(super) fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
         mismatch_param: "c".into(),
         carrier_hz: 1000.0,
         wire_f64: false,
+        bits_per_symbol: None,
+        coding: true,
     };
     let mut rest = idx;
     let mut labels = Vec::new();
@@ -211,6 +233,8 @@ pub(super) fn point(axes: &[Axis], idx: usize) -> (Point, Vec<String>) {
             "mismatch_param" => p.mismatch_param = v.text(),
             "carrier_hz" => p.carrier_hz = v.num(),
             "wire" => p.wire_f64 = v.text() == "f64",
+            "bits_per_symbol" => p.bits_per_symbol = Some(v.num() as u8),
+            "coding" => p.coding = v.text() == "on",
             _ => unreachable!("validated axis"),
         }
     }

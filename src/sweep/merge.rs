@@ -60,6 +60,12 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
                 }
             }
         }
+        // A payload sweep's runs have their own columns.
+        let want: &[&str] = if c.iter().any(|l| l.starts_with("axis bits_per_symbol = ")) {
+            &super::payload::RUN_HEADER
+        } else {
+            &RUN_HEADER
+        };
         match &comments {
             None => comments = Some(c),
             Some(prev) if *prev != c => {
@@ -100,7 +106,7 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
         }
         let mut rd = csv::Reader::from_reader(body.as_bytes());
         let hdr: Vec<String> = rd.headers()?.iter().map(str::to_string).collect();
-        if hdr != RUN_HEADER {
+        if hdr != want {
             bail!(
                 "{} is not a sweep-runs.csv (columns {:?})",
                 path.display(),
@@ -110,12 +116,12 @@ pub(super) fn merge(m: &MergeArgs) -> Result<()> {
         for rec in rd.records() {
             let rec = rec.with_context(|| format!("reading {}", path.display()))?;
             let fields: Vec<String> = rec.iter().map(str::to_string).collect();
-            if fields.len() != RUN_HEADER.len() {
+            if fields.len() != want.len() {
                 bail!(
                     "{}: a row has {} fields, not {}",
                     path.display(),
                     fields.len(),
-                    RUN_HEADER.len()
+                    want.len()
                 );
             }
             let point: usize = fields[0]

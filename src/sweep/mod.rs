@@ -11,14 +11,20 @@
 //! - [`mod@stats`]: means and intervals over seeds.
 //! - [`mod@output`]: CSV, summary.
 //! - [`mod@figure`]: the plot.
+//! - [`mod@payload`]: the payload axes' runs (bits per symbol, coding).
+//! - [`mod@payload_out`]: a payload sweep's point table.
+//! - [`mod@ber_figure`]: a payload sweep's bit error rate picture.
 //! - [`mod@merge`]: joining shards.
 //! - [`mod@folder`]: where a sweep writes by default.
 
+mod ber_figure;
 mod figure;
 mod folder;
 mod grid;
 mod merge;
 mod output;
+mod payload;
+mod payload_out;
 mod run;
 mod stats;
 
@@ -40,7 +46,7 @@ use chaomask_core::link::{Coupling, design_coupling};
 use figure::LogX;
 use grid::{Axis, parse_axis, point};
 use merge::merge;
-use output::{RunRow, header_comments, print_summary, write_results_with};
+use output::{RunRow, header_comments, write_results_with};
 use run::{RunResult, Scale, run_one, run_seed, scale};
 
 #[derive(Args, Debug)]
@@ -85,7 +91,10 @@ pub struct SweepRun {
     /// decay rate, as rx --sigma), level_db, mask (x1,x3), bits,
     /// mismatch (relative error of the receiver's parameter), mismatch_param
     /// (a,b,c,u0,u1; default c), carrier_hz, wire (f32,f64: the network
-    /// wire's sample format; default f32). VALUES: FROM:TO:STEP or a,b,c.
+    /// wire's sample format; default f32), bits_per_symbol (1 to 16: send a
+    /// digital payload of seeded random bytes as Gray PAM instead of the
+    /// message) with coding (on,off: the RS code and interleaver; default
+    /// on). VALUES: FROM:TO:STEP or a,b,c.
     #[arg(long = "axis", value_name = "NAME=VALUES")]
     pub axes: Vec<String>,
     /// Replicates per grid point, each with its own seed (derived from
@@ -101,6 +110,10 @@ pub struct SweepRun {
     /// Seconds of the message to use.
     #[arg(long, default_value_t = 10.0)]
     pub duration_s: f64,
+    /// Bytes of the payload each run sends, with a bits_per_symbol axis
+    /// (default 32768: 262144 data bits a run).
+    #[arg(long, value_name = "N")]
+    pub payload_bytes: Option<u64>,
     /// Extra impairments applied after the swept ones (same grammar as `tx --impair`).
     #[arg(long)]
     pub impair: Option<String>,
@@ -148,6 +161,24 @@ const RUN_HEADER: [&str; 8] = [
 /// which), never a bare NaN.
 fn cell(v: f64) -> String {
     if v.is_nan() { String::new() } else { num(v) }
+}
+
+/// An audio run's CSV row, as [`RUN_HEADER`].
+fn audio_row(p: usize, r: u32, seed: u64, res: &RunResult) -> RunRow {
+    RunRow {
+        point: p,
+        rep: r,
+        fields: vec![
+            p.to_string(),
+            r.to_string(),
+            seed.to_string(),
+            cell(res.snr),
+            cell(res.seg),
+            cell(res.corr),
+            cell(res.snr_pf),
+            res.status.as_str().to_string(),
+        ],
+    }
 }
 
 pub fn run(a: &SweepArgs) -> Result<()> {
@@ -205,6 +236,24 @@ fn sweep(a: &SweepRun) -> Result<()> {
     if !(a.duration_s.is_finite() && a.duration_s > 0.0) {
         bail!("--duration-s = {} must be positive", a.duration_s);
     }
+    let payload_bytes = if payload::is_payload(&axes) {
+        let n = a.payload_bytes.unwrap_or(payload::DEFAULT_PAYLOAD_BYTES);
+        if !(1..=payload::MAX_PAYLOAD_BYTES).contains(&n) {
+            bail!(
+                "--payload-bytes = {n} must be between 1 and {}",
+                payload::MAX_PAYLOAD_BYTES
+            );
+        }
+        Some(n)
+    } else {
+        if axes.iter().any(|x| x.name == "coding") {
+            bail!("axis `coding` is the payload's: give a bits_per_symbol axis too");
+        }
+        if let Some(n) = a.payload_bytes {
+            bail!("--payload-bytes = {n} needs a bits_per_symbol axis (a payload to send)");
+        }
+        None
+    };
     let n_points: usize = axes.iter().map(|x| x.values.len()).product();
     if n_points > 1_000_000 {
         bail!("the grid has {n_points} points; at most 1000000");
@@ -297,7 +346,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
         .flat_map(|&p| (0..a.seeds).map(move |r| (p, r)))
         .collect();
     let bar = chaomask_cli::Progress::new("sweep", "runs", jobs.len() as u64, a.verbosity);
-    let results: Vec<(usize, u32, u64, RunResult)> = pool.install(|| {
+    let results: Vec<RunRow> = pool.install(|| {
         jobs.par_iter()
             .map(|&(p, r)| -> Result<_> {
                 let (pt, _) = point(&axes, p);
@@ -308,6 +357,24 @@ fn sweep(a: &SweepRun) -> Result<()> {
                     (None, None) => sc.coupling,
                 };
                 let seed = run_seed(a.seed, p, r);
+                if let Some(len) = payload_bytes {
+                    let res = payload::run_payload(
+                        &key,
+                        sc,
+                        coupling,
+                        &pt,
+                        len,
+                        fs,
+                        extra.as_ref(),
+                        seed,
+                    )?;
+                    bar.inc(1);
+                    return Ok(RunRow {
+                        point: p,
+                        rep: r,
+                        fields: res.fields(p, r, seed),
+                    });
+                }
                 let res = run_one(
                     &key,
                     sc,
@@ -321,7 +388,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
                     seed,
                 )?;
                 bar.inc(1);
-                Ok((p, r, seed, res))
+                Ok(audio_row(p, r, seed, &res))
             })
             .collect::<Result<_>>()
     })?;
@@ -337,24 +404,9 @@ fn sweep(a: &SweepRun) -> Result<()> {
         &axes,
         extra.as_ref(),
         nu,
+        payload_bytes,
     );
-    let rows: Vec<RunRow> = results
-        .iter()
-        .map(|(p, r, seed, res)| RunRow {
-            point: *p,
-            rep: *r,
-            fields: vec![
-                p.to_string(),
-                r.to_string(),
-                seed.to_string(),
-                cell(res.snr),
-                cell(res.seg),
-                cell(res.corr),
-                cell(res.snr_pf),
-                res.status.as_str().to_string(),
-            ],
-        })
-        .collect();
+    let n_runs = results.len();
     let out_path = match &a.out {
         Some(p) => p.clone(),
         None => folder::default_for(&axes, &comments, shard)?,
@@ -364,11 +416,20 @@ fn sweep(a: &SweepRun) -> Result<()> {
     if let Some((i, n)) = shard {
         all_comments.push(format!("shard {i}/{n}"));
     }
-    let summary = write_results_with(&out, &all_comments, &axes, rows, shard.is_none(), a.log_x)?;
+    let summary = write_results_with(
+        &out,
+        &all_comments,
+        &axes,
+        results,
+        shard.is_none(),
+        a.log_x,
+    )?;
+    let what = match payload_bytes {
+        Some(n) => format!("{n} payload bytes"),
+        None => format!("{:.2} s of audio", msg.len() as f64 / fs),
+    };
     let speed = format!(
-        "{} runs of {:.2} s of audio + {:.2} s lead-in at {} Hz on {threads} threads in {elapsed:.2} s",
-        results.len(),
-        msg.len() as f64 / fs,
+        "{n_runs} runs of {what} + {:.2} s lead-in at {} Hz on {threads} threads in {elapsed:.2} s",
         scales
             .values()
             .next()
@@ -382,13 +443,13 @@ fn sweep(a: &SweepRun) -> Result<()> {
             serde_json::to_string_pretty(&serde_json::json!({
                 "elapsed_s": elapsed,
                 "threads": threads,
-                "runs": results.len(),
+                "runs": n_runs,
                 "seed": a.seed,
                 "points": summary,
             }))?
         );
     } else if a.verbosity.normal() {
-        print_summary(&axes, &summary);
+        summary.print(&axes);
         println!("{speed}");
         println!("files: {}", out.path.display());
     }

@@ -10,6 +10,8 @@ use crate::out::OutDir;
 
 use super::figure::{LogX, plot};
 use super::grid::{Axis, Value, point};
+use super::payload::is_payload;
+use super::payload_out::PayloadSummary;
 use super::run::RunStatus;
 use super::stats::mean_ci;
 use super::{RUN_HEADER, SweepRun, cell};
@@ -24,6 +26,7 @@ pub(super) fn header_comments(
     axes: &[Axis],
     extra: Option<&ImpairSpec>,
     nu: f64,
+    payload_bytes: Option<u64>,
 ) -> Vec<String> {
     let mut c = vec![
         format!("chaomask sweep {}", env!("CARGO_PKG_VERSION")),
@@ -53,6 +56,11 @@ pub(super) fn header_comments(
             a.postfilter.clone().unwrap_or_else(|| "none".into())
         ),
     ];
+    if let Some(bytes) = payload_bytes {
+        // The message WAV gives only the sample rate.
+        c[2] = format!("sample rate: {fs} Hz (the rate of {})", input.display());
+        c.extend(super::payload::header_comments(bytes));
+    }
     for ax in axes {
         c.push(format!(
             "axis {} = {}",
@@ -105,13 +113,39 @@ pub(super) fn theory(values: &BTreeMap<String, String>) -> Option<f64> {
     Some(snr + level)
 }
 
+/// A sweep's point table: the audio scores, or a payload's error rates.
+#[derive(serde::Serialize)]
+#[serde(untagged)]
+pub(super) enum Summary {
+    Audio(Vec<PointSummary>),
+    Payload(Vec<PayloadSummary>),
+}
+
+impl Summary {
+    pub(super) fn print(&self, axes: &[Axis]) {
+        match self {
+            Summary::Audio(s) => print_summary(axes, s),
+            Summary::Payload(s) => super::payload_out::print_summary(axes, s),
+        }
+    }
+}
+
+/// The per-run CSV's columns for this grid.
+pub(super) fn run_header(axes: &[Axis]) -> &'static [&'static str] {
+    if is_payload(axes) {
+        &super::payload::RUN_HEADER
+    } else {
+        &RUN_HEADER
+    }
+}
+
 pub(super) fn write_results(
     out: &OutDir,
     comments: &[String],
     axes: &[Axis],
     rows: Vec<RunRow>,
     complete: bool,
-) -> Result<Vec<PointSummary>> {
+) -> Result<Summary> {
     write_results_with(out, comments, axes, rows, complete, LogX::Auto)
 }
 
@@ -123,14 +157,21 @@ pub(super) fn write_results_with(
     mut rows: Vec<RunRow>,
     complete: bool,
     log_x: LogX,
-) -> Result<Vec<PointSummary>> {
+) -> Result<Summary> {
     rows.sort_by_key(|r| (r.point, r.rep));
     out.write_csv(
         "sweep-runs.csv",
         comments,
-        &RUN_HEADER,
+        run_header(axes),
         rows.iter().map(|r| r.fields.clone()),
     )?;
+    if is_payload(axes) {
+        let summary = super::payload_out::summarise(out, comments, axes, &rows)?;
+        if complete {
+            super::ber_figure::plot(out, axes, &summary, log_x)?;
+        }
+        return Ok(Summary::Payload(summary));
+    }
     let mut by_point: BTreeMap<usize, Vec<&RunRow>> = BTreeMap::new();
     for r in &rows {
         by_point.entry(r.point).or_default().push(r);
@@ -221,7 +262,7 @@ pub(super) fn write_results_with(
     if complete {
         plot(out, axes, &summary, log_x)?;
     }
-    Ok(summary)
+    Ok(Summary::Audio(summary))
 }
 
 pub(super) fn print_summary(axes: &[Axis], summary: &[PointSummary]) {

@@ -96,12 +96,41 @@ pub(super) fn run_one(
     pf: Option<&Fir>,
     seed: u64,
 ) -> Result<RunResult> {
+    let gain = sc.gain(pt.mask, pt.level_db, msg_rms);
+    let (rec, status) = transmit(key, sc, coupling, pt, msg, gain, fs, extra, seed)?;
+    let snr_pf = match pf {
+        Some(f) => snr_db(msg, &f.apply(&rec)),
+        None => f64::NAN,
+    };
+    Ok(RunResult {
+        status,
+        snr: snr_db(msg, &rec),
+        seg: seg_snr_db(msg, &rec),
+        corr: metrics::correlation(msg, &rec),
+        snr_pf,
+    })
+}
+
+/// One transmitter → channel → receiver pass of `msg` sent at `gain`
+/// (the level rule's, `Scale::gain`): what the receiver recovered,
+/// divided by `gain` (the message's own units), and its status.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn transmit(
+    key: &Params,
+    sc: &Scale,
+    coupling: Coupling,
+    pt: &Point,
+    msg: &[f64],
+    gain: f64,
+    fs: f64,
+    extra: Option<&ImpairSpec>,
+    seed: u64,
+) -> Result<(Vec<f64>, RunStatus)> {
     // The same seeded starts as `chaomask-tx --seed s` and
     // `chaomask-rx --seed s+1` (core::link::plan).
     let x0 = master_start(key, BASE_STATE, seed)?;
     let y0 = receiver_start(seed.wrapping_add(1));
     let k = pt.mask.index();
-    let gain = sc.gain(pt.mask, pt.level_db, msg_rms);
     let mut tx = Transmitter {
         master: MasterMap::new(*key, sc.dt, Quant::None, x0),
         mask: pt.mask,
@@ -208,10 +237,6 @@ pub(super) fn run_one(
         }
         at += n;
     }
-    let snr_pf = match pf {
-        Some(f) => snr_db(msg, &f.apply(&rec)),
-        None => f64::NAN,
-    };
     let wire_thr: f64 = if pt.wire_f64 { 1e-9 } else { 1e-5 };
     let thr = wire_thr.max(LOCK_NOISE_FACTOR * (moved2 / lead.max(1) as f64).sqrt());
     // e2_max is infinite, never NaN, for a state gone non-finite; a NaN
@@ -225,11 +250,5 @@ pub(super) fn run_one(
     } else {
         RunStatus::Ok
     };
-    Ok(RunResult {
-        status,
-        snr: snr_db(msg, &rec),
-        seg: seg_snr_db(msg, &rec),
-        corr: metrics::correlation(msg, &rec),
-        snr_pf,
-    })
+    Ok((rec, status))
 }
