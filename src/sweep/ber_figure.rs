@@ -200,7 +200,10 @@ pub(super) fn plot(
         if pts.is_empty() {
             continue;
         }
-        let mut name = format!("M-PAM theory at the nominal noise, {bits} bits/symbol");
+        let mut name = format!(
+            "M-PAM theory at the nominal noise, {}",
+            value_text("bits_per_symbol", &bits.to_string())
+        );
         if several_levels {
             name.push_str(&format!(", masking {level} dB"));
         }
@@ -219,6 +222,9 @@ pub(super) fn plot(
         series,
         hlines: zero_line(zeros),
         log_x: scale == XScale::Log,
+        // Up to a rate of 1, fixed: the legend finds an empty corner
+        // (low SNR, low rate) rather than stretching the log axis.
+        y_range: Some((floor - 0.3, 0.05)),
         y_fmt: Some(pow10_label),
         ..Plot::default()
     };

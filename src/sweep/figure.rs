@@ -122,6 +122,7 @@ pub(super) fn value_text(name: &str, v: &str) -> String {
         "mismatch_param" => format!("error in {v}"),
         "carrier_hz" => format!("carrier {v} Hz"),
         "wire" => format!("{v} wire"),
+        "bits_per_symbol" if v == "1" => "1 bit/symbol".into(),
         "bits_per_symbol" => format!("{v} bits/symbol"),
         "coding" if v == "on" => "RS(255,223) coded".into(),
         "coding" => "no code".into(),
