@@ -12,7 +12,7 @@
 use fec::RsDecoder;
 
 use super::block::{Superblock, Unpacker, pack};
-use super::encode::rs_encoder;
+use super::rs::Parity;
 use super::{Pam, PayloadParams, RS_K, RS_N, RS_PARITY, RS_T};
 
 /// Symbol and bit errors of hard decisions against what was sent.
@@ -91,7 +91,7 @@ pub fn byte_errors(want: &[u8], got: &[u8]) -> (u64, u64) {
 /// symbols are ignored; missing ones count as label 0.
 pub fn decode_residual(params: PayloadParams, sent: &[u8], labels: &[u32]) -> Residual {
     let mut dec = RsDecoder::new_ccsds();
-    let mut enc = rs_encoder();
+    let enc = Parity::new();
     let cap = params.superblock_data();
     let depth = params.depth() as usize;
     let mut r = Residual::default();
@@ -118,8 +118,7 @@ pub fn decode_residual(params: PayloadParams, sent: &[u8], labels: &[u32]) -> Re
             let repaired = match dec.decode(cw, &mut msg) {
                 Ok(0) => true,
                 Ok(_) => {
-                    enc.encode(&msg[..k], &mut check[..n])
-                        .expect("a row holds at most 223 data bytes");
+                    enc.encode(&msg[..k], &mut check[..n]);
                     cw.iter().zip(&check[..n]).filter(|(a, b)| a != b).count() <= RS_T
                 }
                 Err(_) => false,
