@@ -36,10 +36,30 @@ pub const FLOOR_TRIAL: usize = 1 << 16;
 pub const FLOOR_RX_SEED: u64 = 2;
 
 /// Bits per symbol `auto` picks on the sound card, where the floor cannot
-/// be simulated (an unknown path's gain, DC and noise): the rate measured
-/// to come through the test loopback with margin (README, Sealed
-/// transmissions).
-pub const AUDIO_AUTO_BITS: u8 = 3;
+/// be simulated (an unknown path's gain, DC and noise).
+///
+/// Measured through the PulseAudio float32 null-sink loopback
+/// (`.ci/audio-loopback.sh`), the README's speech sample sealed, at the
+/// default −30 dB, one run each: verdict ok, byte-identical and zero wrong
+/// PAM decisions at 5, 6, 7, 8, 9, 10, 12, 13 and 14 bits per symbol,
+/// with a noise floor of 6.3e-7 level units at every width (the f32 sink
+/// and the gain fit; the half spacing at 14 bits is 6.1e-5, 40 dB above
+/// it). The other widths' runs were broken by playback underruns of the
+/// loaded machine (tx stopped, or a glitch desynchronised the stream:
+/// `unrepairable` with a floor near 1), not by the floor:
+///
+/// ```text
+/// cargo build --release --features audio
+/// . .ci/audio-loopback.sh && audio_loopback_up
+/// BITS="1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16" scripts/audio-payload-bits.sh
+/// ```
+///
+/// The loopback is bit-exact, a cable is not: a card's −80 dBFS floor caps
+/// a −30 dB recovery near 43 dB (README, Audio channel), 4.1e-3 level
+/// units, and 5 bits keep the half spacing (1/31) 7.9 of those away
+/// (5.6 with 3 dB margin): 5 is the choice, with 9 bits of margin on the
+/// loopback; ask for more with `--bits-per-symbol N` on a clean path.
+pub const AUDIO_AUTO_BITS: u8 = 5;
 
 /// What a payload carries and where its bytes come from.
 pub struct Prepared {
@@ -289,11 +309,7 @@ pub fn measure_floor(mut t: Trial<'_>) -> Floor {
         msg.clear();
         sent.clear();
         for i in at..at + k {
-            let level = if i < t.lead_in as usize {
-                0.0
-            } else {
-                level()
-            };
+            let level = if i < t.lead_in as usize { 0.0 } else { level() };
             sent.push(level);
             msg.push(level * t.gain);
         }
@@ -306,7 +322,11 @@ pub fn measure_floor(mut t: Trial<'_>) -> Floor {
         for i in 0..k {
             if at + i >= t.lead_in as usize {
                 let d = out[i] / t.gain - sent[i];
-                dev.push(if d.is_finite() { d.abs() } else { f64::INFINITY });
+                dev.push(if d.is_finite() {
+                    d.abs()
+                } else {
+                    f64::INFINITY
+                });
             }
         }
         at += k;
