@@ -263,9 +263,14 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         .as_ref()
         .filter(|_| args.keep_failed)
         .map(|p| failed_name(p));
-    for p in [&args.output, &args.metrics_json, &kept, &args.keep_ciphertext]
-        .into_iter()
-        .flatten()
+    for p in [
+        &args.output,
+        &args.metrics_json,
+        &kept,
+        &args.keep_ciphertext,
+    ]
+    .into_iter()
+    .flatten()
     {
         if p.exists() && !args.force {
             return Err(RxError::Exists(p.clone()));

@@ -80,7 +80,9 @@ impl Scorer<'_> {
                 row.output = Some(path.display().to_string());
             }
             MessageKind::Payload(_) => {
-                anyhow::bail!("attack on a digital payload: not built yet (issue 13, deliverable 6)")
+                anyhow::bail!(
+                    "attack on a digital payload: not built yet (issue 13, deliverable 6)"
+                )
             }
             MessageKind::Text => {
                 let sl = self.t.header.symbol_len as usize;

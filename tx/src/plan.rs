@@ -2,7 +2,9 @@
 //! the time scale, the masking gain, the lead-in and the wire format.
 
 use chaomask_channel::message::{MessageReader, Resampler, WavInfo};
-use chaomask_channel::{Endpoint, Header, ImpairSpec, Impairments, MessageKind, PayloadInfo, WireFormat};
+use chaomask_channel::{
+    Endpoint, Header, ImpairSpec, Impairments, MessageKind, PayloadInfo, WireFormat,
+};
 use chaomask_cli::{Model, finite, read_bounded};
 use chaomask_core::link::{
     AttractorStats, Design, FullScale, LinkPlan, MaskState, MasterMap, Quant, Transmitter,
@@ -131,7 +133,14 @@ impl PayloadChoice<'_> {
         let impairments = match self.impair {
             Some(s) => {
                 let spec: ImpairSpec = s.parse()?;
-                build_impairments(&spec, self.stats, self.mask, gain, self.fs, self.impair_seed)?
+                build_impairments(
+                    &spec,
+                    self.stats,
+                    self.mask,
+                    gain,
+                    self.fs,
+                    self.impair_seed,
+                )?
             }
             None => None,
         };
