@@ -113,6 +113,7 @@ pub struct PayloadSink {
 }
 
 impl PayloadSink {
+    #[allow(clippy::too_many_arguments)] // each is one of the header's or the flags' facts
     pub fn new(
         info: PayloadInfo,
         lead_in: u64,
