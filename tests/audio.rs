@@ -112,6 +112,119 @@ fn text_comes_back_with_zero_bit_errors() {
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&text).unwrap());
 }
 
+/// A fresh age identity in `dir/key`; its public recipient.
+fn keygen(dir: &std::path::Path) -> (std::path::PathBuf, String) {
+    let key = dir.join("key");
+    let o = run(&["keygen", "--out", &s(&key)]);
+    assert!(o.status.success(), "keygen: {}", stderr(&o));
+    let recipient = std::fs::read_to_string(key.join("recipient.txt")).unwrap();
+    (key.join("identity.txt"), recipient.trim().to_string())
+}
+
+/// The rx report's `.payload` fields this file checks, printed.
+fn payload_summary(j: &serde_json::Value) -> String {
+    let p = &j["payload"];
+    format!(
+        "bits per symbol {}, {} bits per sample, verdict {}, uncoded symbol error rate {}, noise floor {}, {} codewords (worst repaired {} bytes)",
+        p["bits_per_symbol"],
+        p["bits_per_sample"],
+        p["verdict"],
+        p["uncoded_symbol_error_rate"],
+        p["noise_floor"],
+        p["codewords"],
+        p["worst_codeword"]
+    )
+}
+
+/// The README's speech sample, sealed to a fresh identity and sent at
+/// `--bits-per-symbol auto` (on the sound card: `AUDIO_AUTO_BITS`),
+/// comes back byte for byte, authenticated, at 3 bits per sample or more
+/// (payload bytes · 8 per sample, code and padding included).
+#[test]
+fn a_sealed_sample_comes_back_byte_identical_at_the_auto_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let (identity, recipient) = keygen(dir.path());
+    let speech = sample("speech-16k-mono-s16.wav");
+    let out = dir.path().join("speech.wav");
+    let j = through_the_loopback(
+        &[
+            "--identity",
+            &s(&identity),
+            "--output",
+            &s(&out),
+            "--reference",
+            &s(&speech),
+        ],
+        &[
+            "--seal",
+            &recipient,
+            "--input",
+            &s(&speech),
+            "--bits-per-symbol",
+            "auto",
+        ],
+    );
+    eprintln!(
+        "sealed speech through the audio loopback: {}",
+        payload_summary(&j)
+    );
+    let p = &j["payload"];
+    assert_eq!(p["verdict"], "ok", "{j}");
+    assert_eq!(p["sealed"], true, "{j}");
+    assert_eq!(p["authenticated"], true, "{j}");
+    assert_eq!(j["identical_to_reference"], true, "{j}");
+    assert_eq!(
+        std::fs::read(&out).unwrap(),
+        std::fs::read(&speech).unwrap()
+    );
+    assert!(num(p, "bits_per_symbol") >= 3.0, "{j}");
+    assert!(num(p, "bits_per_sample") >= 3.0, "{j}");
+}
+
+/// Zero residual errors over 20 seeds (tx `--seed` S, rx `--seed`
+/// S + 1000) at the auto rate: a short seeded random file, unsealed, each
+/// run byte-identical with a clean verdict.
+#[test]
+fn a_short_file_has_zero_residual_errors_over_20_seeds() {
+    use rand::{Rng, SeedableRng};
+    let dir = tempfile::tempdir().unwrap();
+    let file_seed = 13u64;
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(file_seed);
+    let mut bytes = vec![0u8; 3000];
+    rng.fill_bytes(&mut bytes);
+    let input = dir.path().join("random.bin");
+    std::fs::write(&input, &bytes).unwrap();
+    eprintln!("random file: {} bytes from seed {file_seed}", bytes.len());
+    for seed in 1..=20u64 {
+        let out = dir.path().join(format!("out-{seed}.bin"));
+        let (txs, rxs) = (seed.to_string(), (seed + 1000).to_string());
+        let j = through_the_loopback(
+            &[
+                "--seed",
+                &rxs,
+                "--output",
+                &s(&out),
+                "--reference",
+                &s(&input),
+            ],
+            &[
+                "--as-bytes",
+                "--input",
+                &s(&input),
+                "--bits-per-symbol",
+                "auto",
+                "--seed",
+                &txs,
+            ],
+        );
+        eprintln!("tx seed {txs}, rx seed {rxs}: {}", payload_summary(&j));
+        assert_eq!(j["payload"]["verdict"], "ok", "seed {seed}: {j}");
+        assert_eq!(j["identical_to_reference"], true, "seed {seed}: {j}");
+        assert_eq!(std::fs::read(&out).unwrap(), bytes, "seed {seed}");
+        assert!(num(&j["payload"], "bits_per_symbol") >= 3.0, "{j}");
+    }
+}
+
 #[test]
 fn a_silent_input_is_a_clear_error() {
     require_loopback();
