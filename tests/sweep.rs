@@ -538,7 +538,10 @@ fn payload_bit_error_rates_follow_the_pam_theory() {
             p["sigma"].as_f64().unwrap(),
             p["sigma_nominal"].as_f64().unwrap(),
         );
-        assert!((sg / nominal - 1.0).abs() < 0.01, "sigma {sg} vs {nominal}: {p}");
+        assert!(
+            (sg / nominal - 1.0).abs() < 0.01,
+            "sigma {sg} vs {nominal}: {p}"
+        );
         if (1e-5..=1e-1).contains(&theory) {
             assert!(
                 ber > theory / 2.0 && ber < theory * 2.0,
@@ -549,7 +552,11 @@ fn payload_bit_error_rates_follow_the_pam_theory() {
         let coded = p["coding"].as_bool().unwrap();
         if !coded {
             // 65536 bytes fill whole symbols at 1 and 4 bits: no pad bits
-            assert_eq!(count(p, "residual_bit_errors"), count(p, "bit_errors"), "{p}");
+            assert_eq!(
+                count(p, "residual_bit_errors"),
+                count(p, "bit_errors"),
+                "{p}"
+            );
             assert_eq!(count(p, "data_bits"), count(p, "coded_bits"), "{p}");
         } else if theory < 2e-3 {
             assert_eq!(count(p, "residual_bit_errors"), 0, "{p}");
@@ -560,13 +567,19 @@ fn payload_bit_error_rates_follow_the_pam_theory() {
         }
     }
     // k = 1 at 32..42 dB and k = 4 at 50..58 dB (theory 1e-1 to 3e-5)
-    assert!(compared >= 12, "only {compared} points between 1e-1 and 1e-5");
+    assert!(
+        compared >= 12,
+        "only {compared} points between 1e-1 and 1e-5"
+    );
     for f in ["sweep.csv", "sweep-runs.csv", "sweep.svg", "sweep.png"] {
         assert!(dir.path().join(f).exists(), "{f}");
     }
     let runs = std::fs::read_to_string(dir.path().join("sweep-runs.csv")).unwrap();
     assert!(runs.contains("sigma_nominal = Pam::rms"), "{runs}");
-    assert!(runs.lines().any(|l| l.starts_with("point,rep,seed,payload_seed,")));
+    assert!(
+        runs.lines()
+            .any(|l| l.starts_with("point,rep,seed,payload_seed,"))
+    );
 }
 
 /// A sharded payload sweep merges into exactly the single run; bad

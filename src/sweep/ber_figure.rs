@@ -88,7 +88,10 @@ pub(super) fn plot(
     };
     let scale = x_scale(Some(xa), req)?;
     if scale == XScale::LogAbs {
-        anyhow::bail!("--log-x: a payload sweep's x axis `{}` must be positive", xa.name);
+        anyhow::bail!(
+            "--log-x: a payload sweep's x axis `{}` must be positive",
+            xa.name
+        );
     }
     let x = |s: &PayloadSummary| s.values[xa.name].parse::<f64>().unwrap_or(f64::NAN);
     let mut groups: Vec<(String, Vec<&PayloadSummary>)> = Vec::new();
@@ -170,7 +173,9 @@ pub(super) fn plot(
     let xs: Vec<f64> = summary.iter().map(x).filter(|v| v.is_finite()).collect();
     let (x0, x1) = xs
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
     for ((bits, level), pts) in curves.iter_mut() {
         let pam = Pam::new(*bits)?;
         let level_db: f64 = level.parse().unwrap_or(-30.0);
@@ -229,11 +234,7 @@ pub(super) fn plot(
         ..Plot::default()
     };
     let row = Row(vec![
-        panel(
-            format!("Uncoded bit error rate vs {q}"),
-            raw,
-            raw_zero,
-        ),
+        panel(format!("Uncoded bit error rate vs {q}"), raw, raw_zero),
         panel(
             "Residual bit error rate after decoding".to_string(),
             residual,

@@ -131,7 +131,8 @@ pub(super) fn parse_axis(s: &str) -> Result<Axis> {
             }
             ("bits_per_symbol", Value::Num(b))
                 if !(b.fract() == 0.0
-                    && (1.0..=f64::from(chaomask_core::payload::MAX_BITS_PER_SYMBOL)).contains(b)) =>
+                    && (1.0..=f64::from(chaomask_core::payload::MAX_BITS_PER_SYMBOL))
+                        .contains(b)) =>
             {
                 return Err(bad(format!(
                     "bits per symbol {b} must be a whole number from 1 to {}",

@@ -88,7 +88,8 @@ pub(super) fn summarise(
     }
     let int = |r: &RunRow, name: &str| r.fields[col(name)].parse::<u64>().unwrap_or(0);
     let float = |r: &RunRow, name: &str| r.fields[col(name)].parse::<f64>().unwrap_or(f64::NAN);
-    let status = |r: &RunRow| RunStatus::parse(&r.fields[col("status")]).unwrap_or(RunStatus::Diverged);
+    let status =
+        |r: &RunRow| RunStatus::parse(&r.fields[col("status")]).unwrap_or(RunStatus::Diverged);
     let mut summary = Vec::new();
     for (p, all) in &by_point {
         let count = |s: RunStatus| all.iter().filter(|r| status(r) == s).count();
@@ -116,7 +117,13 @@ pub(super) fn summarise(
         let bits = pt.bits_per_symbol.expect("a payload point");
         let pam = Pam::new(bits)?;
         let sum = |name: &str| rs.iter().map(|r| int(r, name)).sum::<u64>();
-        let ratio = |a: u64, b: u64| if b == 0 { f64::NAN } else { a as f64 / b as f64 };
+        let ratio = |a: u64, b: u64| {
+            if b == 0 {
+                f64::NAN
+            } else {
+                a as f64 / b as f64
+            }
+        };
         let (symbols, symbol_errors) = (sum("symbols"), sum("symbol_errors"));
         let (coded_bits, bit_errors) = (sum("coded_bits"), sum("bit_errors"));
         let (data_bits, residual_bit_errors) = (sum("data_bits"), sum("residual_bit_errors"));

@@ -150,7 +150,9 @@ mod tests {
     }
 
     fn data(len: usize) -> Vec<u8> {
-        (0..len).map(|i| ((i * 131 + 7) % 251) as u8 ^ (i >> 8) as u8).collect()
+        (0..len)
+            .map(|i| ((i * 131 + 7) % 251) as u8 ^ (i >> 8) as u8)
+            .collect()
     }
 
     #[test]
