@@ -246,6 +246,13 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     let rec = out.file("recovered-tcp.wav");
     let rec_file = out.file("recovered-file.wav");
     let rec_text = out.file("recovered.txt");
+    let rec_sealed = out.file("recovered-sealed.wav");
+    // A receiver identity for the sealed row, made for this run only.
+    let keys = tempfile::tempdir().context("a temporary folder for the demo's identity")?;
+    let identity = keys.path().join("identity.txt");
+    let (id, recipient) = chaomask_seal::keygen();
+    chaomask_seal::write_identity_file(&identity, &id)?;
+    let recipient = recipient.to_string();
     let tx_file = out.file("transmission.wav");
     let wrong_key = out.file("wrong-key.toml");
     // tx and rx run the default preset; the wrong key is it with c + 1 %.
@@ -322,6 +329,20 @@ pub fn run(a: &DemoArgs) -> Result<()> {
                 "--force",
             ]),
             v(&["--text-file", &s(&text)]),
+            &tcp,
+        ),
+        (
+            "speech sealed with age, TCP, as a payload",
+            v(&[
+                "--identity",
+                &s(&identity),
+                "--output",
+                &s(&rec_sealed),
+                "--reference",
+                &s(&speech),
+                "--force",
+            ]),
+            v(&["--input", &s(&speech), "--seal", &recipient]),
             &tcp,
         ),
         (
@@ -405,17 +426,18 @@ pub fn run(a: &DemoArgs) -> Result<()> {
     }
     println!();
     println!(
-        "files: {}, {}, {}, {}",
+        "files: {}, {}, {}, {}, {}",
         s(&rec),
         s(&rec_file),
         s(&rec_text),
+        s(&rec_sealed),
         s(&tx_file)
     );
     if a.report {
         crate::report::for_demo(&tx_file, &speech, &out.file("report"), a.force, a.verbosity)?;
     }
     println!(
-        "chaotic masking is not encryption: see `chaomask attack` and the README's Security section."
+        "chaotic masking is not encryption (see `chaomask attack` and the README's Security section); the sealed row is: age (X25519, ChaCha20-Poly1305) under the chaos."
     );
     Ok(())
 }
