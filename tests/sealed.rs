@@ -383,3 +383,44 @@ fn the_kept_ciphertext_opens_with_the_reference_age_command() {
     );
     assert_opened(&json);
 }
+
+/// The rate targets with zero residual errors over 20 seeds on
+/// each wire: at least 12 bits a sample on the f32 file, 5 on the 16-bit
+/// file (a short random file, unsealed, so the seeds are the link's; the
+/// transmitter's `--seed` moves the master's start, the receiver's its
+/// slave's).
+#[test]
+fn twenty_seeds_each_have_zero_residual_errors_at_the_rate_targets() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("r.bin");
+    std::fs::write(&input, random_bytes(30_000, 7)).unwrap();
+    for (format, min_rate) in [("f32", 12.0), ("pcm16", 5.0)] {
+        let mut worst = 0u64;
+        for seed in 1..=20u32 {
+            let t = dir.path().join(format!("{format}-{seed}.wav"));
+            let tx_seed = seed.to_string();
+            let rx_seed = (1000 + seed).to_string();
+            tx_to_file(
+                &t,
+                &[
+                    "--input",
+                    &s(&input),
+                    "--as-bytes",
+                    "--format",
+                    format,
+                    "--seed",
+                    &tx_seed,
+                ],
+            );
+            let json = rx_from_file(&t, &["--reference", &s(&input), "--seed", &rx_seed]);
+            let p = payload(&json);
+            assert_eq!(p["verdict"], "ok", "{format} seed {seed}: {json}");
+            assert_eq!(json["bit_errors"], 0, "{format} seed {seed}: {json}");
+            let bps = p["bits_per_sample"].as_f64().unwrap();
+            assert!(bps >= min_rate, "{format} seed {seed}: {bps}: {json}");
+            worst = worst.max(p["worst_codeword"].as_u64().unwrap());
+            std::fs::remove_file(&t).unwrap();
+        }
+        eprintln!("{format}: 20 seeds, zero residual errors; most bytes repaired in one codeword {worst} (of 16)");
+    }
+}
