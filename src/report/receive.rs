@@ -45,7 +45,11 @@ pub(super) fn receive(
         MessageKind::Audio => "recovered.wav",
         MessageKind::Text => "recovered.txt",
         MessageKind::Payload(_) => {
-            anyhow::bail!("a report of a digital payload transmission: not built yet (issue 13)")
+            anyhow::bail!(
+                "{}: a digital payload transmission ({}); the report covers audio and analog text (--symbol-len) transmissions: for a payload, chaomask-rx --json reports its decoding (.payload) and chaomask attack what an eavesdropper gets",
+                path.display(),
+                h.kind.name()
+            )
         }
     };
     let output = dir.join(name);
