@@ -17,7 +17,9 @@
 
 use arbitrary::{Arbitrary, Unstructured};
 use bytes::BytesMut;
-use chaomask_channel::{Frame, Header, LinkDesign, MessageKind, WireFormat};
+use chaomask_channel::{
+    Frame, Header, LinkDesign, MessageKind, PayloadContent, PayloadInfo, WireFormat,
+};
 use libfuzzer_sys::fuzz_target;
 
 /// A float the fuzzer can steer into a range.
@@ -87,11 +89,27 @@ struct Fields {
     orig_len: u64,
     held: bool,
     design: Float,
+    /// A digital payload (wire v3) instead of audio or text.
+    payload: bool,
+    bits_per_symbol: u8,
+    depth: u16,
+    content: u8,
 }
 
 impl Fields {
     fn header(&self) -> Header {
-        let kind = if self.text {
+        let kind = if self.payload {
+            MessageKind::Payload(PayloadInfo {
+                bits_per_symbol: self.bits_per_symbol,
+                depth: self.depth,
+                len: self.orig_len,
+                content: match self.content % 3 {
+                    0 => PayloadContent::Text,
+                    1 => PayloadContent::File,
+                    _ => PayloadContent::Age,
+                },
+            })
+        } else if self.text {
             MessageKind::Text
         } else {
             MessageKind::Audio
@@ -104,6 +122,11 @@ impl Fields {
                 MessageKind::Audio => (self.orig_len as f64 * f64::from(self.sample_rate)
                     / f64::from(self.orig_sample_rate.max(1)))
                 .round() as u64,
+                MessageKind::Payload(p) => {
+                    chaomask_core::payload::PayloadParams::new(p.bits_per_symbol, p.depth)
+                        .map(|q| q.symbol_count(p.len.min(1 << 40)))
+                        .unwrap_or(0)
+                }
             }
         };
         Header {
