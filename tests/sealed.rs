@@ -421,6 +421,8 @@ fn twenty_seeds_each_have_zero_residual_errors_at_the_rate_targets() {
             worst = worst.max(p["worst_codeword"].as_u64().unwrap());
             std::fs::remove_file(&t).unwrap();
         }
-        eprintln!("{format}: 20 seeds, zero residual errors; most bytes repaired in one codeword {worst} (of 16)");
+        eprintln!(
+            "{format}: 20 seeds, zero residual errors; most bytes repaired in one codeword {worst} (of 16)"
+        );
     }
 }
