@@ -139,6 +139,10 @@ fn differentiation_attack_and_text_bits_on_x3_masked_text() {
         &[
             "--text-file",
             &s(&sample("message.txt")),
+            // Analog ±1 text symbols, the text mode this test is about
+            // (without --symbol-len text goes as a digital payload).
+            "--symbol-len",
+            "64",
             "--mask",
             "x3",
             "--format",
@@ -159,4 +163,167 @@ fn attack_refuses_a_network_endpoint() {
     assert!(!o.status.success());
     let e = stderr(&o);
     assert!(e.contains("transmission file"), "{e}");
+}
+
+/// A tx of `tx_args` to a file, then `attack --json` on it with
+/// `attack_args`; (report, out folder, temp dir kept alive).
+fn attack_payload(
+    tx_args: &[&str],
+    attack_args: &[&str],
+) -> (serde_json::Value, std::path::PathBuf, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("t.wav");
+    tx_to_file(&file, tx_args);
+    let to = format!("file:{}", s(&file));
+    let out = dir.path().join("out");
+    let out_s = s(&out);
+    let mut args = vec!["attack", "--from", &to, "--out", &out_s, "--json"];
+    args.extend_from_slice(attack_args);
+    let o = run(&args);
+    assert!(o.status.success(), "attack failed: {}", stderr(&o));
+    (
+        serde_json::from_slice(&o.stdout).expect("attack JSON"),
+        out,
+        dir,
+    )
+}
+
+fn payload_row<'a>(v: &'a serde_json::Value, name: &str) -> &'a serde_json::Value {
+    v["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["name"] == name)
+        .map(|r| &r["payload"])
+        .unwrap_or_else(|| panic!("no row {name} in {v}"))
+}
+
+#[test]
+fn key_search_reads_a_sealed_payload_and_gets_only_ciphertext() {
+    // Seeds: key draws --fit-seed 1, receivers --seed 2 (the default);
+    // age's file key and ephemeral share, and the random identity the
+    // attack tries, come from the OS (its recipient is in the report).
+    eprintln!("seeds: fit-seed 1, receiver seed 2; age randomness from the OS");
+    let keys = tempfile::tempdir().unwrap();
+    let k = keys.path().join("k");
+    let o = run(&["keygen", "--out", &s(&k)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let recipient = std::fs::read_to_string(k.join("recipient.txt")).unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    let plain = std::fs::read(&speech).unwrap();
+    assert!(plain.len() >= 100_000);
+    let (v, out, _dir) = attack_payload(
+        &["--input", &s(&speech), "--seal", recipient.trim()],
+        &[
+            "--reference",
+            &s(&speech),
+            "--fit-starts",
+            "200",
+            "--fit-seed",
+            "1",
+        ],
+    );
+    assert_eq!(v["kind"], "sealed", "{v}");
+    let p = &v["payload"];
+    eprintln!("payload report: {p:#}");
+    // The search finds the chaos key and reads every symbol: the
+    // ciphertext, decoded whole.
+    assert_eq!(v["multi_start"]["found"], true, "{v}");
+    let ms = payload_row(&v, "multi-start-key");
+    assert_eq!(ms["decoded"], true, "{ms}");
+    assert_eq!(payload_row(&v, "legitimate")["decoded"], true, "{v}");
+    // Its wrong decisions (against the symbols sent) are the few the code
+    // repaired (measured 1.6e-4, as the real receiver's).
+    assert!(num(ms, "symbol_error_rate_vs_sent") < 1e-3, "{ms}");
+    assert_eq!(
+        num(ms, "symbol_errors_vs_sent"),
+        num(ms, "uncoded_symbol_error_rate") * num(ms, "symbols_decoded"),
+        "{ms}"
+    );
+    // Without the key the plain attacks do not.
+    assert_eq!(payload_row(&v, "no-attack")["decoded"], false, "{v}");
+    assert_eq!(p["best_row_decoded"], true, "{p}");
+    let got = std::fs::read(out.join("recovered.age")).unwrap();
+    assert_eq!(got.len() as f64, num(p, "bytes"), "{p}");
+    assert_eq!(got.len() as f64, num(p, "recovered_bytes"), "{p}");
+    // It is the real age file: the identity opens it to the sample.
+    let id = chaomask_seal::read_identity_file(&k.join("identity.txt")).unwrap();
+    let mut opened = Vec::new();
+    chaomask_seal::open_with(&id, &got[..], &mut opened).unwrap();
+    assert_eq!(
+        opened, plain,
+        "the recovered age file does not open to the sample"
+    );
+
+    let sealed = &p["sealed"];
+    // 315 218 plaintext bytes: measured 7.99944 bits/byte for the
+    // ciphertext (uniform bytes of that length: 8 - 0.00058), the WAV's
+    // own 6.7; correlation within a few 1/sqrt(n) = 0.0018 of 0.
+    let h = num(sealed, "ciphertext_entropy_bits_per_byte");
+    assert!(h > 7.9, "{sealed}");
+    assert!(
+        num(sealed, "plaintext_entropy_bits_per_byte") < h,
+        "{sealed}"
+    );
+    let r = num(sealed, "correlation_with_plaintext");
+    assert!(r.abs() < 0.01, "{sealed}");
+    assert!(num(sealed, "correlation_sigma") < 0.002, "{sealed}");
+    assert_eq!(sealed["open_failed"], true, "{sealed}");
+    assert_eq!(sealed["wrong_identity"], true, "{sealed}");
+    assert!(
+        sealed["open_with_random_identity"]
+            .as_str()
+            .unwrap()
+            .starts_with("wrong identity"),
+        "{sealed}"
+    );
+    let st = sealed["stanzas"].as_array().unwrap();
+    let x: Vec<_> = st.iter().filter(|s| s["kind"] == "X25519").collect();
+    assert_eq!(x.len(), 1, "{sealed}");
+    assert_eq!(x[0]["arg_bytes"], serde_json::json!([32]), "{sealed}");
+    assert!(!String::from_utf8_lossy(&got).contains(recipient.trim()));
+}
+
+#[test]
+fn key_search_reads_an_unsealed_payload_in_the_clear() {
+    eprintln!("seeds: fit-seed 1, receiver seed 2");
+    let speech = sample("speech-16k-mono-s16.wav");
+    let (v, out, dir) = attack_payload(
+        &["--input", &s(&speech), "--as-bytes"],
+        &[
+            "--reference",
+            &s(&speech),
+            "--fit-starts",
+            "200",
+            "--fit-seed",
+            "1",
+        ],
+    );
+    assert_eq!(v["kind"], "payload-file", "{v}");
+    let p = &v["payload"];
+    eprintln!("payload report: {p:#}");
+    let ms = payload_row(&v, "multi-start-key");
+    assert_eq!(ms["decoded"], true, "{ms}");
+    assert_eq!(num(ms, "byte_errors"), 0.0, "{ms}");
+    assert_eq!(p["identical_to_reference"], true, "{p}");
+    assert!(p["sealed"].is_null(), "{p}");
+    let got = std::fs::read(out.join("recovered.bin")).unwrap();
+    assert_eq!(got, std::fs::read(&speech).unwrap());
+    assert_eq!(payload_row(&v, "no-attack")["decoded"], false, "{v}");
+
+    // A reference longer than the payload is not the file sent.
+    let to = format!("file:{}", s(&dir.path().join("t.wav")));
+    let long = s(&sample("speech-long-16k-mono-s16.wav"));
+    let o = run(&[
+        "attack",
+        "--from",
+        &to,
+        "--reference",
+        &long,
+        "--out",
+        &s(&dir.path().join("o2")),
+    ]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("longer than the") && e.contains(&long), "{e}");
 }

@@ -23,9 +23,15 @@
 //! Beside them: the legitimate receiver with the right key, and "no
 //! attack" (s / gain itself) for scale.
 //!
+//! On a digital payload (issue 13) every estimate goes through the payload
+//! decoder the header describes; the best key-free row's bytes are written
+//! out (`recovered.age` when sealed: public ciphertext) and, sealed,
+//! examined for what they give without the identity (`payload.rs`).
+//!
 //! Layout: `read.rs` reads the transmission file, `score.rs` scores an
-//! estimate and writes it out, `report.rs` holds the report and prints it;
-//! the command and its flags are here.
+//! estimate and writes it out, `payload.rs` decodes a payload estimate and
+//! examines a recovered age file, `report.rs` holds the report and prints
+//! it; the command and its flags are here.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -47,6 +53,7 @@ use clap::Args;
 use crate::model::ModelArgs;
 use crate::out::OutDir;
 
+mod payload;
 pub(crate) mod read;
 mod report;
 mod score;
@@ -55,7 +62,7 @@ use read::read_transmission;
 pub use report::{AttackReport, FitReport};
 use report::{print_report, wire_name};
 pub use score::Row;
-use score::{Reference, Scorer, to_original};
+use score::{PayloadRun, Reference, Scorer, to_original};
 
 #[derive(Args, Debug)]
 pub struct AttackArgs {
@@ -204,15 +211,16 @@ pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> R
         (Some(p), MessageKind::Text) => Reference::Text(
             chaomask_cli::read_bounded(p, text::MAX_TEXT_BYTES as u64)?.into_bytes(),
         ),
-        (Some(_), MessageKind::Payload(_)) => {
-            bail!("attack on a digital payload: not built yet (issue 13, deliverable 6)")
+        (Some(p), MessageKind::Payload(info)) => {
+            Reference::Payload(payload::read_reference(p, &info)?)
         }
     };
     let out = OutDir::open(out, force)?;
-    let sc = Scorer {
+    let mut sc = Scorer {
         t: &t,
         reference,
         out,
+        payload: PayloadRun::default(),
     };
     let y0 = chaomask_core::link::receiver_start(args.seed);
 
@@ -427,6 +435,7 @@ pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> R
         None
     };
 
+    let payload = sc.payload_report(&mut rows)?;
     let report = AttackReport {
         from: args.from.clone(),
         kind: h.kind.name().into(),
@@ -447,6 +456,7 @@ pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> R
         detrend_hz: args.detrend_hz,
         fit: fit_report,
         multi_start: multi,
+        payload,
         rows,
     };
     let out = sc.out;

@@ -8,6 +8,7 @@ use chaomask_core::Params;
 use chaomask_core::eavesdrop::MultiStart;
 use chaomask_core::eavesdrop::search::to_vec6;
 
+use super::payload::PayloadReport;
 use super::score::Row;
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -51,6 +52,9 @@ pub struct AttackReport {
     pub detrend_hz: f64,
     pub fit: Option<FitReport>,
     pub multi_start: Option<MultiStart>,
+    /// A digital payload: the best key-free row's bytes and, sealed, what
+    /// they give the eavesdropper.
+    pub payload: Option<PayloadReport>,
     pub rows: Vec<Row>,
 }
 
@@ -138,5 +142,66 @@ pub(super) fn print_report(r: &AttackReport, out: &Path) {
             m.sync_error
         );
     }
+    if let Some(p) = &r.payload {
+        print_payload(p);
+    }
     println!("  recovered messages in {}", out.display());
+}
+
+fn print_payload(p: &PayloadReport) {
+    println!(
+        "  payload: {}, {} bytes, {} bits per symbol, interleaver depth {}",
+        p.content, p.bytes, p.bits_per_symbol, p.depth
+    );
+    let Some(best) = &p.best_row else {
+        println!("    no key-free row recovered a byte");
+        return;
+    };
+    println!(
+        "    best key-free row: {best}, {} ({} bytes) -> {}",
+        if p.best_row_decoded {
+            "decoded whole"
+        } else {
+            "not decoded whole"
+        },
+        p.recovered_bytes,
+        p.recovered.as_deref().unwrap_or("-")
+    );
+    if let Some(e) = p.byte_errors {
+        println!(
+            "    against the reference: {e} bytes differ{}",
+            if e == 0 {
+                ": the chaos layer kept nothing from the eavesdropper"
+            } else {
+                ""
+            }
+        );
+    }
+    let Some(s) = &p.sealed else {
+        return;
+    };
+    println!(
+        "    ciphertext byte entropy {:.5} bits/byte (uniform bytes of this length: 8 - {:.5}){}",
+        s.ciphertext_entropy_bits_per_byte,
+        s.uniform_entropy_bias_bits,
+        match s.plaintext_entropy_bits_per_byte {
+            Some(h) => format!("; the plaintext's {h:.5}"),
+            None => String::new(),
+        }
+    );
+    if let (Some(c), Some(n), Some(sigma)) = (
+        s.correlation_with_plaintext,
+        s.correlation_bytes,
+        s.correlation_sigma,
+    ) {
+        println!(
+            "    correlation with the plaintext {c:+.5} over {n} bytes (independent bytes: sigma {sigma:.5})"
+        );
+    }
+    println!("    age header: {}", s.header_reveals);
+    println!(
+        "    opened with a fresh random identity ({}): {}",
+        s.random_identity_recipient, s.open_with_random_identity
+    );
+    println!("    {}", s.note);
 }
