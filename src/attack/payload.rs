@@ -496,14 +496,30 @@ mod tests {
         assert_eq!(d.row.uncoded_symbol_error_rate, Some(0.0));
         let sent = sent_labels(&info, &bytes).unwrap();
         assert_eq!(symbol_errors(&sent, &d.labels), 0);
-        // Levels flipped in sign: every decision but the symmetric ones wrong.
+        // Levels flipped in sign: every decision wrong (index i -> M-1-i
+        // flips the Gray label's top bit), so every byte is XORed with
+        // 0x88; a constant vector is a codeword of this RS code, so the
+        // full-length codewords "decode" with nothing repaired, to wrong
+        // bytes. Only the shortened tail (its implicit zeros are not
+        // XORed) fails. The code checks nothing more: only age's
+        // authentication (sealed) catches this.
         let neg: Vec<f64> = lv.iter().map(|v| -v).collect();
         let d = decode(&info, &neg).unwrap();
         assert!(!d.row.decoded);
         assert!(d.row.why.as_deref().unwrap().contains("beyond repair"));
+        let full = 2 * p.superblock_data();
+        assert_eq!(d.row.bytes_recovered, full as u64);
+        assert!(d.bytes.iter().zip(&bytes).all(|(a, b)| a ^ b == 0x88));
+        assert_eq!(d.row.uncoded_symbol_error_rate, Some(0.0));
+        assert_eq!(symbol_errors(&sent, &d.labels), sent.len() as u64);
+        // Garbage levels (a fixed pseudo-random sequence) decode nothing.
+        let junk: Vec<f64> = (0..lv.len())
+            .map(|i| ((i as f64 * 0.618_034).fract() * 2.0 - 1.0))
+            .collect();
+        let d = decode(&info, &junk).unwrap();
+        assert!(!d.row.decoded);
         assert_eq!(d.row.bytes_recovered, 0);
         assert_eq!(d.row.uncoded_symbol_error_rate, None);
-        assert!(symbol_errors(&sent, &d.labels) > sent.len() as u64 / 2);
         // A diverged receiver (NaN: the lowest level, label 0) gives zero
         // bytes, and the all-zero word is a codeword: "decoded", flagged.
         let d = decode(&info, &vec![f64::NAN; lv.len()]).unwrap();
