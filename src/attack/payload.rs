@@ -514,7 +514,7 @@ mod tests {
         assert_eq!(symbol_errors(&sent, &d.labels), sent.len() as u64);
         // Garbage levels (a fixed pseudo-random sequence) decode nothing.
         let junk: Vec<f64> = (0..lv.len())
-            .map(|i| ((i as f64 * 0.618_034).fract() * 2.0 - 1.0))
+            .map(|i| (i as f64 * 0.618_034).fract() * 2.0 - 1.0)
             .collect();
         let d = decode(&info, &junk).unwrap();
         assert!(!d.row.decoded);
