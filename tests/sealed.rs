@@ -426,3 +426,23 @@ fn twenty_seeds_each_have_zero_residual_errors_at_the_rate_targets() {
         );
     }
 }
+
+/// A wrong chaos key on an unsealed payload: its receiver diverges or
+/// runs sign-flipped, and its decisions (all zeros, or a constant
+/// pattern) are valid RS codewords; the SHA-256 that closes every payload
+/// is what refuses them. Not locked (exit 6), nothing written.
+#[test]
+fn a_wrong_key_on_an_unsealed_payload_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = sample("speech-16k-mono-s16.wav");
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&input), "--as-bytes"]);
+    let out = dir.path().join("out.bin");
+    let json = rx_from_file_expect(&t, &["--preset", "linz-sprott", "--output", &s(&out)], 6);
+    let p = payload(&json);
+    assert!(
+        p["verdict"] == "digest-mismatch" || p["verdict"] == "unrepairable",
+        "{json}"
+    );
+    assert_nothing_written(dir.path(), &["out.bin"]);
+}

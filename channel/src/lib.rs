@@ -60,8 +60,8 @@ pub use endpoint::Endpoint;
 pub use error::ChannelError;
 pub use frame::{
     Crc, Data, End, Frame, FrameError, Header, LinkDesign, MAX_FRAME_BYTES, MAX_PAIRS_PER_FRAME,
-    MAX_PAYLOAD_BYTES, MessageKind, PayloadContent, PayloadInfo, SampleKind, VERSION, WireFormat,
-    pcm16_quantize, pcm16_value,
+    MAX_PAYLOAD_BYTES, MessageKind, PAYLOAD_DIGEST_LEN, PayloadContent, PayloadDigest, PayloadInfo,
+    SampleKind, VERSION, WireFormat, pcm16_quantize, pcm16_value,
 };
 pub use impair::{
     ImpairContext, ImpairError, ImpairErrorKind, ImpairSpec, Impairments, PacketFate,

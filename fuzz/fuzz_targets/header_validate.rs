@@ -124,7 +124,7 @@ impl Fields {
                 .round() as u64,
                 MessageKind::Payload(p) => {
                     chaomask_core::payload::PayloadParams::new(p.bits_per_symbol, p.depth)
-                        .map(|q| q.symbol_count(p.len.min(1 << 40)))
+                        .map(|q| q.symbol_count(p.len.min(1 << 40) + 32))
                         .unwrap_or(0)
                 }
             }

@@ -98,7 +98,7 @@ impl Evidence {
             Some(Verdict::Ok) => return Outcome::Ok,
             Some(Verdict::WrongKey) => return Outcome::WrongKey,
             Some(Verdict::AuthenticationFailed) => return Outcome::Integrity,
-            Some(Verdict::Unrepairable) | None => {}
+            Some(Verdict::Unrepairable) | Some(Verdict::DigestMismatch) | None => {}
         }
         if self.lost > 0 {
             Outcome::Incomplete

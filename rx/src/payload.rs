@@ -11,7 +11,7 @@ use std::fs::File;
 use std::io::{self, BufReader, BufWriter, Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use chaomask_channel::{PayloadContent, PayloadInfo};
+use chaomask_channel::{PAYLOAD_DIGEST_LEN, PayloadContent, PayloadDigest, PayloadInfo};
 use chaomask_core::payload::{DecodeStats, Pam, PayloadDecoder, PayloadError};
 use chaomask_seal::{Identity, Key, SealError, SecretString};
 use serde::Serialize;
@@ -42,6 +42,10 @@ pub enum Verdict {
     Ok,
     /// A codeword had more errors than the code repairs.
     Unrepairable,
+    /// Every codeword decoded, but not to what was sent: the bytes' SHA-256
+    /// differs from the one that closes the payload (a wrong key's output
+    /// can be a valid codeword: all zeros, or a constant pattern).
+    DigestMismatch,
     /// age refused the file: altered, truncated or not an age file.
     AuthenticationFailed,
     /// Sealed to another recipient, or another passphrase.
@@ -104,6 +108,10 @@ pub struct PayloadSink {
     levels: Vec<f64>,
     bytes: Vec<u8>,
     spool: BufWriter<File>,
+    /// Bytes of the payload decoded so far (the digest trailer after).
+    decoded: u64,
+    digest: PayloadDigest,
+    trailer: Vec<u8>,
     dev2: f64,
     devn: u64,
     output: Option<PathBuf>,
@@ -152,12 +160,15 @@ impl PayloadSink {
             inv_gain: 1.0 / gain,
             info,
             pam: params.pam(),
-            decoder: Some(PayloadDecoder::new(params, info.len)),
+            decoder: Some(PayloadDecoder::new(params, info.coded_len())),
             stats: DecodeStats::default(),
             failure: None,
             levels: Vec::new(),
             bytes: Vec::new(),
             spool: BufWriter::with_capacity(1 << 18, spool),
+            decoded: 0,
+            digest: PayloadDigest::new(),
+            trailer: Vec::with_capacity(PAYLOAD_DIGEST_LEN as usize),
             dev2: 0.0,
             devn: 0,
             output: output.map(Path::to_path_buf),
@@ -190,7 +201,16 @@ impl PayloadSink {
                 self.decoder = None;
             }
         }
-        self.spool.write_all(&self.bytes).map_err(RxError::Spool)?;
+        let room = self
+            .info
+            .len
+            .saturating_sub(self.decoded)
+            .min(self.bytes.len() as u64) as usize;
+        let (content, trailer) = self.bytes.split_at(room);
+        self.digest.update(content);
+        self.spool.write_all(content).map_err(RxError::Spool)?;
+        self.trailer.extend_from_slice(trailer);
+        self.decoded += room as u64;
         Ok(())
     }
 
@@ -231,11 +251,14 @@ impl PayloadSink {
             plaintext_bytes: None,
             ciphertext: None,
         };
+        let digest_ok = self.failure.is_none()
+            && self.trailer.len() as u64 == PAYLOAD_DIGEST_LEN
+            && self.trailer[..] == self.digest.clone().finish()[..];
         let mut f = Finished::default();
         // A text's integrity check, as scripts of the analog text mode read
         // it: for a payload text, that it decoded whole.
         if self.info.content == PayloadContent::Text {
-            f.scores.text_crc_ok = Some(self.failure.is_none());
+            f.scores.text_crc_ok = Some(digest_ok);
         }
         if let Some(e) = &self.failure {
             report.verdict = Verdict::Unrepairable;
@@ -243,6 +266,24 @@ impl PayloadSink {
                 format!("authentication failed: {e}")
             } else {
                 e.to_string()
+            });
+            if sealed {
+                report.authenticated = Some(false);
+            }
+            f.notes.push(format!(
+                "{}; nothing written",
+                report.why.as_deref().unwrap_or_default()
+            ));
+            f.payload = Some(report);
+            return Ok(f);
+        }
+        if !digest_ok {
+            report.verdict = Verdict::DigestMismatch;
+            let why = "every codeword decoded, but the bytes' SHA-256 is not the one sent: they are not what was sent (a wrong key?)";
+            report.why = Some(if sealed {
+                format!("authentication failed: {why}")
+            } else {
+                why.to_string()
             });
             if sealed {
                 report.authenticated = Some(false);

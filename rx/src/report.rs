@@ -196,6 +196,7 @@ pub(crate) fn format_report(r: &RxReport) -> String {
             match p.verdict {
                 crate::payload::Verdict::Ok => "decoded whole",
                 crate::payload::Verdict::Unrepairable => "BEYOND REPAIR",
+                crate::payload::Verdict::DigestMismatch => "NOT WHAT WAS SENT (digest)",
                 crate::payload::Verdict::AuthenticationFailed => "AUTHENTICATION FAILED",
                 crate::payload::Verdict::WrongKey => "NOT FOR THIS KEY",
             }

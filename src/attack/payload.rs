@@ -11,7 +11,7 @@ use std::io::Read;
 use std::path::Path;
 
 use anyhow::{Context, Result, bail};
-use chaomask_channel::{PayloadContent, PayloadInfo};
+use chaomask_channel::{PayloadContent, PayloadDigest, PayloadInfo};
 use chaomask_core::payload::{PayloadDecoder, PayloadEncoder, PayloadParams};
 use chaomask_seal::SealError;
 
@@ -66,7 +66,7 @@ pub(super) struct Decoded {
 pub(super) fn decode(info: &PayloadInfo, est: &[f64]) -> Result<Decoded> {
     let params = params(info)?;
     let pam = params.pam();
-    let mut dec = PayloadDecoder::new(params, info.len);
+    let mut dec = PayloadDecoder::new(params, info.coded_len());
     let take = (est.len() as u64).min(dec.expected_symbols()) as usize;
     let est = &est[..take];
     let mut bytes = Vec::new();
@@ -80,9 +80,21 @@ pub(super) fn decode(info: &PayloadInfo, est: &[f64]) -> Result<Decoded> {
     {
         why = Some(e.to_string());
     }
-    let recovered = bytes.len() as u64;
     // What decoded is whole superblocks from the start (or everything).
-    let symbols_decoded = params.symbol_count(recovered);
+    let symbols_decoded = params.symbol_count(bytes.len() as u64);
+    // The payload's bytes, then the SHA-256 that closes them.
+    if bytes.len() as u64 > info.len {
+        let trailer = bytes.split_off(info.len as usize);
+        let mut d = PayloadDigest::new();
+        d.update(&bytes);
+        if why.is_none() && trailer[..] != d.finish()[..] {
+            why = Some(
+                "every codeword decoded, but the bytes' SHA-256 is not the one sent (not what was sent)"
+                    .into(),
+            );
+        }
+    }
+    let recovered = bytes.len() as u64;
     let labels = est.iter().map(|&x| pam.decide(x) as u16).collect();
     Ok(Decoded {
         row: PayloadRow {
@@ -113,6 +125,9 @@ pub(super) fn sent_labels(info: &PayloadInfo, bytes: &[u8]) -> Result<Vec<u16>> 
     let mut enc = PayloadEncoder::new(params);
     let mut levels = Vec::new();
     enc.push(bytes, &mut levels);
+    let mut d = PayloadDigest::new();
+    d.update(bytes);
+    enc.push(&d.finish(), &mut levels);
     enc.finish(&mut levels);
     Ok(levels.iter().map(|&x| pam.decide(x) as u16).collect())
 }

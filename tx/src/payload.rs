@@ -15,7 +15,9 @@ use std::fs::File;
 use std::io::{self, BufReader, Read, Seek};
 use std::path::Path;
 
-use chaomask_channel::{Impairments, PayloadContent, WireFormat, pcm16_quantize, pcm16_value};
+use chaomask_channel::{
+    Impairments, PayloadContent, PayloadDigest, WireFormat, pcm16_quantize, pcm16_value,
+};
 use chaomask_core::Params;
 use chaomask_core::link::{
     Coupling, MaskState, MasterMap, Quant, Receiver, SlaveMap, Transmitter, receiver_start,
@@ -184,6 +186,7 @@ fn check_age_file(path: &Path, mut file: &File) -> Result<()> {
 pub struct PayloadSource {
     reader: Box<dyn Read + Send>,
     encoder: Option<PayloadEncoder>,
+    digest: Option<PayloadDigest>,
     buf: Vec<u8>,
     expected: u64,
     read: u64,
@@ -194,6 +197,7 @@ impl PayloadSource {
         PayloadSource {
             reader: prepared.reader,
             encoder: Some(PayloadEncoder::new(params)),
+            digest: Some(PayloadDigest::new()),
             buf: vec![0; READ_CHUNK],
             expected: prepared.len,
             read: 0,
@@ -225,11 +229,17 @@ impl PayloadSource {
                         ),
                     )));
                 }
-                let enc = self.encoder.take().expect("checked above");
+                // The bytes' SHA-256 closes the payload (see the header).
+                let mut enc = self.encoder.take().expect("checked above");
+                let digest = self.digest.take().expect("taken once").finish();
+                enc.push(&digest, out);
                 enc.finish(out);
                 return Ok(());
             }
             self.read += n as u64;
+            if let Some(d) = self.digest.as_mut() {
+                d.update(&self.buf[..n]);
+            }
             enc.push(&self.buf[..n], out);
         }
         Ok(())

@@ -477,7 +477,7 @@ impl TxPlan {
                     len: prepared.len,
                     content: prepared.content,
                 };
-                let n = params.symbol_count(prepared.len);
+                let n = params.symbol_count(info.coded_len());
                 let gain = choice.gain;
                 payload_report = Some(PayloadPlan {
                     bits_per_symbol: choice.bits,

@@ -40,8 +40,16 @@
 //! | 81 | 1 | payload `content`: 0 text, 1 file bytes, 2 an age file (sealed) |
 //! | 82 | 2 | payload interleaver `depth` u16 (1..=255) |
 //! | 84 | 4 | reserved: written 0, ignored on read |
-//! | 88 | 8 | payload length in bytes u64 (the ciphertext's when sealed) |
+//! | 88 | 8 | payload length in bytes u64 (the ciphertext's when sealed; the SHA-256 trailer not counted) |
 //! | 96 | 24 | Pcm16 only: `sync_scale`, `masked_center`, `masked_scale` f64 (finite; scales > 0) |
+//!
+//! A payload's coded bytes are its `len` bytes followed by their SHA-256
+//! ([`PAYLOAD_DIGEST_LEN`] bytes, [`PayloadDigest`]): the receiver keeps
+//! nothing whose digest does not match, so a decode that lands on another
+//! valid codeword (a wrong key's output is all zeros, or a constant
+//! pattern, and constant rows are RS codewords) is refused, sealed or not.
+//! The digest is an integrity check against the channel, not a security
+//! measure: anyone can recompute it; age authenticates a sealed file.
 //!
 //! Version 2 added `design` (the contract between the transmitter's
 //! lead-in and the receiver's coupling); version 3 the digital payload
@@ -188,7 +196,35 @@ pub struct PayloadInfo {
     pub content: PayloadContent,
 }
 
+/// Bytes of the SHA-256 trailer after a payload's bytes.
+pub const PAYLOAD_DIGEST_LEN: u64 = 32;
+
+/// The SHA-256 of a payload's bytes, fed as they pass.
+#[derive(Clone, Default)]
+pub struct PayloadDigest(sha2::Sha256);
+
+impl PayloadDigest {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn update(&mut self, bytes: &[u8]) {
+        sha2::Digest::update(&mut self.0, bytes);
+    }
+
+    pub fn finish(self) -> [u8; PAYLOAD_DIGEST_LEN as usize] {
+        let mut out = [0u8; PAYLOAD_DIGEST_LEN as usize];
+        out.copy_from_slice(&sha2::Digest::finalize(self.0));
+        out
+    }
+}
+
 impl PayloadInfo {
+    /// Bytes the codec carries: the payload and its digest.
+    pub fn coded_len(&self) -> u64 {
+        self.len + PAYLOAD_DIGEST_LEN
+    }
+
     /// The codec parameters, once validated.
     pub fn params(&self) -> Result<chaomask_core::payload::PayloadParams, FrameError> {
         chaomask_core::payload::PayloadParams::new(self.bits_per_symbol, self.depth).map_err(|e| {
@@ -533,13 +569,13 @@ impl Header {
                         format!("a payload's orig_len is its length, {} bytes", p.len),
                     ));
                 }
-                let want = params.symbol_count(p.len);
+                let want = params.symbol_count(p.coded_len());
                 if self.message_len.is_some_and(|n| n != want) {
                     return Err(bad_field(
                         "message_len",
                         self.message_len.unwrap_or(0),
                         format!(
-                            "a payload of {} bytes at {} bits per symbol, depth {}, is {want} samples",
+                            "a payload of {} bytes (and its digest) at {} bits per symbol, depth {}, is {want} samples",
                             p.len, p.bits_per_symbol, p.depth
                         ),
                     ));

@@ -77,7 +77,7 @@ pub(crate) fn payload_header(bits: u8, len: u64, content: PayloadContent) -> Hea
     };
     Header {
         kind: MessageKind::Payload(info),
-        message_len: Some(info.params().unwrap().symbol_count(len)),
+        message_len: Some(info.params().unwrap().symbol_count(info.coded_len())),
         orig_sample_rate: 0,
         orig_bits: 0,
         orig_len: len,
@@ -398,7 +398,7 @@ fn arb_frame() -> impl Strategy<Value = Frame> {
                             PayloadContent::Age,
                         ][pay_kind as usize - 1],
                     };
-                    let m = info.params().unwrap().symbol_count(len);
+                    let m = info.params().unwrap().symbol_count(info.coded_len());
                     (MessageKind::Payload(info), len, m, 0, 0, 0)
                 } else if text {
                     let m = chaomask_core::text::symbols_len(n as usize, sl as usize) as u64;
