@@ -109,27 +109,38 @@ fn a_sealed_sample_arrives_byte_identical_over_tcp_udp_and_both_files() {
 }
 
 #[test]
-fn ten_megabytes_of_random_bytes_arrive_byte_identical_over_tcp_and_the_16_bit_file() {
+fn ten_megabytes_of_random_bytes_arrive_byte_identical_over_every_wire() {
     let dir = tempfile::tempdir().unwrap();
     let (id, rcpt) = keygen(dir.path(), "k");
     let input = dir.path().join("random.bin");
     let seed = 20261217;
     std::fs::write(&input, random_bytes(10_000_000, seed)).unwrap();
     eprintln!("10 MB of random bytes, splitmix64 seed {seed}");
-    let out = dir.path().join("tcp.bin");
-    let json = send(
-        "tcp",
-        &["--identity", &s(&id), "--output", &s(&out)],
-        &["--input", &s(&input), "--seal", &rcpt],
-    );
-    assert_eq!(payload(&json)["verdict"], "ok", "{json}");
-    assert!(same_bytes(&input, &out), "tcp: output differs");
-    let t = dir.path().join("t.wav");
-    tx_to_file(&t, &["--input", &s(&input), "--seal", &rcpt]);
-    let out = dir.path().join("file.bin");
-    let json = rx_from_file(&t, &["--identity", &s(&id), "--output", &s(&out)]);
-    assert_eq!(payload(&json)["verdict"], "ok", "{json}");
-    assert!(same_bytes(&input, &out), "16-bit file: output differs");
+    // UDP at its default pace (20x real time, 18 s here): without loss.
+    for scheme in ["tcp", "udp"] {
+        let out = dir.path().join(format!("{scheme}.bin"));
+        let json = send(
+            scheme,
+            &["--identity", &s(&id), "--output", &s(&out)],
+            &["--input", &s(&input), "--seal", &rcpt],
+        );
+        assert_eq!(payload(&json)["verdict"], "ok", "{scheme}: {json}");
+        assert!(same_bytes(&input, &out), "{scheme}: output differs");
+        std::fs::remove_file(&out).unwrap();
+    }
+    for format in ["pcm16", "f32"] {
+        let t = dir.path().join(format!("t-{format}.wav"));
+        tx_to_file(
+            &t,
+            &["--input", &s(&input), "--seal", &rcpt, "--format", format],
+        );
+        let out = dir.path().join(format!("{format}.bin"));
+        let json = rx_from_file(&t, &["--identity", &s(&id), "--output", &s(&out)]);
+        assert_eq!(payload(&json)["verdict"], "ok", "{format}: {json}");
+        assert!(same_bytes(&input, &out), "{format} file: output differs");
+        std::fs::remove_file(&t).unwrap();
+        std::fs::remove_file(&out).unwrap();
+    }
 }
 
 #[test]
