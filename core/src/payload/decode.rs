@@ -3,7 +3,7 @@
 //!
 //! The samples' decisions (Gray labels) are kept until their superblock
 //! is complete, then unpacked into bytes and deinterleaved into rows. A
-//! row whose parity is that of its data (re-encoded with [`Parity`], all
+//! row whose parity is that of its data (re-encoded with `rs::Parity`, all
 //! rows of a superblock at once) arrived as sent, or as another codeword,
 //! which no error correction could tell apart, and is taken as it is;
 //! only the others go to `fec`'s decoder.
