@@ -504,6 +504,9 @@ mod tests {
         let mut enc = PayloadEncoder::new(p);
         let mut lv = Vec::new();
         enc.push(&bytes, &mut lv);
+        let mut digest = PayloadDigest::new();
+        digest.update(&bytes);
+        enc.push(&digest.finish(), &mut lv);
         enc.finish(&mut lv);
         let d = decode(&info, &lv).unwrap();
         assert!(d.row.decoded, "{:?}", d.row);
@@ -516,8 +519,7 @@ mod tests {
         // 0x88; a constant vector is a codeword of this RS code, so the
         // full-length codewords "decode" with nothing repaired, to wrong
         // bytes. Only the shortened tail (its implicit zeros are not
-        // XORed) fails. The code checks nothing more: only age's
-        // authentication (sealed) catches this.
+        // XORed) fails; were it whole, the SHA-256 trailer would refuse it.
         let neg: Vec<f64> = lv.iter().map(|v| -v).collect();
         let d = decode(&info, &neg).unwrap();
         assert!(!d.row.decoded);
@@ -536,9 +538,15 @@ mod tests {
         assert_eq!(d.row.bytes_recovered, 0);
         assert_eq!(d.row.uncoded_symbol_error_rate, None);
         // A diverged receiver (NaN: the lowest level, label 0) gives zero
-        // bytes, and the all-zero word is a codeword: "decoded", flagged.
+        // bytes, and the all-zero word is a codeword: every codeword
+        // "decodes", and the SHA-256 trailer refuses the result.
         let d = decode(&info, &vec![f64::NAN; lv.len()]).unwrap();
-        assert!(d.row.decoded && d.row.constant_bytes, "{:?}", d.row);
+        assert!(!d.row.decoded && d.row.constant_bytes, "{:?}", d.row);
+        assert!(
+            d.row.why.as_deref().unwrap().contains("SHA-256"),
+            "{:?}",
+            d.row
+        );
         assert_eq!(d.row.non_finite_samples, lv.len() as u64);
         assert!(d.bytes.iter().all(|&b| b == 0));
         // Short: incomplete.
