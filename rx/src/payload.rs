@@ -260,38 +260,24 @@ impl PayloadSink {
         if self.info.content == PayloadContent::Text {
             f.scores.text_crc_ok = Some(digest_ok);
         }
-        if let Some(e) = &self.failure {
-            report.verdict = Verdict::Unrepairable;
-            report.why = Some(if sealed {
-                format!("authentication failed: {e}")
-            } else {
-                e.to_string()
-            });
-            if sealed {
+        let refused = match &self.failure {
+            Some(e) => Some((Verdict::Unrepairable, e.to_string())),
+            None if !digest_ok => Some((
+                Verdict::DigestMismatch,
+                "every codeword decoded, but the bytes' SHA-256 is not the one sent: they are not what was sent (a wrong key?)".to_string(),
+            )),
+            None => None,
+        };
+        if let Some((verdict, why)) = refused {
+            report.verdict = verdict;
+            let why = if sealed {
                 report.authenticated = Some(false);
-            }
-            f.notes.push(format!(
-                "{}; nothing written",
-                report.why.as_deref().unwrap_or_default()
-            ));
-            f.payload = Some(report);
-            return Ok(f);
-        }
-        if !digest_ok {
-            report.verdict = Verdict::DigestMismatch;
-            let why = "every codeword decoded, but the bytes' SHA-256 is not the one sent: they are not what was sent (a wrong key?)";
-            report.why = Some(if sealed {
                 format!("authentication failed: {why}")
             } else {
-                why.to_string()
-            });
-            if sealed {
-                report.authenticated = Some(false);
-            }
-            f.notes.push(format!(
-                "{}; nothing written",
-                report.why.as_deref().unwrap_or_default()
-            ));
+                why
+            };
+            f.notes.push(format!("{why}; nothing written"));
+            report.why = Some(why);
             f.payload = Some(report);
             return Ok(f);
         }
