@@ -30,7 +30,9 @@ use crate::transport::{AUDIO_DEFAULT_RATE, AudioDeviceInfo, AudioOptions, MeterF
 /// How long after starting a stream to check it did not fail at once.
 const START_CHECK: Duration = Duration::from_millis(150);
 /// Attempts to start a stream.
-const START_ATTEMPTS: u32 = 4;
+const START_ATTEMPTS: u32 = 12;
+/// The wait before attempt `n + 1` is `n` times this (6.6 s in all).
+const START_BACKOFF: Duration = Duration::from_millis(100);
 /// Buffers queued between `send` and the output callback (about 0.3 s).
 const OUT_QUEUE: usize = 16;
 /// Buffers queued between the input callback and `recv` (about 20 s).
@@ -253,9 +255,15 @@ impl Shared {
 type Started<Q> = (cpal::Stream, Q, Arc<Shared>);
 
 /// Starts a stream with `start`, and starts it again (up to
-/// [`START_ATTEMPTS`] times) if it reports an error within [`START_CHECK`]:
-/// through ALSA's pulse plugin a stream now and then fails with EIO right
-/// after it starts, before anything was played or captured.
+/// [`START_ATTEMPTS`] times, waiting [`START_BACKOFF`] times the attempt
+/// number in between) if it reports an error within [`START_CHECK`].
+///
+/// Through ALSA's pulse plugin a fresh stream fails with EIO
+/// (`snd_pcm_avail_delay`) within a few milliseconds of starting, before
+/// anything was played or captured: 42 of 400 starts on the CI loopback
+/// (PulseAudio 16, 200 transmissions). The failures come in runs (four in
+/// a row when retried 150 ms apart, which failed a CI run; at most five
+/// with this backoff), so the retries back off.
 fn start_checked<Q>(
     mut start: impl FnMut() -> Result<Started<Q>, ChannelError>,
 ) -> Result<Started<Q>, ChannelError> {
@@ -266,8 +274,18 @@ fn start_checked<Q>(
         std::thread::sleep(START_CHECK);
         match shared.error() {
             None => return Ok((stream, q, shared)),
+            Some(ChannelError::Audio { what }) if attempt >= START_ATTEMPTS => {
+                return Err(audio_err(format!(
+                    "{what} (each of {attempt} starts, over {:.1} s)",
+                    (START_CHECK * attempt + START_BACKOFF * (attempt * (attempt - 1) / 2))
+                        .as_secs_f64()
+                )));
+            }
             Some(e) if attempt >= START_ATTEMPTS => return Err(e),
-            Some(_) => drop(stream),
+            Some(_) => {
+                drop(stream);
+                std::thread::sleep(START_BACKOFF * attempt);
+            }
         }
     }
 }
