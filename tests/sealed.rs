@@ -56,55 +56,71 @@ fn assert_opened(json: &serde_json::Value) {
     assert_eq!(json["bit_errors"], 0, "{json}");
 }
 
+/// Every sample in `samples/` (the three WAVs and the text), sealed, over
+/// TCP, UDP and both transmission files.
 #[test]
-fn a_sealed_sample_arrives_byte_identical_over_tcp_udp_and_both_files() {
+fn the_sealed_samples_arrive_byte_identical_over_tcp_udp_and_both_files() {
     let dir = tempfile::tempdir().unwrap();
     let (id, rcpt) = keygen(dir.path(), "k");
-    let input = sample("speech-16k-mono-s16.wav");
-    for scheme in ["tcp", "udp"] {
-        let out = dir.path().join(format!("{scheme}.wav"));
-        let json = send(
-            scheme,
-            &[
-                "--identity",
-                &s(&id),
-                "--output",
-                &s(&out),
-                "--reference",
-                &s(&input),
-            ],
-            // UDP at its default pace (20x real time): without loss.
-            &["--input", &s(&input), "--seal", &rcpt],
-        );
-        assert_opened(&json);
-        assert!(same_bytes(&input, &out), "{scheme}: output differs");
-        // The rate target on the f32 wire: at least 12 bits a sample.
-        let bps = payload(&json)["bits_per_sample"].as_f64().unwrap();
-        assert!(bps >= 12.0, "{scheme}: {bps} bits per sample: {json}");
-        assert_eq!(payload(&json)["symbols_corrected"], 0, "{json}");
-    }
-    for (format, min_rate) in [("pcm16", 5.0), ("f32", 12.0)] {
-        let t = dir.path().join(format!("t-{format}.wav"));
-        tx_to_file(
-            &t,
-            &["--input", &s(&input), "--seal", &rcpt, "--format", format],
-        );
-        let out = dir.path().join(format!("{format}.wav"));
-        let json = rx_from_file(
-            &t,
-            &[
-                "--identity",
-                &s(&id),
-                "--output",
-                &s(&out),
-                "--reference",
-                &s(&input),
-            ],
-        );
-        assert_opened(&json);
-        assert!(same_bytes(&input, &out), "{format}: output differs");
-        let bps = payload(&json)["bits_per_sample"].as_f64().unwrap();
-        assert!(bps >= min_rate, "{format}: {bps} bits per sample: {json}");
+    for name in [
+        "speech-16k-mono-s16.wav",
+        "speech-long-16k-mono-s16.wav",
+        "tone-chord-16k-mono-s16.wav",
+        "message.txt",
+    ] {
+        let input = sample(name);
+        for scheme in ["tcp", "udp"] {
+            let out = dir.path().join(format!("{scheme}-{name}"));
+            let json = send(
+                scheme,
+                &[
+                    "--identity",
+                    &s(&id),
+                    "--output",
+                    &s(&out),
+                    "--reference",
+                    &s(&input),
+                ],
+                // UDP at its default pace (20x real time): without loss.
+                &["--input", &s(&input), "--seal", &rcpt],
+            );
+            assert_opened(&json);
+            assert!(same_bytes(&input, &out), "{name} {scheme}: output differs");
+            // The rate target on the f32 wire: at least 12 bits a sample.
+            let bps = payload(&json)["bits_per_sample"].as_f64().unwrap();
+            assert!(
+                bps >= 12.0,
+                "{name} {scheme}: {bps} bits per sample: {json}"
+            );
+            assert_eq!(payload(&json)["symbols_corrected"], 0, "{json}");
+        }
+        for (format, min_rate) in [("pcm16", 5.0), ("f32", 12.0)] {
+            let t = dir.path().join(format!("t-{format}.wav"));
+            tx_to_file(
+                &t,
+                &["--input", &s(&input), "--seal", &rcpt, "--format", format],
+            );
+            let out = dir.path().join(format!("{format}-{name}"));
+            let json = rx_from_file(
+                &t,
+                &[
+                    "--identity",
+                    &s(&id),
+                    "--output",
+                    &s(&out),
+                    "--reference",
+                    &s(&input),
+                ],
+            );
+            assert_opened(&json);
+            assert!(same_bytes(&input, &out), "{name} {format}: output differs");
+            let bps = payload(&json)["bits_per_sample"].as_f64().unwrap();
+            assert!(
+                bps >= min_rate,
+                "{name} {format}: {bps} bits per sample: {json}"
+            );
+            std::fs::remove_file(&t).unwrap();
+        }
     }
 }
 
