@@ -473,3 +473,31 @@ fn a_wrong_key_on_an_unsealed_payload_writes_nothing() {
     );
     assert_nothing_written(dir.path(), &["out.bin"]);
 }
+
+/// `--sealed-input` refuses what is not a binary age v1 file before it
+/// sends anything, and the named file is in the one-line error.
+#[test]
+fn sealed_input_refuses_what_is_not_an_age_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [(&str, &[u8]); 4] = [
+        ("empty", b""),
+        ("no-newline", b"age-encryption.org/v1"),
+        ("armored", b"-----BEGIN AGE ENCRYPTED FILE-----\nYWdl\n"),
+        ("other-version", b"age-encryption.org/v2\n-> X25519 abc\n"),
+    ];
+    for (name, bytes) in cases {
+        let input = dir.path().join(name);
+        std::fs::write(&input, bytes).unwrap();
+        let t = dir.path().join(format!("{name}.wav"));
+        let to = format!("file:{}", s(&t));
+        let o = run(&["tx", "--to", &to, "--input", &s(&input), "--sealed-input"]);
+        let e = stderr(&o);
+        assert_eq!(o.status.code(), Some(1), "{name}: {e}");
+        assert!(
+            e.contains("is not an age file") && e.contains(&s(&input)),
+            "{name}: {e}"
+        );
+        assert_eq!(e.trim().lines().count(), 1, "{name}: {e}");
+        assert!(!t.exists(), "{name}: a transmission file was written");
+    }
+}

@@ -56,6 +56,6 @@ pub use keys::{
     Identity, Recipient, keygen, read_identity_file, read_passphrase_file, write_identity_file,
 };
 pub use stream::{
-    Key, open, open_passphrase, open_with, seal_passphrase, seal_passphrase_with_work_factor,
-    seal_to,
+    Key, V1_HEADER_LINE, open, open_passphrase, open_with, seal_passphrase,
+    seal_passphrase_with_work_factor, seal_to,
 };

@@ -18,8 +18,11 @@ use crate::error::SealError;
 use crate::keys::{Identity, Recipient};
 
 const CHUNK: usize = 64 * 1024;
-/// The first bytes of every age v1 file.
+/// The first bytes of every age file, whatever its version.
 const MAGIC: &[u8] = b"age-encryption.org/";
+/// The first line of an age v1 file (binary, not armored), without its
+/// newline: what this build writes and opens.
+pub const V1_HEADER_LINE: &str = "age-encryption.org/v1";
 
 /// What opens a sealed file.
 #[derive(Clone, Copy)]

@@ -271,7 +271,7 @@ pub(super) fn stanzas(bytes: &[u8]) -> Result<Vec<Stanza>> {
     let head = &bytes[..bytes.len().min(MAX_HEADER)];
     let mut lines = head.split(|&b| b == b'\n');
     let first = lines.next().unwrap_or_default();
-    if first != b"age-encryption.org/v1" {
+    if first != chaomask_seal::V1_HEADER_LINE.as_bytes() {
         bail!("the recovered bytes do not start with an age v1 header line");
     }
     let mut out: Vec<Stanza> = Vec::new();

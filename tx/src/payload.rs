@@ -157,11 +157,12 @@ fn spool() -> Result<File> {
 
 /// `--sealed-input`: the file must at least start as an age file does.
 fn check_age_file(path: &Path, mut file: &File) -> Result<()> {
-    let magic = b"age-encryption.org/v1\n";
-    let mut head = [0u8; 22];
+    let line = chaomask_seal::V1_HEADER_LINE.as_bytes();
+    let mut head = [0u8; 64];
+    let want = line.len() + 1;
     let mut got = 0;
-    while got < head.len() {
-        match file.read(&mut head[got..]) {
+    while got < want {
+        match file.read(&mut head[got..want]) {
             Ok(0) => break,
             Ok(n) => got += n,
             Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
@@ -173,10 +174,11 @@ fn check_age_file(path: &Path, mut file: &File) -> Result<()> {
             }
         }
     }
-    if head[..got] != magic[..] {
+    if got < want || &head[..line.len()] != line || head[line.len()] != b'\n' {
         return Err(TxError::usage(format!(
-            "--sealed-input: {} is not an age file (it does not start with \"age-encryption.org/v1\"; armored files are not accepted)",
-            path.display()
+            "--sealed-input: {} is not an age file (it does not start with \"{}\"; armored files are not accepted)",
+            path.display(),
+            chaomask_seal::V1_HEADER_LINE
         )));
     }
     Ok(())

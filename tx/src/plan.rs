@@ -85,7 +85,7 @@ struct PayloadChoice<'a> {
     stats: &'a AttractorStats,
     level: f64,
     wire: &'a WireFormat,
-    impair: Option<&'a str>,
+    impair: Option<&'a ImpairSpec>,
     impair_seed: u64,
     fs: u32,
     seed: u64,
@@ -131,16 +131,8 @@ impl PayloadChoice<'_> {
             w => *w,
         };
         let impairments = match self.impair {
-            Some(s) => {
-                let spec: ImpairSpec = s.parse()?;
-                build_impairments(
-                    &spec,
-                    self.stats,
-                    self.mask,
-                    gain,
-                    self.fs,
-                    self.impair_seed,
-                )?
+            Some(spec) => {
+                build_impairments(spec, self.stats, self.mask, gain, self.fs, self.impair_seed)?
             }
             None => None,
         };
@@ -445,6 +437,19 @@ impl TxPlan {
             }
             Ok(bytes)
         };
+        // Parsed before the payload's floor trial, which runs them.
+        let impair_spec = match &args.impair {
+            Some(s) => {
+                let spec: chaomask_channel::ImpairSpec = s.parse()?;
+                if !spec.packet.is_none() && !matches!(endpoint, Endpoint::Udp { .. }) {
+                    return Err(TxError::usage(format!(
+                        "--impair `{s}`: loss, reorder and duplicate apply to udp:// endpoints only"
+                    )));
+                }
+                Some(spec)
+            }
+            None => None,
+        };
         let mut payload_report = None;
         let (kind, source, gain, msg_len, orig_len, text_amp, symbol_len, orig) = match sel {
             Sel::Payload | Sel::PayloadText => {
@@ -463,7 +468,7 @@ impl TxPlan {
                     stats: &stats,
                     level,
                     wire: &wire,
-                    impair: args.impair.as_deref(),
+                    impair: impair_spec.as_ref(),
                     impair_seed: args.impair_seed,
                     fs,
                     seed: args.seed,
@@ -604,18 +609,6 @@ impl TxPlan {
         let tx = Transmitter {
             master: MasterMap::new(p, dt, Quant::None, x0),
             mask,
-        };
-        let impair_spec = match &args.impair {
-            Some(s) => {
-                let spec: chaomask_channel::ImpairSpec = s.parse()?;
-                if !spec.packet.is_none() && !matches!(endpoint, Endpoint::Udp { .. }) {
-                    return Err(TxError::usage(format!(
-                        "--impair `{s}`: loss, reorder and duplicate apply to udp:// endpoints only"
-                    )));
-                }
-                Some(spec)
-            }
-            None => None,
         };
         Ok(TxPlan {
             impair_spec,
