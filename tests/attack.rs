@@ -235,9 +235,11 @@ fn key_search_reads_a_sealed_payload_and_gets_only_ciphertext() {
     // Its wrong decisions (against the symbols sent) are the few the code
     // repaired (measured 1.6e-4, as the real receiver's).
     assert!(num(ms, "symbol_error_rate_vs_sent") < 1e-3, "{ms}");
+    // (The rate is a count over the symbols decoded: equal up to its
+    // rounding, e.g. 58 / 360884 * 360884 = 57.99999999999999.)
     assert_eq!(
         num(ms, "symbol_errors_vs_sent"),
-        num(ms, "uncoded_symbol_error_rate") * num(ms, "symbols_decoded"),
+        (num(ms, "uncoded_symbol_error_rate") * num(ms, "symbols_decoded")).round(),
         "{ms}"
     );
     // Without the key the plain attacks do not.
