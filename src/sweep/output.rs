@@ -81,6 +81,70 @@ pub(super) struct RunRow {
     pub(super) fields: Vec<String>,
 }
 
+/// One grid point's runs: how many, their status counts, and the runs
+/// whose numbers are measurements (a diverged receiver's are not).
+pub(super) struct PointRuns<'a> {
+    pub(super) point: usize,
+    pub(super) n: usize,
+    /// `ok`, `diverged` or `not-locked` (every run), or `mixed`.
+    pub(super) status: &'static str,
+    pub(super) n_not_locked: usize,
+    pub(super) n_diverged: usize,
+    pub(super) measured: Vec<&'a RunRow>,
+    /// The axes' labels at this point, by axis name.
+    pub(super) values: BTreeMap<String, String>,
+}
+
+/// `rows` grouped by point, in point order; column `status_col` holds
+/// each run's [`RunStatus`] (unreadable counts as diverged).
+pub(super) fn by_point<'a>(
+    axes: &[Axis],
+    rows: &'a [RunRow],
+    status_col: usize,
+) -> Vec<PointRuns<'a>> {
+    let mut groups: BTreeMap<usize, Vec<&RunRow>> = BTreeMap::new();
+    for r in rows {
+        groups.entry(r.point).or_default().push(r);
+    }
+    let status =
+        |r: &RunRow| RunStatus::parse(&r.fields[status_col]).unwrap_or(RunStatus::Diverged);
+    groups
+        .into_iter()
+        .map(|(p, all)| {
+            let count = |s: RunStatus| all.iter().filter(|r| status(r) == s).count();
+            let (n_not_locked, n_diverged) =
+                (count(RunStatus::NotLocked), count(RunStatus::Diverged));
+            let point_status = if n_not_locked + n_diverged == 0 {
+                "ok"
+            } else if n_diverged == all.len() {
+                "diverged"
+            } else if n_not_locked == all.len() {
+                "not-locked"
+            } else {
+                "mixed"
+            };
+            let (_, labels) = point(axes, p);
+            PointRuns {
+                point: p,
+                n: all.len(),
+                status: point_status,
+                n_not_locked,
+                n_diverged,
+                measured: all
+                    .iter()
+                    .copied()
+                    .filter(|r| status(r) != RunStatus::Diverged)
+                    .collect(),
+                values: axes
+                    .iter()
+                    .zip(labels)
+                    .map(|(a, l)| (a.name.to_string(), l))
+                    .collect(),
+            }
+        })
+        .collect()
+}
+
 #[derive(serde::Serialize)]
 pub(super) struct PointSummary {
     pub(super) point: usize,
@@ -172,48 +236,29 @@ pub(super) fn write_results_with(
         }
         return Ok(Summary::Payload(summary));
     }
-    let mut by_point: BTreeMap<usize, Vec<&RunRow>> = BTreeMap::new();
-    for r in &rows {
-        by_point.entry(r.point).or_default().push(r);
-    }
     let col = |r: &RunRow, i: usize| r.fields[i].parse::<f64>().unwrap_or(f64::NAN);
-    let status = |r: &RunRow| RunStatus::parse(&r.fields[7]).unwrap_or(RunStatus::Diverged);
     let mut summary = Vec::new();
-    for (p, all) in &by_point {
-        let count = |s: RunStatus| all.iter().filter(|r| status(r) == s).count();
-        let (n_not_locked, n_diverged) = (count(RunStatus::NotLocked), count(RunStatus::Diverged));
-        let point_status = if n_not_locked + n_diverged == 0 {
-            "ok"
-        } else if n_diverged == all.len() {
-            "diverged"
-        } else if n_not_locked == all.len() {
-            "not-locked"
-        } else {
-            "mixed"
-        };
-        // A diverged receiver's numbers are not measurements.
-        let rs: Vec<&RunRow> = all
-            .iter()
-            .copied()
-            .filter(|r| status(r) != RunStatus::Diverged)
-            .collect();
-        let (_, labels) = point(axes, *p);
-        let values: BTreeMap<String, String> = axes
-            .iter()
-            .zip(labels)
-            .map(|(a, l)| (a.name.to_string(), l))
-            .collect();
+    for PointRuns {
+        point: p,
+        n,
+        status,
+        n_not_locked,
+        n_diverged,
+        measured: rs,
+        values,
+    } in by_point(axes, &rows, 7)
+    {
         let snr: Vec<f64> = rs.iter().map(|r| col(r, 3)).collect();
         let seg: Vec<f64> = rs.iter().map(|r| col(r, 4)).collect();
         let pf: Vec<f64> = rs.iter().map(|r| col(r, 6)).collect();
         let (m, ci) = mean_ci(&snr);
         let pfm = mean_ci(&pf).0;
         summary.push(PointSummary {
-            point: *p,
+            point: p,
             theory_db: theory(&values),
             values,
-            n: all.len(),
-            status: point_status.into(),
+            n,
+            status: status.into(),
             n_not_locked,
             n_diverged,
             snr_mean_db: m,

@@ -13,9 +13,8 @@ use crate::out::OutDir;
 
 use super::cell;
 use super::grid::{Axis, point};
-use super::output::RunRow;
+use super::output::{PointRuns, RunRow, by_point};
 use super::payload::{col, nominal_sigma};
-use super::run::RunStatus;
 
 #[derive(serde::Serialize)]
 pub(super) struct PayloadSummary {
@@ -82,38 +81,20 @@ pub(super) fn summarise(
     axes: &[Axis],
     rows: &[RunRow],
 ) -> Result<Vec<PayloadSummary>> {
-    let mut by_point: BTreeMap<usize, Vec<&RunRow>> = BTreeMap::new();
-    for r in rows {
-        by_point.entry(r.point).or_default().push(r);
-    }
     let int = |r: &RunRow, name: &str| r.fields[col(name)].parse::<u64>().unwrap_or(0);
     let float = |r: &RunRow, name: &str| r.fields[col(name)].parse::<f64>().unwrap_or(f64::NAN);
-    let status =
-        |r: &RunRow| RunStatus::parse(&r.fields[col("status")]).unwrap_or(RunStatus::Diverged);
     let mut summary = Vec::new();
-    for (p, all) in &by_point {
-        let count = |s: RunStatus| all.iter().filter(|r| status(r) == s).count();
-        let (n_not_locked, n_diverged) = (count(RunStatus::NotLocked), count(RunStatus::Diverged));
-        let point_status = if n_not_locked + n_diverged == 0 {
-            "ok"
-        } else if n_diverged == all.len() {
-            "diverged"
-        } else if n_not_locked == all.len() {
-            "not-locked"
-        } else {
-            "mixed"
-        };
-        let rs: Vec<&RunRow> = all
-            .iter()
-            .copied()
-            .filter(|r| status(r) != RunStatus::Diverged)
-            .collect();
-        let (pt, labels) = point(axes, *p);
-        let values: BTreeMap<String, String> = axes
-            .iter()
-            .zip(labels)
-            .map(|(a, l)| (a.name.to_string(), l))
-            .collect();
+    for PointRuns {
+        point: p,
+        n,
+        status,
+        n_not_locked,
+        n_diverged,
+        measured: rs,
+        values,
+    } in by_point(axes, rows, col("status"))
+    {
+        let (pt, _) = point(axes, p);
         let bits = pt.bits_per_symbol.expect("a payload point");
         let pam = Pam::new(bits)?;
         let sum = |name: &str| rs.iter().map(|r| int(r, name)).sum::<u64>();
@@ -134,12 +115,12 @@ pub(super) fn summarise(
         };
         let sigma_nominal = nominal_sigma(pam, pt.snr_masked, pt.level_db);
         summary.push(PayloadSummary {
-            point: *p,
+            point: p,
             values,
             bits_per_symbol: bits,
             coding: pt.coding,
-            n: all.len(),
-            status: point_status.into(),
+            n,
+            status: status.into(),
             n_not_locked,
             n_diverged,
             symbols,
