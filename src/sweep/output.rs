@@ -310,6 +310,19 @@ pub(super) fn write_results_with(
     Ok(Summary::Audio(summary))
 }
 
+/// A point's status as the printed summary says it: `mixed` spelt out.
+pub(super) fn status_text(
+    status: &str,
+    n: usize,
+    n_not_locked: usize,
+    n_diverged: usize,
+) -> String {
+    match status {
+        "ok" | "diverged" | "not-locked" => status.to_string(),
+        _ => format!("{n_not_locked} of {n} not locked, {n_diverged} diverged"),
+    }
+}
+
 pub(super) fn print_summary(axes: &[Axis], summary: &[PointSummary]) {
     let mut head = String::new();
     for a in axes {
@@ -332,13 +345,7 @@ pub(super) fn print_summary(axes: &[Axis], summary: &[PointSummary]) {
         for a in axes {
             line.push_str(&format!("{:>14}", s.values[a.name]));
         }
-        let status = match s.status.as_str() {
-            "ok" | "diverged" | "not-locked" => s.status.clone(),
-            _ => format!(
-                "{} of {} not locked, {} diverged",
-                s.n_not_locked, s.n, s.n_diverged
-            ),
-        };
+        let status = status_text(&s.status, s.n, s.n_not_locked, s.n_diverged);
         println!(
             "{line} {:>10} {:>8} {:>10} {:>10} {:>10}  {status}",
             v(s.snr_mean_db),

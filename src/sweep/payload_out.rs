@@ -13,7 +13,7 @@ use crate::out::OutDir;
 
 use super::cell;
 use super::grid::{Axis, point};
-use super::output::{PointRuns, RunRow, by_point};
+use super::output::{PointRuns, RunRow, by_point, status_text};
 use super::payload::{col, nominal_sigma};
 
 #[derive(serde::Serialize)]
@@ -203,13 +203,7 @@ pub(super) fn print_summary(axes: &[Axis], summary: &[PayloadSummary]) {
         for a in axes {
             line.push_str(&format!("{:>16}", s.values[a.name]));
         }
-        let status = match s.status.as_str() {
-            "ok" | "diverged" | "not-locked" => s.status.clone(),
-            _ => format!(
-                "{} of {} not locked, {} diverged",
-                s.n_not_locked, s.n, s.n_diverged
-            ),
-        };
+        let status = status_text(&s.status, s.n, s.n_not_locked, s.n_diverged);
         println!(
             "{line} {:>10} {:>10} {:>10} {:>10} {:>10} {:>12} {:>8}  {status}",
             e(s.ser),
