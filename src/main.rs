@@ -70,8 +70,8 @@ enum Cmd {
     /// Man pages of all three binaries, from their flag definitions.
     Man(shell::ManArgs),
     /// A receiver identity for sealed transmissions (age X25519, mode
-    /// 0600) and its public recipient `age1…` (groundwork of issue 13:
-    /// tx/rx do not seal yet).
+    /// 0600) and its public recipient `age1…`, for `tx --seal` and
+    /// `rx --identity`.
     Keygen(keygen::KeygenArgs),
 }
 

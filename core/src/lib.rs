@@ -18,7 +18,7 @@
 //! - [`filter`]: linear-phase FIR band filters (post-filter, attacks).
 //! - [`text`]: text framing as symbols.
 //! - [`payload`]: the digital payload: Reed–Solomon, interleaving and Gray
-//!   M-PAM levels, streaming (groundwork for issue 13, not yet in tx/rx).
+//!   M-PAM levels, streaming (issue 13; every tx/rx payload).
 //! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
 
 pub mod design;

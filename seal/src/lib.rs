@@ -1,5 +1,5 @@
 //! chaomask-seal: sealing a file for one receiver before it goes under the
-//! chaos (groundwork for issue 13, not yet used by tx/rx). A thin layer
+//! chaos (issue 13: `chaomask keygen`, tx `--seal`, rx `--identity`). A thin layer
 //! over the [`age`] crate, the Rust implementation of the
 //! age-encryption.org/v1 format: X25519 recipients (`age1…`) or an scrypt
 //! passphrase, ChaCha20-Poly1305 in 64 KiB chunks. Nothing here is

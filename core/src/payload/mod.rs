@@ -1,5 +1,5 @@
-//! The digital payload under the chaos (groundwork for issue 13, not yet
-//! wired into tx/rx): bytes → Reed–Solomon RS(255, 223) → block
+//! The digital payload under the chaos (issue 13; tx and rx send every
+//! sealed file, raw file and text through it): bytes → Reed–Solomon RS(255, 223) → block
 //! interleaver → Gray-coded M-PAM levels in [−1, 1], one level per
 //! sample, and back.
 //!
