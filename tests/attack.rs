@@ -167,19 +167,32 @@ fn attack_refuses_a_network_endpoint() {
 
 /// A tx of `tx_args` to a file, then `attack --json` on it with
 /// `attack_args`; (report, out folder, temp dir kept alive).
+/// tx with `tx_args` into a 16-bit file, then `chaomask attack --json`
+/// on it with `--reference REFERENCE --fit-starts 200 --fit-seed 1`.
 fn attack_payload(
     tx_args: &[&str],
-    attack_args: &[&str],
+    reference: &std::path::Path,
 ) -> (serde_json::Value, std::path::PathBuf, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("t.wav");
     tx_to_file(&file, tx_args);
     let to = format!("file:{}", s(&file));
     let out = dir.path().join("out");
-    let out_s = s(&out);
-    let mut args = vec!["attack", "--from", &to, "--out", &out_s, "--json"];
-    args.extend_from_slice(attack_args);
-    let o = run(&args);
+    let (out_s, ref_s) = (s(&out), s(reference));
+    let o = run(&[
+        "attack",
+        "--from",
+        &to,
+        "--out",
+        &out_s,
+        "--json",
+        "--reference",
+        &ref_s,
+        "--fit-starts",
+        "200",
+        "--fit-seed",
+        "1",
+    ]);
     assert!(o.status.success(), "attack failed: {}", stderr(&o));
     (
         serde_json::from_slice(&o.stdout).expect("attack JSON"),
@@ -214,14 +227,7 @@ fn key_search_reads_a_sealed_payload_and_gets_only_ciphertext() {
     assert!(plain.len() >= 100_000);
     let (v, out, _dir) = attack_payload(
         &["--input", &s(&speech), "--seal", recipient.trim()],
-        &[
-            "--reference",
-            &s(&speech),
-            "--fit-starts",
-            "200",
-            "--fit-seed",
-            "1",
-        ],
+        &speech,
     );
     assert_eq!(v["kind"], "sealed", "{v}");
     let p = &v["payload"];
@@ -290,17 +296,7 @@ fn key_search_reads_a_sealed_payload_and_gets_only_ciphertext() {
 fn key_search_reads_an_unsealed_payload_in_the_clear() {
     eprintln!("seeds: fit-seed 1, receiver seed 2");
     let speech = sample("speech-16k-mono-s16.wav");
-    let (v, out, dir) = attack_payload(
-        &["--input", &s(&speech), "--as-bytes"],
-        &[
-            "--reference",
-            &s(&speech),
-            "--fit-starts",
-            "200",
-            "--fit-seed",
-            "1",
-        ],
-    );
+    let (v, out, dir) = attack_payload(&["--input", &s(&speech), "--as-bytes"], &speech);
     assert_eq!(v["kind"], "payload-file", "{v}");
     let p = &v["payload"];
     eprintln!("payload report: {p:#}");

@@ -39,6 +39,21 @@ fn args(v: &[String]) -> Vec<&str> {
     v.iter().map(String::as_str).collect()
 }
 
+/// rx's flags to open a sealed payload with `id`, write `out` and
+/// compare it with `reference`.
+fn open_args(id: &Path, out: &Path, reference: &Path) -> Vec<String> {
+    [
+        "--identity",
+        &s(id),
+        "--output",
+        &s(out),
+        "--reference",
+        &s(reference),
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
 fn same_bytes(a: &Path, b: &Path) -> bool {
     std::fs::read(a).unwrap() == std::fs::read(b).unwrap()
 }
@@ -73,14 +88,7 @@ fn the_sealed_samples_arrive_byte_identical_over_tcp_udp_and_both_files() {
             let out = dir.path().join(format!("{scheme}-{name}"));
             let json = send(
                 scheme,
-                &[
-                    "--identity",
-                    &s(&id),
-                    "--output",
-                    &s(&out),
-                    "--reference",
-                    &s(&input),
-                ],
+                &args(&open_args(&id, &out, &input)),
                 // UDP at its default pace (20x real time): without loss.
                 &["--input", &s(&input), "--seal", &rcpt],
             );
@@ -101,17 +109,7 @@ fn the_sealed_samples_arrive_byte_identical_over_tcp_udp_and_both_files() {
                 &["--input", &s(&input), "--seal", &rcpt, "--format", format],
             );
             let out = dir.path().join(format!("{format}-{name}"));
-            let json = rx_from_file(
-                &t,
-                &[
-                    "--identity",
-                    &s(&id),
-                    "--output",
-                    &s(&out),
-                    "--reference",
-                    &s(&input),
-                ],
-            );
+            let json = rx_from_file(&t, &args(&open_args(&id, &out, &input)));
             assert_opened(&json);
             assert!(same_bytes(&input, &out), "{name} {format}: output differs");
             let bps = payload(&json)["bits_per_sample"].as_f64().unwrap();
@@ -397,17 +395,7 @@ fn the_kept_ciphertext_opens_with_the_reference_age_command() {
     let t = dir.path().join("t.wav");
     tx_to_file(&t, &["--input", &s(&by_age), "--sealed-input"]);
     let out = dir.path().join("out.wav");
-    let json = rx_from_file(
-        &t,
-        &[
-            "--identity",
-            &s(&id),
-            "--output",
-            &s(&out),
-            "--reference",
-            &s(&input),
-        ],
-    );
+    let json = rx_from_file(&t, &args(&open_args(&id, &out, &input)));
     assert_opened(&json);
 }
 

@@ -80,6 +80,8 @@ fn f32_round_trips_bit_exactly_and_hound_can_read_it() {
         let want = common::pair(i as u64);
         assert_eq!(p[0].to_bits(), (want[0] as f32 as f64).to_bits());
         assert_eq!(p[1].to_bits(), (want[1] as f32 as f64).to_bits());
+        // What the payload's floor trial assumes the wire does.
+        assert_eq!(*p, WireFormat::F32.round_pair(want));
     }
 
     let mut r = hound::WavReader::open(&path).unwrap();
@@ -129,6 +131,7 @@ fn pcm16_round_trips_exactly_to_the_quantiser() {
         let qm = pcm16_quantize(x[1], 30.0, 25.0);
         assert_eq!(p[0], pcm16_value(qs, 20.0, 0.0));
         assert_eq!(p[1], pcm16_value(qm, 30.0, 25.0));
+        assert_eq!(*p, PCM16.round_pair(x));
         assert_eq!(hound_codes.next(), Some(qs));
         assert_eq!(hound_codes.next(), Some(qm));
     }

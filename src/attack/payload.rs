@@ -85,9 +85,7 @@ pub(super) fn decode(info: &PayloadInfo, est: &[f64]) -> Result<Decoded> {
     // The payload's bytes, then the SHA-256 that closes them.
     if bytes.len() as u64 > info.len {
         let trailer = bytes.split_off(info.len as usize);
-        let mut d = PayloadDigest::new();
-        d.update(&bytes);
-        if why.is_none() && trailer[..] != d.finish()[..] {
+        if why.is_none() && trailer[..] != PayloadDigest::of(&bytes)[..] {
             why = Some(
                 "every codeword decoded, but the bytes' SHA-256 is not the one sent (not what was sent)"
                     .into(),
@@ -125,9 +123,7 @@ pub(super) fn sent_labels(info: &PayloadInfo, bytes: &[u8]) -> Result<Vec<u16>> 
     let mut enc = PayloadEncoder::new(params);
     let mut levels = Vec::new();
     enc.push(bytes, &mut levels);
-    let mut d = PayloadDigest::new();
-    d.update(bytes);
-    enc.push(&d.finish(), &mut levels);
+    enc.push(&PayloadDigest::of(bytes), &mut levels);
     enc.finish(&mut levels);
     Ok(levels.iter().map(|&x| pam.decide(x) as u16).collect())
 }
@@ -148,17 +144,6 @@ pub(super) fn byte_errors(a: &[u8], b: &[u8]) -> u64 {
     let n = a.len().min(b.len());
     let wrong = a[..n].iter().zip(&b[..n]).filter(|(x, y)| x != y).count();
     (wrong + a.len().max(b.len()) - n) as u64
-}
-
-/// Bit errors between `a` and `b`, each missing or extra byte 8.
-pub(super) fn bit_errors(a: &[u8], b: &[u8]) -> u64 {
-    let n = a.len().min(b.len());
-    let wrong: u64 = a[..n]
-        .iter()
-        .zip(&b[..n])
-        .map(|(x, y)| (x ^ y).count_ones() as u64)
-        .sum();
-    wrong + 8 * (a.len().max(b.len()) - n) as u64
 }
 
 /// The reference for a payload: the original file's bytes, read bounded.
@@ -419,6 +404,7 @@ pub(super) fn examine_sealed(ct: &[u8], plain: Option<&[u8]>) -> SealedReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use chaomask_core::metrics::bit_errors;
 
     fn sealed(plain: &[u8]) -> (Vec<u8>, chaomask_seal::Recipient) {
         let (_, r) = chaomask_seal::keygen();
@@ -504,9 +490,7 @@ mod tests {
         let mut enc = PayloadEncoder::new(p);
         let mut lv = Vec::new();
         enc.push(&bytes, &mut lv);
-        let mut digest = PayloadDigest::new();
-        digest.update(&bytes);
-        enc.push(&digest.finish(), &mut lv);
+        enc.push(&PayloadDigest::of(&bytes), &mut lv);
         enc.finish(&mut lv);
         let d = decode(&info, &lv).unwrap();
         assert!(d.row.decoded, "{:?}", d.row);

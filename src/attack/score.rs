@@ -152,7 +152,7 @@ impl Scorer<'_> {
             p.byte_errors = Some(e);
             p.identical_to_reference = Some(e == 0);
             row.scores.bits = Some(r.len().max(d.bytes.len()) as u64 * 8);
-            row.scores.bit_errors = Some(payload::bit_errors(r, &d.bytes));
+            row.scores.bit_errors = Some(bit_errors(r, &d.bytes));
             row.scores.identical_to_reference = Some(e == 0);
         }
         let rate = |r: Option<f64>| r.map_or("-".to_string(), |r| format!("{r:.2e}"));

@@ -2,7 +2,7 @@
 //! receiver pass in-process.
 
 use anyhow::Result;
-use chaomask_channel::{ImpairContext, ImpairSpec, Impairments};
+use chaomask_channel::{ImpairContext, ImpairSpec, Impairments, WireFormat};
 use chaomask_core::filter::Fir;
 use chaomask_core::link::plan::BASE_STATE;
 use chaomask_core::link::{
@@ -208,7 +208,7 @@ pub(super) fn transmit(
         if !pt.wire_f64 {
             // the network transports' default f32 wire
             for p in pairs[..n].iter_mut() {
-                *p = [p[0] as f32 as f64, p[1] as f32 as f64];
+                *p = WireFormat::F32.round_pair(*p);
             }
         }
         if let Some(i) = imp.as_mut() {

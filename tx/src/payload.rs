@@ -15,9 +15,7 @@ use std::fs::File;
 use std::io::{self, BufReader, Read, Seek};
 use std::path::Path;
 
-use chaomask_channel::{
-    Impairments, PayloadContent, PayloadDigest, WireFormat, pcm16_quantize, pcm16_value,
-};
+use chaomask_channel::{Impairments, PayloadContent, PayloadDigest, WireFormat};
 use chaomask_core::Params;
 use chaomask_core::link::{
     Coupling, MaskState, MasterMap, Quant, Receiver, SlaveMap, Transmitter, receiver_start,
@@ -92,20 +90,12 @@ pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
         .input
         .as_deref()
         .ok_or_else(|| TxError::usage("a payload needs --input FILE"))?;
-    let open = |p: &Path| {
-        File::open(p).map_err(|source| TxError::Input {
-            path: p.to_path_buf(),
-            source,
-        })
+    let input_err = |source| TxError::Input {
+        path: path.to_path_buf(),
+        source,
     };
-    let file = open(path)?;
-    let plain_len = file
-        .metadata()
-        .map_err(|source| TxError::Input {
-            path: path.to_path_buf(),
-            source,
-        })?
-        .len();
+    let file = File::open(path).map_err(input_err)?;
+    let plain_len = file.metadata().map_err(input_err)?.len();
     let (content, sealed_with, file) = if let Some(r) = &args.seal {
         let recipient: chaomask_seal::Recipient = r.parse()?;
         let mut spool = spool()?;
@@ -123,17 +113,8 @@ pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
         (PayloadContent::File, None, file)
     };
     let mut file = file;
-    file.rewind().map_err(|source| TxError::Input {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let len = file
-        .metadata()
-        .map_err(|source| TxError::Input {
-            path: path.to_path_buf(),
-            source,
-        })?
-        .len();
+    file.rewind().map_err(input_err)?;
+    let len = file.metadata().map_err(input_err)?.len();
     if len == 0 {
         return Err(TxError::usage(format!(
             "--input {} is empty: there is no payload to send",
@@ -248,33 +229,6 @@ impl PayloadSource {
     }
 }
 
-/// The wire's rounding, as the receiver will see the samples.
-fn wire_round(wire: &WireFormat, pairs: &mut [[f64; 2]]) {
-    match *wire {
-        WireFormat::F64 => {}
-        WireFormat::F32 => {
-            for p in pairs {
-                p[0] = p[0] as f32 as f64;
-                p[1] = p[1] as f32 as f64;
-            }
-        }
-        WireFormat::Pcm16 {
-            sync_scale,
-            masked_center,
-            masked_scale,
-        } => {
-            for p in pairs {
-                p[0] = pcm16_value(pcm16_quantize(p[0], sync_scale, 0.0), sync_scale, 0.0);
-                p[1] = pcm16_value(
-                    pcm16_quantize(p[1], masked_scale, masked_center),
-                    masked_scale,
-                    masked_center,
-                );
-            }
-        }
-    }
-}
-
 /// The link a floor trial runs.
 pub struct Trial<'a> {
     pub params: Params,
@@ -332,7 +286,9 @@ pub fn measure_floor(mut t: Trial<'_>) -> Floor {
             msg.push(level * t.gain);
         }
         tx.process_into(&msg, &mut pairs[..k]);
-        wire_round(t.wire, &mut pairs[..k]);
+        for p in &mut pairs[..k] {
+            *p = t.wire.round_pair(*p);
+        }
         if let Some(imp) = t.impairments.as_mut() {
             imp.process(&mut pairs[..k]);
         }

@@ -119,17 +119,7 @@ impl PayloadChoice<'_> {
     /// The floor a trial of this link measures at `bits`' level.
     fn floor(&self, bits: u8) -> Result<payload::Floor> {
         let gain = self.gain(bits)?;
-        let wire = match self.wire {
-            WireFormat::Pcm16 { .. } => {
-                let f = FullScale::of(self.stats, self.mask, gain);
-                WireFormat::Pcm16 {
-                    sync_scale: f.sync,
-                    masked_center: f.masked_center,
-                    masked_scale: f.masked,
-                }
-            }
-            w => *w,
-        };
+        let wire = scaled_wire(*self.wire, self.stats, self.mask, gain);
         let impairments = match self.impair {
             Some(spec) => {
                 build_impairments(spec, self.stats, self.mask, gain, self.fs, self.impair_seed)?
@@ -576,17 +566,7 @@ impl TxPlan {
             }
         };
 
-        let wire = match wire {
-            WireFormat::Pcm16 { .. } => {
-                let f = FullScale::of(&stats, mask, orig.3);
-                WireFormat::Pcm16 {
-                    sync_scale: f.sync,
-                    masked_center: f.masked_center,
-                    masked_scale: f.masked,
-                }
-            }
-            w => w,
-        };
+        let wire = scaled_wire(wire, &stats, mask, orig.3);
         let header = Header {
             sample_rate: fs,
             kind,
@@ -718,6 +698,27 @@ impl TxPlan {
             }
         }
         Ok(())
+    }
+}
+
+/// `wire` with the 16-bit file's full scales set for a stream of these
+/// statistics, mask and message peak (the others unchanged).
+fn scaled_wire(
+    wire: WireFormat,
+    stats: &AttractorStats,
+    mask: MaskState,
+    msg_peak: f64,
+) -> WireFormat {
+    match wire {
+        WireFormat::Pcm16 { .. } => {
+            let f = FullScale::of(stats, mask, msg_peak);
+            WireFormat::Pcm16 {
+                sync_scale: f.sync,
+                masked_center: f.masked_center,
+                masked_scale: f.masked,
+            }
+        }
+        w => w,
     }
 }
 

@@ -217,6 +217,13 @@ impl PayloadDigest {
         out.copy_from_slice(&sha2::Digest::finalize(self.0));
         out
     }
+
+    /// The digest of `bytes`, all at once.
+    pub fn of(bytes: &[u8]) -> [u8; PAYLOAD_DIGEST_LEN as usize] {
+        let mut d = Self::new();
+        d.update(bytes);
+        d.finish()
+    }
 }
 
 impl PayloadInfo {
@@ -329,6 +336,27 @@ impl WireFormat {
         match self {
             WireFormat::F32 => SampleKind::F32,
             WireFormat::F64 | WireFormat::Pcm16 { .. } => SampleKind::F64,
+        }
+    }
+
+    /// A (sync, masked) pair as a receiver reads it back from this wire:
+    /// f32's rounding, or the 16-bit file's quantiser and its inverse.
+    pub fn round_pair(&self, p: [f64; 2]) -> [f64; 2] {
+        match *self {
+            WireFormat::F64 => p,
+            WireFormat::F32 => [SampleKind::F32.round(p[0]), SampleKind::F32.round(p[1])],
+            WireFormat::Pcm16 {
+                sync_scale,
+                masked_center,
+                masked_scale,
+            } => [
+                pcm16_value(pcm16_quantize(p[0], sync_scale, 0.0), sync_scale, 0.0),
+                pcm16_value(
+                    pcm16_quantize(p[1], masked_scale, masked_center),
+                    masked_scale,
+                    masked_center,
+                ),
+            ],
         }
     }
 }
