@@ -214,7 +214,7 @@ pub fn run(a: &DesignArgs) -> Result<()> {
             x_label: "real part of s (per RC)".into(),
             y_label: "imaginary part of s (rad per RC)".into(),
             series,
-            x_band: Some((xmin.min(-0.1) - 1.0, 0.0, "stable region Re s < 0".into())),
+            x_bands: vec![(xmin.min(-0.1) - 1.0, 0.0, "stable region Re s < 0".into())],
             vlines: vec![(0.0, "imaginary axis Re s = 0".into())],
             notes,
             ..Plot::default()

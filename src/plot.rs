@@ -83,8 +83,9 @@ pub struct Plot {
     pub x_label: String,
     pub y_label: String,
     pub series: Vec<Series>,
-    /// Shade x >= or <= a value: (from, to) in x, drawn as a light band.
-    pub x_band: Option<(f64, f64, String)>,
+    /// Shaded intervals of x: (from, to, legend label), drawn as light
+    /// bands (a band with an empty label has no legend entry).
+    pub x_bands: Vec<(f64, f64, String)>,
     /// Reference lines at x = value, each with its legend label; drawn
     /// under the data, each (with the horizontal ones) in its own dash
     /// style.

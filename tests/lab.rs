@@ -77,26 +77,62 @@ fn simulate_sync_synchronises_for_the_paper_design_and_not_without_control() {
     assert!(j["sync_time_rc"].is_null());
 }
 
+fn scan_json(dir: &std::path::Path, extra: &[&str]) -> serde_json::Value {
+    let mut a = vec!["scan", "--json", "--force", "--out"];
+    let out = s(dir);
+    a.push(&out);
+    a.extend_from_slice(extra);
+    json(&run(&a))
+}
+
+/// The paper's values under u = beta e2: no synchronisation from 0 to
+/// about -1.28 (the exact Floquet exponent of the error monodromy is
+/// positive there), one window from there to the end of the range; the
+/// Floquet column agrees with the QR median.
 #[test]
-fn scan_finds_a_threshold_well_below_the_papers_bound() {
+fn scan_of_the_papers_values_has_one_window_from_about_minus_1_28() {
     let dir = tempfile::tempdir().unwrap();
-    let j = json(&run(&[
-        "scan",
-        "--from",
-        "0",
-        "--to",
-        "-12",
-        "--steps",
-        "13",
-        "--duration",
-        "400",
-        "--json",
-        "--out",
-        &s(dir.path()),
-    ]));
+    let j = scan_json(dir.path(), &["--preset", "paper", "--starts", "4"]);
     let thr = j["threshold"].as_f64().unwrap();
-    assert!(thr < 0.0 && thr > -8.0, "threshold {thr}");
-    assert!(j["master_lyapunov"].as_f64().unwrap() > 0.05);
+    assert!((-1.38..=-1.18).contains(&thr), "threshold {thr}");
+    let w = j["windows"].as_array().unwrap();
+    assert_eq!(w.len(), 1, "{w:?}");
+    assert_eq!(w[0][1].as_f64().unwrap(), -20.0);
+    for p in j["points"].as_array().unwrap() {
+        let (g, cle) = (p["gain"].as_f64().unwrap(), p["cle"].as_f64().unwrap());
+        let fl = p["floquet"]
+            .as_f64()
+            .expect("the paper's master is periodic");
+        assert!(
+            (cle - fl).abs() < 3e-3,
+            "beta {g}: QR {cle} vs Floquet {fl}"
+        );
+        if (-1.18..=-0.1).contains(&g) {
+            assert!(fl > 0.0 && cle > 0.0, "beta {g}: {cle} / {fl}");
+        }
+    }
+}
+
+/// The default key's threshold does not depend on the grid: 41 and 401
+/// points agree to 0.02, both near -2.2 (slaves a millionth off the
+/// master drift away at -2 and lock at -2.3).
+#[test]
+fn scan_threshold_of_the_default_key_does_not_depend_on_the_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let coarse = scan_json(dir.path(), &["--starts", "4"]);
+    let fine = scan_json(dir.path(), &["--starts", "4", "--steps", "401"]);
+    let (a, b) = (
+        coarse["threshold"].as_f64().unwrap(),
+        fine["threshold"].as_f64().unwrap(),
+    );
+    assert!((-2.35..=-2.05).contains(&a), "41 points: {a}");
+    assert!((-2.35..=-2.05).contains(&b), "401 points: {b}");
+    assert!((a - b).abs() <= 0.02, "{a} vs {b}");
+    assert!(coarse["master_lyapunov"].as_f64().unwrap() > 0.05);
+    let q = coarse["threshold_over_starts"]["quartiles"]
+        .as_array()
+        .unwrap();
+    assert!(q[0].as_f64().unwrap() <= q[2].as_f64().unwrap());
 }
 
 #[test]

@@ -20,6 +20,7 @@
 //! - [`payload`]: the digital payload: Reed–Solomon, interleaving and Gray
 //!   M-PAM levels, streaming (issue 13; every tx/rx payload).
 //! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
+//! - [`windows`]: synchronisation windows of a gain scan and its threshold.
 
 pub mod design;
 pub mod eavesdrop;
@@ -36,6 +37,7 @@ pub mod stepper;
 pub mod sync;
 pub mod system;
 pub mod text;
+pub mod windows;
 
 pub use error::CoreError;
 pub use params::{Circuit, Key, Mode, Params};

@@ -101,20 +101,17 @@ pub fn master_lyapunov(p: &Params, x0: [f64; 3], cfg: &LyapunovConfig) -> Result
 }
 
 /// Largest conditional Lyapunov exponent of the slave driven through
-/// `law` (continuous-time coupling, per time unit), on the exact flow with
-/// saltation.
+/// `law` (continuous-time coupling, per time unit): the error dynamics
+/// linearised on the synchronised state along the master's exact flow,
+/// with the saltation at every crossing
+/// ([`crate::orbit::conditional_spectrum`]).
 pub fn conditional_lyapunov(
     p: &Params,
     law: ControlLaw,
     x0: [f64; 3],
     cfg: &LyapunovConfig,
 ) -> Result<f64, CoreError> {
-    let mut c = exact_cfg(cfg);
-    // Strong gains need a shorter look interval (|M| h <= 4).
-    let g = law.gains();
-    let norm = 8.0 + g.alpha.abs() * 2.0 + g.beta.abs() * 2.0 + g.gamma.abs() * 2.0;
-    c.h = c.h.min(crate::flow::MAX_NORM_STEP / norm);
-    Ok(crate::orbit::conditional_spectrum(p, law, x0, &c)?[0])
+    Ok(crate::orbit::conditional_spectrum(p, law, x0, &exact_cfg(cfg))?[0])
 }
 
 /// Largest Lyapunov exponent of the free master by two trajectories on

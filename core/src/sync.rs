@@ -280,8 +280,8 @@ mod tests {
 
     /// The conditional exponent and the simulation agree for the default
     /// key: the exact CLE is negative at beta = -3.5 and positive at
-    /// beta = -1 (threshold about -2.2, `chaomask scan`), and from 20 seeded
-    /// starts the slave locks at -3.5 and never at -1.
+    /// beta = -1.5 (threshold about -2.2, `chaomask scan`), and from 20
+    /// seeded starts the slave locks at -3.5 and never at -1.5.
     #[test]
     fn threshold_and_simulation_agree_from_twenty_starts() {
         use crate::lyapunov::{LyapunovConfig, conditional_lyapunov};
@@ -294,7 +294,7 @@ mod tests {
         let locks =
             conditional_lyapunov(&p, ControlLaw::Linear(Gains::beta(-3.5)), x0, &lcfg).unwrap();
         let fails =
-            conditional_lyapunov(&p, ControlLaw::Linear(Gains::beta(-1.0)), x0, &lcfg).unwrap();
+            conditional_lyapunov(&p, ControlLaw::Linear(Gains::beta(-1.5)), x0, &lcfg).unwrap();
         assert!(locks < -0.02 && fails > 0.005, "CLE {locks} / {fails}");
         let starts = crate::orbit::seeded_starts([0.1, 0.0, 0.0], 20, 7);
         let slaves = crate::orbit::seeded_starts([0.0, 0.0, 0.0], 21, 8);
@@ -328,12 +328,76 @@ mod tests {
                 good.sync_time.is_some(),
                 "start {k}: beta -3.5 did not lock"
             );
-            let bad = run(-1.0);
+            let bad = run(-1.5);
             assert!(
                 bad.sync_time.is_none() && bad.final_error > 1e-6,
-                "start {k}: beta -1 locked (final |E| {})",
+                "start {k}: beta -1.5 locked (final |E| {})",
                 bad.final_error
             );
+        }
+    }
+
+    /// Lock iff the conditional exponent on the synchronised state is
+    /// negative: 20 slaves started 1e-6 off a settled master, at gains
+    /// away from the crossings (paper's values: positive up to about
+    /// -1.28; default key: up to about -2.2).
+    #[test]
+    fn slaves_a_millionth_off_lock_iff_the_exponent_is_negative() {
+        use crate::lyapunov::{LyapunovConfig, conditional_lyapunov};
+        let cases: [(Params, &[f64], &[f64]); 2] = [
+            (Params::PAPER, &[-0.5, -1.0, -1.2], &[-1.35, -2.0, -10.0]),
+            (Params::DEFAULT, &[-1.5, -2.0], &[-3.0, -10.0]),
+        ];
+        let lcfg = LyapunovConfig::default();
+        for (p, unstable, stable) in cases {
+            let starts = crate::orbit::seeded_starts([0.1, 0.0, 0.0], 20, 11);
+            let dirs = crate::orbit::seeded_starts([0.0, 0.0, 0.0], 21, 12);
+            let gains: Vec<(f64, bool)> = unstable
+                .iter()
+                .map(|&b| (b, false))
+                .chain(stable.iter().map(|&b| (b, true)))
+                .collect();
+            for (beta, locks) in gains {
+                let law = ControlLaw::Linear(Gains::beta(beta));
+                let cle = conditional_lyapunov(&p, law, [0.1, 0.0, 0.0], &lcfg).unwrap();
+                assert_eq!(cle < 0.0, locks, "c = {}, beta {beta}: CLE {cle}", p.c);
+                for (k, (x0, d)) in starts.iter().zip(&dirs[1..]).enumerate() {
+                    let mut f = crate::flow::jerk_flow(&p, *x0, 0.05).unwrap();
+                    crate::flow::settle_flow(&mut f, 300.0).unwrap();
+                    let x = [f.state()[0], f.state()[1], f.state()[2]];
+                    let n = norm3(d);
+                    let y = [0, 1, 2].map(|i| x[i] + 1e-6 * d[i] / n);
+                    let r = run_sync(&SyncConfig {
+                        master: p,
+                        slave: p,
+                        law,
+                        x0: x,
+                        y0: y,
+                        h: 0.05,
+                        duration: 1500.0,
+                        threshold: 1e-9,
+                        record_every: 20,
+                        integrator: Integrator::Exact,
+                    })
+                    .unwrap();
+                    if locks {
+                        assert!(
+                            r.final_error < 1e-10,
+                            "c = {}, beta {beta}, start {k}: final |E| {}",
+                            p.c,
+                            r.final_error
+                        );
+                    } else {
+                        assert!(
+                            r.final_error > 1e-3 || r.max_error > 1e-2,
+                            "c = {}, beta {beta}, start {k}: stayed at |E| {} (max {})",
+                            p.c,
+                            r.final_error,
+                            r.max_error
+                        );
+                    }
+                }
+            }
         }
     }
 

@@ -242,7 +242,7 @@ impl Plot {
                 .chain(&self.vlines)
                 .map(|(_, l)| l.as_str()),
         );
-        v.extend(self.x_band.iter().map(|b| b.2.as_str()));
+        v.extend(self.x_bands.iter().map(|b| b.2.as_str()));
         v.retain(|l| !l.is_empty());
         v
     }
@@ -324,8 +324,8 @@ impl Plot {
             mesh.y_label_formatter(f);
         }
         mesh.draw().map_err(e)?;
-        if let Some((a, b, _)) = &self.x_band {
-            let (a, b) = (a.max(x0), b.min(x1));
+        for (a, b, _) in &self.x_bands {
+            let (a, b) = (a.min(*b).max(x0), a.max(*b).min(x1));
             chart
                 .draw_series(std::iter::once(Rectangle::new(
                     [(a, y0), (b, y1)],
@@ -385,7 +385,7 @@ impl Plot {
                     )
                 });
         }
-        if let Some((_, _, label)) = &self.x_band {
+        for (_, _, label) in self.x_bands.iter().filter(|b| !b.2.is_empty()) {
             chart
                 .draw_series(std::iter::empty::<EmptyElement<(f64, f64), DB>>())
                 .map_err(e)?

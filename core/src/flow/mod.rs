@@ -264,6 +264,10 @@ pub struct Flow<const D: usize> {
     tangent: Matrix3<f64>,
     block_exp: Vec<Matrix3<f64>>,
     block_a: Vec<Matrix3<f64>>,
+    /// Whether the block's tangent takes the saltation at a crossing of
+    /// one of its own states (false for a tangent whose switching is
+    /// driven from outside, [`Flow::with_tangent_modes`]).
+    saltation: bool,
     crossings: u64,
 }
 
@@ -322,8 +326,54 @@ impl<const D: usize> Flow<D> {
             tangent: Matrix3::identity(),
             block_exp,
             block_a,
+            saltation: true,
             crossings: 0,
         })
+    }
+
+    /// Carry the tangent block with other per-mode matrices than the
+    /// system's own: `a[m]` in mode `m`, and at a crossing of one of the
+    /// block's states the saltation of the system's own field (when
+    /// `saltation`). This is the variational equation of a second system
+    /// that switches exactly when this one does: the slave's error
+    /// dynamics linearised on the synchronised state `y = x`, where the
+    /// slave's field jumps by the master's jump at the master's crossing
+    /// (the coupling is continuous there), so its saltation is the
+    /// master's. The flow must carry a block.
+    pub fn with_tangent_modes(
+        mut self,
+        a: Vec<Matrix3<f64>>,
+        saltation: bool,
+    ) -> Result<Flow<D>, CoreError> {
+        if self.block.is_none() || a.len() != self.sys.modes.len() {
+            return Err(CoreError::OutOfRange {
+                what: "tangent modes".into(),
+                value: a.len() as f64,
+                why: format!(
+                    "need a tangent block and one matrix per mode ({})",
+                    self.sys.modes.len()
+                ),
+            });
+        }
+        let norm = a
+            .iter()
+            .map(|m| m.row_iter().map(|r| r.abs().sum()).fold(0.0, f64::max))
+            .fold(0.0, f64::max);
+        if !(norm.is_finite() && self.h * norm <= MAX_NORM_STEP) {
+            return Err(CoreError::OutOfRange {
+                what: "exact-flow step h".into(),
+                value: self.h,
+                why: format!(
+                    "must be at most {:.4} for this tangent (|A| h <= {MAX_NORM_STEP})",
+                    MAX_NORM_STEP / norm
+                ),
+            });
+        }
+        self.block_exp = a.iter().map(|m| expm(m, self.h)).collect();
+        self.block_a = a;
+        self.saltation = saltation;
+        self.tangent = Matrix3::identity();
+        Ok(self)
     }
 
     pub fn h(&self) -> f64 {
@@ -543,7 +593,7 @@ impl<const D: usize> Flow<D> {
             let next = self.mode ^ (1 << j);
             if let Some(b) = self.block {
                 self.tangent = exp3(&self.block_a[self.mode], tc) * self.tangent;
-                if (b..b + 3).contains(&s) {
+                if self.saltation && (b..b + 3).contains(&s) {
                     let before = m * z;
                     let after = self.sys.modes[next] * z;
                     let vel = before[s];

@@ -28,9 +28,13 @@ mod tests;
 pub use classify::{
     Classification, FLOW_PERIOD_TOL, MAP_PERIOD_TOL, OrbitClass, classify_flow, classify_map,
 };
-pub use periodic::{Multiplier, PeriodicOrbit, detect_period, periodic_orbit, section_scale};
+pub use periodic::{
+    ConditionalFloquet, Multiplier, PeriodicOrbit, conditional_floquet, detect_period,
+    periodic_orbit, section_scale,
+};
 pub use spectrum::{
-    conditional_spectrum, flow_spectrum, kaplan_yorke, lyapunov_spectrum, two_trajectory_exponent,
+    conditional_spectrum, conditional_step, conditional_two_trajectory, error_tangent_modes,
+    flow_spectrum, kaplan_yorke, lyapunov_spectrum, two_trajectory_exponent,
 };
 
 /// Largest exponent (per time unit) above which a bounded, aperiodic orbit

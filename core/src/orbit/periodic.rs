@@ -53,7 +53,15 @@ struct Returns {
 /// monodromy matrix being the tangent with saltation from just after the
 /// start's crossing to just after the last.
 fn returns(p: &Params, s: [f64; 2], k: usize, h: f64) -> Result<Returns, CoreError> {
-    let mut f = Flow::new(Pwa::jerk(p), &[0.0, s[0], s[1]], h, Some(0))?;
+    returns_of(
+        Flow::new(Pwa::jerk(p), &[0.0, s[0], s[1]], h, Some(0))?,
+        s,
+        k,
+    )
+}
+
+/// [`returns`] on a flow already started at the section point `s`.
+fn returns_of(mut f: Flow<4>, s: [f64; 2], k: usize) -> Result<Returns, CoreError> {
     let mut pts = vec![s];
     let mut times = Vec::with_capacity(k);
     let mut last_t = 0.0;
@@ -125,16 +133,7 @@ pub fn periodic_orbit(
         s = [s[0] - step[0], s[1] - step[1]];
     }
     let (closure, period, pts, times, mono) = best.expect("at least one Newton pass");
-    let mut floquet: Vec<Multiplier> = mono
-        .complex_eigenvalues()
-        .iter()
-        .map(|z| Multiplier {
-            re: z.re,
-            im: z.im,
-            abs: z.norm(),
-        })
-        .collect();
-    floquet.sort_by(|a, b| b.abs.total_cmp(&a.abs));
+    let floquet = sorted_eigenvalues(&mono);
     let fe = [0, 1, 2].map(|i| floquet[i].abs.ln() / period);
     Ok(PeriodicOrbit {
         k,
@@ -145,6 +144,61 @@ pub fn periodic_orbit(
         floquet_exponents: fe,
         closure,
     })
+}
+
+/// The slave's error monodromy over one period of a periodic master: its
+/// multipliers and `ln|μ| / T` (largest first). By Floquet theory these
+/// are the exact conditional exponents on the synchronised state when the
+/// master runs on `orbit`.
+#[derive(Clone, Debug, Serialize)]
+pub struct ConditionalFloquet {
+    pub multipliers: Vec<Multiplier>,
+    pub exponents: [f64; 3],
+    pub period: f64,
+}
+
+/// The error dynamics of a slave driven through `law`, linearised on the
+/// synchronised state ([`super::spectrum::error_tangent_modes`]), over one
+/// period of the master's cycle `orbit`, with the saltation at each of its
+/// crossings.
+pub fn conditional_floquet(
+    p: &Params,
+    law: crate::system::ControlLaw,
+    orbit: &PeriodicOrbit,
+    h: f64,
+) -> Result<ConditionalFloquet, CoreError> {
+    let s = *orbit.points.first().ok_or(CoreError::OutOfRange {
+        what: "periodic orbit section points".into(),
+        value: 0.0,
+        why: "the orbit has none".into(),
+    })?;
+    let h = super::spectrum::conditional_step(law, h);
+    let (modes, saltation) = super::spectrum::error_tangent_modes(p, law);
+    let f = Flow::new(Pwa::jerk(p), &[0.0, s[0], s[1]], h, Some(0))?
+        .with_tangent_modes(modes, saltation)?;
+    let r = returns_of(f, s, orbit.k)?;
+    let multipliers = sorted_eigenvalues(&r.monodromy);
+    let exponents = [0, 1, 2].map(|i| multipliers[i].abs.ln() / r.period);
+    Ok(ConditionalFloquet {
+        multipliers,
+        exponents,
+        period: r.period,
+    })
+}
+
+/// Eigenvalues of a 3×3 matrix as multipliers, largest modulus first.
+fn sorted_eigenvalues(m: &Matrix3<f64>) -> Vec<Multiplier> {
+    let mut v: Vec<Multiplier> = m
+        .complex_eigenvalues()
+        .iter()
+        .map(|z| Multiplier {
+            re: z.re,
+            im: z.im,
+            abs: z.norm(),
+        })
+        .collect();
+    v.sort_by(|a, b| b.abs.total_cmp(&a.abs));
+    v
 }
 
 /// The section points' size (at least 1): tolerances are relative to it.

@@ -79,22 +79,100 @@ pub fn lyapunov_spectrum(
     flow_spectrum(&mut f, cfg.duration, cfg.renorm, &mut |_| {})
 }
 
+/// The slave's error dynamics linearised on the synchronised state, per
+/// mode of the master's flow ([`Pwa::jerk`]'s order), and whether the
+/// tangent takes the master's saltation at its crossings.
+///
+/// With `u = K e` the slave is `y3' = f(y1) + b y2 + c y3 + K (y - x)`, so
+/// at `y = x` the error obeys `e' = (A_m + e3 K) e`, `A_m` the master's
+/// mode: the slave switches exactly when the master does, and its field
+/// jumps by the same amount, so the saltation is the master's. With
+/// feedback linearisation the slave uses `f(x1)`: the error matrix is the
+/// same in both modes and there is no saltation.
+pub fn error_tangent_modes(p: &Params, law: ControlLaw) -> (Vec<Matrix3<f64>>, bool) {
+    let g = law.gains();
+    let modes = (0..2)
+        .map(|bit| {
+            let mut a = p.mode_system(crate::params::Mode::from_bit(bit)).0;
+            if matches!(law, ControlLaw::FeedbackLinearization(_)) {
+                a[(2, 0)] = 0.0;
+            }
+            a[(2, 0)] += g.alpha;
+            a[(2, 1)] += g.beta;
+            a[(2, 2)] += g.gamma;
+            a
+        })
+        .collect();
+    (modes, matches!(law, ControlLaw::Linear(_)))
+}
+
+/// The step the conditional estimators use for `law`: `cfg.h`, shortened
+/// so that strong gains keep `|A| h` within [`crate::flow::MAX_NORM_STEP`].
+pub fn conditional_step(law: ControlLaw, h: f64) -> f64 {
+    let g = law.gains();
+    let norm = 8.0 + 2.0 * (g.alpha.abs() + g.beta.abs() + g.gamma.abs());
+    h.min(crate::flow::MAX_NORM_STEP / norm)
+}
+
 /// Conditional Lyapunov spectrum (Pecora & Carroll) of the slave driven
-/// through `law`, on the synchronised state (slave = master at the start
-/// of the average), continuous-time coupling: all three negative means the
-/// synchronised state is locally stable.
+/// through `law`, largest first, per time unit: the QR spectrum of the
+/// error dynamics linearised on the synchronised state along the master's
+/// trajectory ([`error_tangent_modes`]), with the saltation at every
+/// crossing of the master. All three negative means the synchronised
+/// state is locally stable. The state itself is the master's alone, so the
+/// answer does not depend on whether that state is stable: a second,
+/// coupled trajectory would drift off it by rounding when it is not.
+/// The exponents sum to the error matrix's trace, `c + gamma`.
 pub fn conditional_spectrum(
     p: &Params,
     law: ControlLaw,
     x0: [f64; 3],
     cfg: &SpectrumConfig,
 ) -> Result<[f64; 3], CoreError> {
-    let mut m = Flow::new(Pwa::jerk(p), &x0, cfg.h, None)?;
+    let h = conditional_step(law, cfg.h);
+    let (modes, saltation) = error_tangent_modes(p, law);
+    let mut f = Flow::new(Pwa::jerk(p), &x0, h, Some(0))?.with_tangent_modes(modes, saltation)?;
+    crate::flow::settle_flow(&mut f, cfg.transient)?;
+    flow_spectrum(&mut f, cfg.duration, cfg.renorm, &mut |_| {})
+}
+
+/// The largest conditional exponent by two trajectories, independent of
+/// any tangent or saltation: master and a coupled slave `d0` away (the
+/// full coupled flow, [`Pwa::coupled`]), the slave pulled back to `d0`
+/// from the master along its error every `cfg.renorm` (Benettin), so it
+/// stays near the synchronised state whether that is stable or not.
+pub fn conditional_two_trajectory(
+    p: &Params,
+    law: ControlLaw,
+    x0: [f64; 3],
+    cfg: &SpectrumConfig,
+    d0: f64,
+) -> Result<f64, CoreError> {
+    let h = conditional_step(law, cfg.h);
+    let mut m = Flow::new(Pwa::jerk(p), &x0, h, None)?;
     crate::flow::settle_flow(&mut m, cfg.transient)?;
     let x = m.state();
-    let s = [x[0], x[1], x[2], x[0], x[1], x[2]];
-    let mut f = Flow::new(Pwa::coupled(p, p, law, true), &s, cfg.h, Some(3))?;
-    flow_spectrum(&mut f, cfg.duration, cfg.renorm, &mut |_| {})
+    let s = [x[0], x[1], x[2], x[0] + d0, x[1], x[2]];
+    let mut f = Flow::new(Pwa::coupled(p, p, law, true), &s, h, None)?;
+    let blocks = (cfg.duration / cfg.renorm).round().max(1.0) as usize;
+    let mut sum = 0.0;
+    for _ in 0..blocks {
+        f.advance(cfg.renorm, None, &mut |_| {});
+        let z = f.state();
+        let (xm, mut ys) = ([z[0], z[1], z[2]], [z[3], z[4], z[5]]);
+        if norm(&xm) >= DIVERGENCE_NORM || !norm(&xm).is_finite() {
+            return Err(CoreError::Diverged {
+                t: f.t(),
+                norm: norm(&xm),
+            });
+        }
+        match crate::lyapunov::renormalize(&xm, &mut ys, d0) {
+            Some(l) => sum += l,
+            None => return Ok(f64::INFINITY),
+        }
+        f.set_state(&[xm[0], xm[1], xm[2], ys[0], ys[1], ys[2]]);
+    }
+    Ok(sum / (blocks as f64 * cfg.renorm))
 }
 
 /// Two-trajectory (Benettin) estimate of the largest exponent on the exact

@@ -111,3 +111,78 @@ fn period_detection() {
     let noisy: Vec<[f64; 2]> = (0..60).map(|i| [(i as f64 * 1.7).sin(), 0.0]).collect();
     assert_eq!(detect_period(&noisy, 1e-3), None);
 }
+
+/// The conditional exponent on the synchronised state of the paper's
+/// values, three ways: the Floquet exponent of the slave's error monodromy
+/// over one period of the master's cycle (exact), the QR spectrum of the
+/// error tangent along the master's flow, and two trajectories on the
+/// coupled flow. With `u = beta e2` it is positive from 0 to about -1.28
+/// (nothing locks there, whatever the root locus says) and negative beyond.
+#[test]
+fn conditional_exponent_on_the_paper_cycle_three_ways() {
+    let p = Params::PAPER;
+    let cfg = SpectrumConfig::default();
+    let c = classify_flow(&p, X0, &cfg).unwrap();
+    let o = c.periodic.expect("the paper's point is periodic");
+    for beta in [-0.5, -0.75, -1.0, -1.18, -1.38, -2.0, -10.0] {
+        let law = ControlLaw::Linear(Gains::beta(beta));
+        let fl = conditional_floquet(&p, law, &o, 0.05).unwrap();
+        let qr = conditional_spectrum(&p, law, X0, &cfg).unwrap();
+        let tt = conditional_two_trajectory(&p, law, X0, &cfg, 1e-8).unwrap();
+        // det S = 1 and the trace of every error matrix is c: the spectrum
+        // sums to c, the multipliers multiply to exp(c T).
+        assert!(
+            (qr.iter().sum::<f64>() - p.c).abs() < 1e-9,
+            "{beta}: {qr:?}"
+        );
+        let prod: f64 = fl.multipliers.iter().map(|m| m.abs).product();
+        assert!((prod.ln() - p.c * fl.period).abs() < 1e-6, "{beta}: {prod}");
+        assert!((fl.period - o.period).abs() < 1e-9);
+        assert!(
+            (qr[0] - fl.exponents[0]).abs() < 2e-3,
+            "{beta}: QR {} vs Floquet {}",
+            qr[0],
+            fl.exponents[0]
+        );
+        assert!(
+            (tt - qr[0]).abs() < 1e-3,
+            "{beta}: two trajectories {tt} vs QR {}",
+            qr[0]
+        );
+        if beta > -1.2 {
+            assert!(fl.exponents[0] > 0.005, "{beta}: {:?}", fl.exponents);
+        } else if beta < -1.35 {
+            assert!(fl.exponents[0] < -0.005, "{beta}: {:?}", fl.exponents);
+        }
+    }
+}
+
+/// A coupled slave started on the master drifts off an unstable
+/// synchronised state by rounding; the error tangent does not, so its
+/// exponent stays that of the synchronised state. On the default key at
+/// beta = -1.5 the two QR estimates differ; the two-trajectory estimate
+/// (renormalised, so it stays near the synchronised state) sides with the
+/// error tangent, over 20 starts.
+#[test]
+fn conditional_exponent_agrees_with_two_trajectories_on_a_chaotic_master() {
+    let p = Params::DEFAULT;
+    let cfg = SpectrumConfig::default();
+    let starts = seeded_starts(X0, 20, 3);
+    for beta in [-1.5, -3.0, -10.0] {
+        let law = ControlLaw::Linear(Gains::beta(beta));
+        let (mut qr, mut tt) = (Vec::new(), Vec::new());
+        for x0 in &starts {
+            qr.push(conditional_spectrum(&p, law, *x0, &cfg).unwrap()[0]);
+            tt.push(conditional_two_trajectory(&p, law, *x0, &cfg, 1e-8).unwrap());
+        }
+        let (q, t) = (
+            crate::windows::quartiles(&qr).unwrap(),
+            crate::windows::quartiles(&tt).unwrap(),
+        );
+        assert!(
+            (q[1] - t[1]).abs() < 0.01,
+            "{beta}: median QR {q:?} vs two trajectories {t:?}"
+        );
+        assert_eq!(q[1] > 0.0, t[1] > 0.0, "{beta}: {q:?} {t:?}");
+    }
+}
