@@ -216,6 +216,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
         transient: a.transient,
         duration: a.duration,
         renorm: 1.0,
+        max_duration: a.duration,
     };
     let est = Estimator {
         params: &m.params,

@@ -13,6 +13,7 @@ fn main() {
         transient: 500.0,
         duration: 2000.0,
         renorm: 1.0,
+        ..SpectrumConfig::default()
     };
     let paper = Params::PAPER;
     let c = classify_flow(&paper, [0.1, 0.0, 0.0], &cfg).unwrap();

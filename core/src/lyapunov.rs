@@ -91,6 +91,7 @@ fn exact_cfg(cfg: &LyapunovConfig) -> crate::orbit::SpectrumConfig {
         transient: cfg.transient,
         duration: cfg.duration,
         renorm: cfg.renorm_every,
+        max_duration: cfg.duration,
     }
 }
 

@@ -60,6 +60,8 @@ struct OrbitReport {
     floquet: Option<Vec<chaomask_core::orbit::Multiplier>>,
     largest_exponent_min: Option<f64>,
     largest_exponent_max: Option<f64>,
+    /// `[q1, median, q3]` of the largest exponent over the starts.
+    largest_exponent_quartiles: Option<[f64; 3]>,
     counts: Vec<(String, usize)>,
     runs: Vec<Classification>,
     map: Option<MapReport>,
@@ -147,6 +149,7 @@ pub fn orbit(a: &OrbitArgs) -> Result<()> {
         floquet: first.periodic.as_ref().map(|o| o.floquet.clone()),
         largest_exponent_min: l1.iter().copied().reduce(f64::min),
         largest_exponent_max: l1.iter().copied().reduce(f64::max),
+        largest_exponent_quartiles: chaomask_core::windows::quartiles(&l1),
         counts,
         runs,
         map,
@@ -160,8 +163,8 @@ pub fn orbit(a: &OrbitArgs) -> Result<()> {
     }
     println!("chaomask orbit — {}", report.model);
     println!(
-        "exact event-located flow with saltation; transient {} + record {} time units; {} starts, seed {}",
-        cfg.transient, cfg.duration, a.starts, a.seed
+        "exact event-located flow with saltation; transient {} + record {} time units, followed up to {} until decided; {} starts, seed {}",
+        cfg.transient, cfg.duration, cfg.max_duration, a.starts, a.seed
     );
     for (k, n) in &report.counts {
         println!("  {n:>4} start(s): {k}");
@@ -185,7 +188,13 @@ pub fn orbit(a: &OrbitArgs) -> Result<()> {
         );
     }
     if let (Some(lo), Some(hi)) = (report.largest_exponent_min, report.largest_exponent_max) {
-        println!("  largest exponent over the starts: {lo:+.5} .. {hi:+.5}");
+        match &report.largest_exponent_quartiles {
+            Some(q) => println!(
+                "  largest exponent over the {} starts: median {:+.5}, quartiles [{:+.5}, {:+.5}], range {lo:+.5} .. {hi:+.5}",
+                a.starts, q[1], q[0], q[2]
+            ),
+            None => println!("  largest exponent over the starts: {lo:+.5} .. {hi:+.5}"),
+        }
     }
     if let Some(ky) = first.kaplan_yorke {
         println!("  Kaplan–Yorke dimension {ky:.4}");

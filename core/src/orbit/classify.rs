@@ -6,8 +6,8 @@ use nalgebra::Matrix3;
 use serde::Serialize;
 
 use super::periodic::{PeriodicOrbit, detect_period, periodic_orbit, section_scale};
-use super::spectrum::{flow_spectrum, kaplan_yorke, norm, qr_step};
-use super::{CHAOS_MIN_EXPONENT, MAX_PERIOD_K, SpectrumConfig};
+use super::spectrum::{kaplan_yorke, norm, qr_step};
+use super::{CHAOS_MIN_EXPONENT, CHAOS_SIGMAS, CONFIDENCE_BLOCKS, MAX_PERIOD_K, SpectrumConfig};
 use crate::error::CoreError;
 use crate::flow::{Flow, Pwa};
 use crate::link::Propagator;
@@ -23,6 +23,9 @@ pub enum OrbitClass {
     QuasiPeriodic,
     Chaotic,
     Unbounded,
+    /// Bounded, but within the cap neither a converged cycle, nor chaos
+    /// with confidence, nor a torus' two zero exponents.
+    Undetermined,
 }
 
 impl std::fmt::Display for OrbitClass {
@@ -33,6 +36,7 @@ impl std::fmt::Display for OrbitClass {
             OrbitClass::QuasiPeriodic => "quasi-periodic",
             OrbitClass::Chaotic => "chaotic",
             OrbitClass::Unbounded => "unbounded",
+            OrbitClass::Undetermined => "undetermined",
         })
     }
 }
@@ -46,6 +50,12 @@ pub struct Classification {
     /// first; absent when the orbit is unbounded.
     pub lyapunov: Option<[f64; 3]>,
     pub lyapunov_sum: Option<f64>,
+    /// Standard error of each exponent from the spread of its block
+    /// estimates over the record (blocks of `duration / 8` of the minimum
+    /// record).
+    pub lyapunov_stderr: Option<[f64; 3]>,
+    /// Blocks the record was measured in.
+    pub blocks: usize,
     pub kaplan_yorke: Option<f64>,
     /// Section points recorded after the transient.
     pub section_points: usize,
@@ -73,6 +83,8 @@ impl Classification {
             start,
             lyapunov: None,
             lyapunov_sum: None,
+            lyapunov_stderr: None,
+            blocks: 0,
             kaplan_yorke: None,
             section_points: 0,
             periodic: None,
@@ -111,10 +123,82 @@ impl Classification {
 /// the same point of a cycle.
 pub const FLOW_PERIOD_TOL: f64 = 1e-6;
 
-/// Classify the free flow's orbit from `x0`: transient, then a record of
-/// `cfg.duration` with the spectrum and the section points; a repeat of
-/// the section points is a periodic orbit (refined, with its
-/// multipliers); otherwise the largest exponent decides chaos.
+/// The two largest exponents of a torus are both zero: within this (per
+/// time unit) of 0, with three standard errors within it too. A stable cycle that has not
+/// closed to the section tolerance within the default cap attracts slower
+/// than about `ln(0.1 / 1e-6) / MAX_RECORD` = 6e-5 per time unit, so at
+/// the cap this does not mistake such a cycle's second exponent for 0
+/// unless it is slower still.
+pub const TORUS_TOL: f64 = 1e-4;
+
+/// Per-block QR sums of a record, and the statistics over them.
+struct Blocks {
+    sums: Vec<[f64; 3]>,
+    len: f64,
+}
+
+impl Blocks {
+    fn spectrum(&self) -> [f64; 3] {
+        let total = self.len * self.sums.len() as f64;
+        [0, 1, 2].map(|i| self.sums.iter().map(|b| b[i]).sum::<f64>() / total)
+    }
+    /// Standard error of each exponent's block mean.
+    fn stderr(&self) -> [f64; 3] {
+        let n = self.sums.len() as f64;
+        let mean = self.spectrum();
+        [0, 1, 2].map(|i| {
+            let var = self
+                .sums
+                .iter()
+                .map(|b| (b[i] / self.len - mean[i]).powi(2))
+                .sum::<f64>()
+                / (n - 1.0).max(1.0);
+            (var / n).sqrt()
+        })
+    }
+}
+
+/// Advance `f` by one block of `renorms` QR intervals, recording section
+/// points; the block's QR sums, or why the orbit left the bounded region.
+fn record_block(
+    f: &mut Flow<4>,
+    renorms: usize,
+    renorm: f64,
+    pts: &mut Vec<[f64; 2]>,
+) -> Result<[f64; 3], String> {
+    let mut sums = [0.0; 3];
+    for _ in 0..renorms {
+        f.advance(renorm, None, &mut |c| {
+            if c.switch == 0 && c.upward {
+                pts.push([c.z[1], c.z[2]]);
+            }
+        });
+        let r = norm(f.state());
+        if !r.is_finite() || r >= DIVERGENCE_NORM {
+            return Err(format!("diverged at t = {:.1} (|x| = {r:.2e})", f.t()));
+        }
+        if !qr_step(f.tangent_mut(), &mut sums) {
+            return Err(format!("the tangent blew up at t = {:.1}", f.t()));
+        }
+    }
+    Ok(sums)
+}
+
+/// Classify the free flow's orbit from `x0`. After the transient the orbit
+/// is followed in blocks (the minimum record `cfg.duration` in
+/// [`CONFIDENCE_BLOCKS`], then more of the same length, up to
+/// `cfg.max_duration`), with its QR spectrum per block and its section
+/// points, until one of:
+/// - the section points repeat (to [`FLOW_PERIOD_TOL`]): **periodic**, the
+///   cycle Newton-refined with its Floquet multipliers (a slowly attracting
+///   cycle is followed until it has converged, not labelled by a fixed
+///   record);
+/// - the largest exponent's block mean is [`CHAOS_SIGMAS`] standard errors
+///   above [`CHAOS_MIN_EXPONENT`] (after the minimum record): **chaotic**;
+/// - the cap: **quasi-periodic** when the two largest exponents are both
+///   zero (within [`TORUS_TOL`], to three standard errors: a torus),
+///   **chaotic** when the largest is positive with confidence, else
+///   **undetermined**.
 pub fn classify_flow(
     p: &Params,
     x0: [f64; 3],
@@ -122,80 +206,139 @@ pub fn classify_flow(
 ) -> Result<Classification, CoreError> {
     p.validate()?;
     let mut f = Flow::new(Pwa::jerk(p), &x0, cfg.h, Some(0))?;
-    let unbounded = |f: &Flow<4>, why: String| {
+    let unbounded = |f: &Flow<4>, record: f64, why: String| {
         let end = [f.state()[0], f.state()[1], f.state()[2]];
-        Classification::unbounded(x0, end, cfg.transient, cfg.duration, why)
+        Classification::unbounded(x0, end, cfg.transient, record, why)
     };
     if let Err(e) = crate::flow::settle_flow(&mut f, cfg.transient) {
-        return Ok(unbounded(&f, e.to_string()));
+        return Ok(unbounded(&f, 0.0, e.to_string()));
     }
-    let mut pts: Vec<[f64; 2]> = Vec::new();
-    let spec = match flow_spectrum(&mut f, cfg.duration, cfg.renorm, &mut |c| {
-        if c.switch == 0 && c.upward {
-            pts.push([c.z[1], c.z[2]]);
-        }
-    }) {
-        Ok(s) => s,
-        Err(e) => return Ok(unbounded(&f, e.to_string())),
+    *f.tangent_mut() = Matrix3::identity();
+    let renorms = ((cfg.duration / CONFIDENCE_BLOCKS as f64 / cfg.renorm).round() as usize).max(1);
+    let mut blocks = Blocks {
+        sums: Vec::new(),
+        len: renorms as f64 * cfg.renorm,
     };
-    let end = [f.state()[0], f.state()[1], f.state()[2]];
-    let mut c = Classification {
-        class: OrbitClass::QuasiPeriodic,
+    let max_blocks =
+        ((cfg.max_duration.max(cfg.duration) / blocks.len).round() as usize).max(CONFIDENCE_BLOCKS);
+    let mut pts: Vec<[f64; 2]> = Vec::new();
+    let verdict = loop {
+        match record_block(&mut f, renorms, cfg.renorm, &mut pts) {
+            Ok(b) => blocks.sums.push(b),
+            Err(why) => return Ok(unbounded(&f, blocks.len * blocks.sums.len() as f64, why)),
+        }
+        let n = blocks.sums.len();
+        if n < CONFIDENCE_BLOCKS {
+            continue;
+        }
+        if let Some(v) = decide(p, &f, &pts, &blocks, n >= max_blocks, cfg)? {
+            break v;
+        }
+    };
+    let spec = blocks.spectrum();
+    let (class, why, periodic) = verdict;
+    Ok(Classification {
+        class,
         start: x0,
         lyapunov: Some(spec),
         lyapunov_sum: Some(spec.iter().sum()),
-        kaplan_yorke: None,
+        lyapunov_stderr: Some(blocks.stderr()),
+        blocks: blocks.sums.len(),
+        kaplan_yorke: (class == OrbitClass::Chaotic).then(|| kaplan_yorke(&spec)),
         section_points: pts.len(),
-        periodic: None,
-        end,
+        periodic,
+        end: [f.state()[0], f.state()[1], f.state()[2]],
         transient: cfg.transient,
-        duration: cfg.duration,
-        why: String::new(),
-    };
-    let speed = norm(f.field().as_slice().split_at(3).0);
+        duration: blocks.len * blocks.sums.len() as f64,
+        why,
+    })
+}
+
+type Verdict = (OrbitClass, String, Option<PeriodicOrbit>);
+
+/// The class after the blocks so far, or `None` to follow the orbit
+/// further (never `None` at the cap, `last`).
+fn decide(
+    p: &Params,
+    f: &Flow<4>,
+    pts: &[[f64; 2]],
+    blocks: &Blocks,
+    last: bool,
+    cfg: &SpectrumConfig,
+) -> Result<Option<Verdict>, CoreError> {
+    let spec = blocks.spectrum();
+    let se = blocks.stderr();
+    let record = blocks.len * blocks.sums.len() as f64;
     if pts.len() < 2 {
+        let speed = norm(f.field().as_slice().split_at(3).0);
         if speed < 1e-6 {
-            c.class = OrbitClass::Equilibrium;
-            c.why = format!("no section crossings; |x'| = {speed:.1e} at the end");
-            return Ok(c);
+            let why = format!("no section crossings; |x'| = {speed:.1e} at the end");
+            return Ok(Some((OrbitClass::Equilibrium, why, None)));
         }
-        c.class = if spec[0] > CHAOS_MIN_EXPONENT {
-            OrbitClass::Chaotic
-        } else {
-            OrbitClass::QuasiPeriodic
-        };
-        c.why = format!("fewer than two section crossings, still moving (|x'| = {speed:.1e})");
-        return Ok(c);
-    }
-    let scale = section_scale(&pts);
-    if let Some(k) = detect_period(&pts, FLOW_PERIOD_TOL * scale) {
-        let last = pts[pts.len() - k];
-        let orbit = periodic_orbit(p, last, k, cfg.h)?;
-        c.class = OrbitClass::Periodic;
-        c.why = format!(
-            "the section points repeat every {k} returns (to {:.0e}); Newton closure {:.1e}",
-            FLOW_PERIOD_TOL * scale,
-            orbit.closure
-        );
-        c.periodic = Some(orbit);
-        return Ok(c);
-    }
-    if spec[0] > CHAOS_MIN_EXPONENT {
-        c.class = OrbitClass::Chaotic;
-        c.kaplan_yorke = Some(kaplan_yorke(&spec));
-        c.why = format!(
-            "{} section points with no repeat up to period {MAX_PERIOD_K}, largest exponent {:+.4} > {CHAOS_MIN_EXPONENT}",
-            pts.len(),
-            spec[0]
-        );
     } else {
-        c.why = format!(
-            "{} section points with no repeat up to period {MAX_PERIOD_K}, but largest exponent {:+.4} <= {CHAOS_MIN_EXPONENT} (quasi-periodic, or a cycle not yet converged)",
-            pts.len(),
-            spec[0]
-        );
+        let scale = section_scale(pts);
+        if let Some(k) = detect_period(pts, FLOW_PERIOD_TOL * scale) {
+            let orbit = periodic_orbit(p, pts[pts.len() - k], k, cfg.h)?;
+            let why = format!(
+                "the section points repeat every {k} returns (to {:.0e}) after {record:.0} time units of record; Newton closure {:.1e}, largest non-trivial multiplier {:.4}",
+                FLOW_PERIOD_TOL * scale,
+                orbit.closure,
+                nontrivial_multiplier(&orbit)
+            );
+            return Ok(Some((OrbitClass::Periodic, why, Some(orbit))));
+        }
     }
-    Ok(c)
+    let chaos_sure = spec[0] - CHAOS_SIGMAS * se[0] > CHAOS_MIN_EXPONENT;
+    if chaos_sure {
+        let why = format!(
+            "{} section points with no repeat up to period {MAX_PERIOD_K}; largest exponent {:+.4} ± {:.4} (standard error over {} blocks) > {CHAOS_MIN_EXPONENT} by {CHAOS_SIGMAS} standard errors",
+            pts.len(),
+            spec[0],
+            se[0],
+            blocks.sums.len()
+        );
+        return Ok(Some((OrbitClass::Chaotic, why, None)));
+    }
+    if !last {
+        return Ok(None);
+    }
+    // Zero, and measured well enough to tell: a short record's spread
+    // would call anything zero.
+    let zero = |i: usize| spec[i].abs() <= TORUS_TOL && 3.0 * se[i] <= TORUS_TOL;
+    let (class, what) = if zero(0) && zero(1) {
+        (
+            OrbitClass::QuasiPeriodic,
+            "the two largest exponents are both zero (a torus)",
+        )
+    } else {
+        (
+            OrbitClass::Undetermined,
+            "no cycle converged, no confident chaos, no torus",
+        )
+    };
+    let why = format!(
+        "{what}: {} section points with no repeat up to period {MAX_PERIOD_K} in {record:.0} time units (the cap); exponents {:+.4} ± {:.4}, {:+.4} ± {:.4}",
+        pts.len(),
+        spec[0],
+        se[0],
+        spec[1],
+        se[1]
+    );
+    Ok(Some((class, why, None)))
+}
+
+/// The largest multiplier modulus other than the flow direction's 1.
+fn nontrivial_multiplier(o: &PeriodicOrbit) -> f64 {
+    let mut m: Vec<f64> = o.floquet.iter().map(|m| m.abs).collect();
+    if let Some(i) = m
+        .iter()
+        .enumerate()
+        .min_by(|a, b| (a.1 - 1.0).abs().total_cmp(&(b.1 - 1.0).abs()))
+        .map(|(i, _)| i)
+    {
+        m.remove(i);
+    }
+    m.into_iter().fold(0.0, f64::max)
 }
 
 /// Section points of the discrete map closer than this (relative) are the

@@ -26,7 +26,8 @@ mod spectrum;
 mod tests;
 
 pub use classify::{
-    Classification, FLOW_PERIOD_TOL, MAP_PERIOD_TOL, OrbitClass, classify_flow, classify_map,
+    Classification, FLOW_PERIOD_TOL, MAP_PERIOD_TOL, OrbitClass, TORUS_TOL, classify_flow,
+    classify_map,
 };
 pub use periodic::{
     ConditionalFloquet, Multiplier, PeriodicOrbit, conditional_floquet, detect_period,
@@ -54,7 +55,23 @@ pub struct SpectrumConfig {
     pub duration: f64,
     /// QR re-orthonormalisation interval.
     pub renorm: f64,
+    /// The classification's cap (time units of record): an orbit that is
+    /// neither converged to a cycle nor chaotic with confidence after
+    /// `duration` is followed, block by block, up to this long.
+    pub max_duration: f64,
 }
+
+/// Default [`SpectrumConfig::max_duration`]: enough for a cycle whose
+/// multiplier is 0.995 (period about 26) to close from 0.1 away to the
+/// section tolerance, about 60 000 time units.
+pub const MAX_RECORD: f64 = 200_000.0;
+
+/// Blocks the minimum record is cut into for the exponent's confidence.
+pub const CONFIDENCE_BLOCKS: usize = 8;
+
+/// A chaotic verdict needs the largest exponent's block mean this many
+/// standard errors above [`CHAOS_MIN_EXPONENT`].
+pub const CHAOS_SIGMAS: f64 = 3.0;
 
 impl Default for SpectrumConfig {
     fn default() -> Self {
@@ -63,6 +80,7 @@ impl Default for SpectrumConfig {
             transient: 500.0,
             duration: 2000.0,
             renorm: 1.0,
+            max_duration: MAX_RECORD,
         }
     }
 }

@@ -186,3 +186,53 @@ fn conditional_exponent_agrees_with_two_trajectories_on_a_chaotic_master() {
         assert_eq!(q[1] > 0.0, t[1] > 0.0, "{beta}: {q:?} {t:?}");
     }
 }
+
+/// A slowly attracting cycle (a = -5.8, c = -0.70: period-4, T = 26.1813,
+/// non-trivial multiplier 0.9915) is followed until its section points
+/// have converged, with the default settings, from every start: periodic,
+/// never quasi-periodic by a fixed record.
+#[test]
+fn a_slow_cycle_is_followed_until_it_has_converged() {
+    let p = Params {
+        c: -0.70,
+        ..Params::PAPER
+    };
+    let cfg = SpectrumConfig::default();
+    for x0 in seeded_starts(X0, 6, 1) {
+        let c = classify_flow(&p, x0, &cfg).unwrap();
+        assert_eq!(c.class, OrbitClass::Periodic, "{x0:?}: {}", c.why);
+        let o = c.periodic.unwrap();
+        assert_eq!(o.k, 4);
+        assert!((o.period - 26.18).abs() < 0.02, "period {}", o.period);
+        assert!((o.floquet[1].abs - 0.9915).abs() < 1e-3, "{:?}", o.floquet);
+        // It took longer than the minimum record, within the cap.
+        assert!(c.duration > cfg.duration && c.duration <= cfg.max_duration);
+    }
+}
+
+/// Chaos is decided with confidence from the blocks, and the block
+/// statistics are reported; the cap ends an undecided record.
+#[test]
+fn chaos_is_decided_with_a_stated_confidence() {
+    let c = classify_flow(&Params::DEFAULT, X0, &SpectrumConfig::default()).unwrap();
+    assert_eq!(c.class, OrbitClass::Chaotic, "{}", c.why);
+    let (l, se) = (c.lyapunov.unwrap(), c.lyapunov_stderr.unwrap());
+    assert!(
+        l[0] - CHAOS_SIGMAS * se[0] > CHAOS_MIN_EXPONENT,
+        "{l:?} ± {se:?}"
+    );
+    assert!(c.blocks >= CONFIDENCE_BLOCKS);
+    // The same slow cycle with the cap at the minimum record: not
+    // converged, not chaotic, not a torus (the second exponent is
+    // negative): undetermined, not quasi-periodic.
+    let p = Params {
+        c: -0.70,
+        ..Params::PAPER
+    };
+    let short = SpectrumConfig {
+        max_duration: 2000.0,
+        ..SpectrumConfig::default()
+    };
+    let c = classify_flow(&p, X0, &short).unwrap();
+    assert_eq!(c.class, OrbitClass::Undetermined, "{}", c.why);
+}
