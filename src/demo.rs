@@ -262,6 +262,7 @@ pub fn run(a: &DemoArgs) -> Result<()> {
         Key {
             params: wrong,
             initial: None,
+            carrier_nu: None,
         }
         .to_toml_string()
         .as_bytes(),

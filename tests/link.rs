@@ -94,6 +94,7 @@ fn write_wrong_key(dir: &std::path::Path) -> std::path::PathBuf {
         chaomask_core::Key {
             params: p,
             initial: None,
+            carrier_nu: None,
         }
         .to_toml_string(),
     )

@@ -185,6 +185,7 @@ fn clipping_in_an_output_not_written_is_noted_and_scored() {
     let wrong = chaomask_core::Key {
         params: chaomask_core::Params::DEFAULT.perturbed("c", 0.01).unwrap(),
         initial: None,
+        carrier_nu: None,
     };
     std::fs::write(&k, wrong.to_toml_string()).unwrap();
     let speech = sample("speech-16k-mono-s16.wav");

@@ -119,6 +119,9 @@ pub struct Model {
     /// `--circuit` says otherwise.
     pub rc: f64,
     pub initial: Option<[f64; 3]>,
+    /// The key file's frequency of x2 at the carrier (cycles per time
+    /// unit), if it sets one; else the link uses x2's RMS frequency.
+    pub carrier_nu: Option<f64>,
     /// The circuit the parameters came from (`--circuit`), if any.
     pub circuit: Option<Circuit>,
     pub allow_non_chaotic: bool,
@@ -137,6 +140,7 @@ impl ModelArgs {
                 source: format!("key file {}", path.display()),
                 rc: Circuit::PAPER.time_unit_s(),
                 initial: key.initial,
+                carrier_nu: key.carrier_nu,
                 circuit: None,
                 allow_non_chaotic: self.allow_non_chaotic,
             });
@@ -149,6 +153,7 @@ impl ModelArgs {
                 source: format!("circuit {s}"),
                 rc: c.time_unit_s(),
                 initial: None,
+                carrier_nu: None,
                 circuit: Some(c),
                 allow_non_chaotic: self.allow_non_chaotic,
             });
@@ -159,9 +164,22 @@ impl ModelArgs {
             source: format!("preset {}", self.preset),
             rc: Circuit::PAPER.time_unit_s(),
             initial: None,
+            carrier_nu: None,
             circuit: None,
             allow_non_chaotic: self.allow_non_chaotic,
         })
+    }
+}
+
+impl Model {
+    /// The frequency of x2 the link places at its carrier (cycles per time
+    /// unit): the key file's `carrier_nu`, else x2's RMS frequency
+    /// ([`chaomask_core::link::rms_frequency`]).
+    pub fn carrier_nu(&self) -> Result<f64> {
+        match self.carrier_nu {
+            Some(nu) => Ok(nu),
+            None => Ok(chaomask_core::link::rms_frequency(&self.params)?),
+        }
     }
 }
 

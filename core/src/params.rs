@@ -354,6 +354,11 @@ pub struct Key {
     pub params: Params,
     #[serde(default)]
     pub initial: Option<[f64; 3]>,
+    /// The frequency of x2 (cycles per time unit) the link places at its
+    /// carrier; default x2's RMS frequency `sqrt(-b) / (2 pi)`
+    /// ([`crate::link::rms_frequency`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub carrier_nu: Option<f64>,
 }
 
 impl Key {
@@ -367,6 +372,13 @@ impl Key {
         {
             return Err(CoreError::BadKey {
                 why: format!("initial state {x0:?} is not finite"),
+            });
+        }
+        if let Some(nu) = key.carrier_nu
+            && !(nu.is_finite() && nu > 0.0 && nu < 1.0)
+        {
+            return Err(CoreError::BadKey {
+                why: format!("carrier_nu = {nu} must be in (0, 1) cycles per time unit"),
             });
         }
         Ok(key)
@@ -424,9 +436,21 @@ mod tests {
         let k = Key {
             params: Params::PAPER,
             initial: Some([0.1, 0.2, 0.3]),
+            carrier_nu: None,
         };
         let s = k.to_toml_string();
         assert_eq!(Key::from_toml_str(&s).unwrap(), k);
+        let timed = Key {
+            carrier_nu: Some(0.154),
+            ..k.clone()
+        };
+        let s = timed.to_toml_string();
+        assert!(s.contains("carrier_nu"), "{s}");
+        assert_eq!(Key::from_toml_str(&s).unwrap(), timed);
+        let e = Key::from_toml_str(&s.replace("0.154", "-2"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("carrier_nu = -2"), "{e}");
         assert!(Key::from_toml_str("params = 3").is_err());
         let e = Key::from_toml_str("[params]\na_neg=-5.8\nu_neg=0.7\nu_pos=-0.7\nb=-1\nc=nan\n")
             .unwrap_err()

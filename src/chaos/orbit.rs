@@ -2,7 +2,7 @@
 //! `--rate`, the transmitter's discrete map), as text or JSON.
 
 use anyhow::{Result, bail};
-use chaomask_core::link::{dt_for_carrier, peak_frequency};
+use chaomask_core::link::dt_for_carrier;
 use chaomask_core::orbit::{
     Classification, OrbitClass, SpectrumConfig, classify_flow, classify_map, seeded_starts,
 };
@@ -34,7 +34,7 @@ pub struct OrbitArgs {
     /// and --carrier-hz.
     #[arg(long)]
     pub rate: Option<f64>,
-    /// Chaos spectral peak of the transmitter's time scale (Hz), with --rate.
+    /// Where the transmitter puts x2's RMS frequency (Hz), with --rate.
     #[arg(long, default_value_t = 1000.0)]
     pub carrier_hz: f64,
     /// Print the report as JSON on stdout.
@@ -115,7 +115,7 @@ pub fn orbit(a: &OrbitArgs) -> Result<()> {
     let map = match a.rate {
         Some(rate) => {
             check_span("--rate", rate, 1000.0, 1e6)?;
-            let nu = peak_frequency(&m.params, base)?;
+            let nu = m.carrier_nu()?;
             let dt = dt_for_carrier(nu, a.carrier_hz, rate)?;
             let run = classify_map(&m.params, dt, base, cfg.transient, cfg.duration)?;
             Some(MapReport {

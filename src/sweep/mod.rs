@@ -34,7 +34,6 @@ use std::time::Instant;
 
 use anyhow::{Result, bail};
 use chaomask_channel::ImpairSpec;
-use chaomask_core::link::peak_frequency;
 use chaomask_core::metrics;
 use clap::{Args, Subcommand};
 use rayon::prelude::*;
@@ -317,7 +316,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
         rayon::join(
             || model.check_chaotic(true),
             || -> Result<(f64, BTreeMap<u64, Scale>)> {
-                let nu = peak_frequency(&key, [0.1, 0.0, 0.0])?;
+                let nu = model.carrier_nu()?;
                 let v: Vec<(u64, Scale)> = carriers
                     .par_iter()
                     .map(|&c| Ok((c.to_bits(), scale(&key, c, fs, nu)?)))

@@ -30,7 +30,7 @@ pub(super) fn scale(p: &Params, carrier: f64, fs: f64, nu: f64) -> Result<Scale>
     let design = Design::Injection {
         sigma: chaomask_core::link::DESIGN_SIGMA,
     };
-    Ok(LinkPlan::with_peak(
+    Ok(LinkPlan::with_nu(
         p, fs, carrier, nu, design, BASE_STATE, None,
     )?)
 }

@@ -92,8 +92,9 @@ pub struct TxArgs {
     /// mean carries nearly half its power and hides nothing).
     #[arg(long, default_value_t = -30.0, allow_hyphen_values = true)]
     pub level_db: f64,
-    /// Where the chaos's spectral peak sits in the audio band (Hz): sets the
-    /// oscillator's time units per sample. Default: 1000, or fs/16 below a
+    /// Where the sync signal x2's RMS frequency (sqrt(-b)/2pi cycles per
+    /// time unit, or the key file's `carrier_nu`) sits in the audio band
+    /// (Hz): sets the oscillator's time units per sample. Default: 1000, or fs/16 below a
     /// 16 kHz sample clock (500 Hz for 8 kHz telephone audio).
     #[arg(long)]
     pub carrier_hz: Option<f64>,
@@ -175,7 +176,7 @@ pub struct TxReport {
     pub sample_rate: u32,
     pub dt: f64,
     pub carrier_hz: f64,
-    pub nu_peak: f64,
+    pub carrier_nu: f64,
     pub level_db: f64,
     pub msg_gain: f64,
     pub lead_in: u64,
@@ -377,7 +378,7 @@ async fn stream(
         sample_rate: plan.header.sample_rate,
         dt: plan.header.dt,
         carrier_hz: plan.carrier_hz,
-        nu_peak: plan.nu_peak,
+        carrier_nu: plan.carrier_nu,
         level_db: args.level_db,
         msg_gain: plan.header.msg_gain,
         lead_in: plan.header.lead_in,
@@ -436,8 +437,8 @@ fn print_report(r: &TxReport) {
         r.x0[0], r.x0[1], r.x0[2], r.seed, r.mask, r.level_db
     );
     println!(
-        "  sample clock {} Hz, dt = {:.6} time units/sample (chaos peak {:.4} cycles/unit -> {} Hz)",
-        r.sample_rate, r.dt, r.nu_peak, r.carrier_hz
+        "  sample clock {} Hz, dt = {:.6} time units/sample (x2 at {:.6} cycles/unit -> {} Hz)",
+        r.sample_rate, r.dt, r.carrier_nu, r.carrier_hz
     );
     println!(
         "  lead-in {} samples = {} (receiver map CLE {:.4}/unit with {})",

@@ -190,8 +190,8 @@ pub struct TxPlan {
     pub header: Header,
     pub tx: Transmitter,
     pub x0: [f64; 3],
-    pub nu_peak: f64,
-    /// Where the chaos's spectral peak sits (Hz).
+    pub carrier_nu: f64,
+    /// Where x2's frequency `carrier_nu` sits in the audio band (Hz).
     pub carrier_hz: f64,
     pub link_cle: f64,
     /// The receiver coupling the lead-in was designed for.
@@ -385,15 +385,27 @@ impl TxPlan {
         let carrier_hz = args
             .carrier_hz
             .unwrap_or_else(|| chaomask_core::link::default_carrier_hz(fs as f64));
-        let link = LinkPlan::new(&p, fs as f64, carrier_hz, want, base, lead_override).map_err(
-            |source| TxError::Plan {
-                design: link_design(want).to_string(),
-                fs,
-                source,
-            },
-        )?;
-        let (nu_peak, dt, stats, design, link_cle, lead_in) = (
-            link.nu_peak,
+        let plan_error = |source| TxError::Plan {
+            design: link_design(want).to_string(),
+            fs,
+            source,
+        };
+        let carrier_nu = match model.carrier_nu {
+            Some(nu) => nu,
+            None => chaomask_core::link::rms_frequency(&p).map_err(plan_error)?,
+        };
+        let link = LinkPlan::with_nu(
+            &p,
+            fs as f64,
+            carrier_hz,
+            carrier_nu,
+            want,
+            base,
+            lead_override,
+        )
+        .map_err(plan_error)?;
+        let (carrier_nu, dt, stats, design, link_cle, lead_in) = (
+            link.carrier_nu,
             link.dt,
             link.stats,
             link.coupling,
@@ -601,7 +613,7 @@ impl TxPlan {
             header,
             tx,
             x0,
-            nu_peak,
+            carrier_nu,
             carrier_hz,
             link_cle,
             design,

@@ -36,7 +36,7 @@ pub use plan::{Design, LinkPlan, default_carrier_hz, master_start, receiver_star
 pub use propagator::{MAX_SUBSTEP, Propagator};
 pub use scale::{
     AttractorStats, FullScale, HEADROOM, MAX_DT, MIN_DT, dt_for_carrier, dt_in_range,
-    peak_frequency,
+    peak_frequency, rms_frequency,
 };
 
 /// Which state carries the message.

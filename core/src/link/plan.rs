@@ -2,7 +2,7 @@
 //! rate, the carrier and the receiver coupling, computed in one place (the
 //! transmitter, the in-process sweep and the lab all build from it).
 //!
-//! time scale (the chaos's spectral peak at the carrier) → attractor
+//! time scale (x2's RMS frequency, or the key's own, at the carrier) → attractor
 //! statistics → the receiver coupling designed on the map → the lead-in
 //! that covers its lock → message gain and full scales on demand, and the
 //! seeded start states.
@@ -11,7 +11,7 @@ use rand::{RngExt, SeedableRng};
 
 use super::{
     AttractorStats, Coupling, FullScale, MaskState, design_coupling, dt_for_carrier,
-    lead_in_samples, link_conditional_lyapunov, lock_samples, peak_frequency,
+    lead_in_samples, link_conditional_lyapunov, lock_samples, rms_frequency,
 };
 use crate::error::CoreError;
 use crate::params::Params;
@@ -57,8 +57,9 @@ pub struct LinkPlan {
     /// Sample rate (Hz).
     pub fs: f64,
     pub carrier_hz: f64,
-    /// The chaos's spectral peak (cycles per time unit).
-    pub nu_peak: f64,
+    /// The frequency of x2 placed at the carrier (cycles per time unit):
+    /// [`rms_frequency`], or the key file's `carrier_nu`.
+    pub carrier_nu: f64,
     /// Time units per sample.
     pub dt: f64,
     pub design: Design,
@@ -71,8 +72,9 @@ pub struct LinkPlan {
 }
 
 impl LinkPlan {
-    /// Plan a link. `base` is the key's initial state (or [`BASE_STATE`]);
-    /// `lead_in` overrides the measured one.
+    /// Plan a link at x2's RMS frequency ([`rms_frequency`]). `base` is
+    /// the key's initial state (or [`BASE_STATE`]); `lead_in` overrides the
+    /// measured one.
     pub fn new(
         params: &Params,
         fs: f64,
@@ -81,23 +83,22 @@ impl LinkPlan {
         base: [f64; 3],
         lead_in: Option<u64>,
     ) -> Result<LinkPlan, CoreError> {
-        let nu_peak = peak_frequency(params, base)?;
-        Self::with_peak(params, fs, carrier_hz, nu_peak, design, base, lead_in)
+        let nu = rms_frequency(params)?;
+        Self::with_nu(params, fs, carrier_hz, nu, design, base, lead_in)
     }
 
-    /// [`LinkPlan::new`] with the spectral peak already measured (it does
-    /// not depend on the rate or the carrier: a sweep over carriers
-    /// measures it once).
-    pub fn with_peak(
+    /// [`LinkPlan::new`] with the frequency of x2 that goes at the carrier
+    /// given (a key file's `carrier_nu`).
+    pub fn with_nu(
         params: &Params,
         fs: f64,
         carrier_hz: f64,
-        nu_peak: f64,
+        carrier_nu: f64,
         design: Design,
         base: [f64; 3],
         lead_in: Option<u64>,
     ) -> Result<LinkPlan, CoreError> {
-        let dt = dt_for_carrier(nu_peak, carrier_hz, fs)?;
+        let dt = dt_for_carrier(carrier_nu, carrier_hz, fs)?;
         let stats = AttractorStats::measure(params, dt, base, STATS_TRANSIENT, STATS_DURATION)?;
         let (coupling, cle) = match design {
             Design::Injection { sigma } => design_coupling(params, dt, sigma)?,
@@ -120,7 +121,7 @@ impl LinkPlan {
             params: *params,
             fs,
             carrier_hz,
-            nu_peak,
+            carrier_nu,
             dt,
             design,
             coupling,

@@ -93,8 +93,34 @@ impl AttractorStats {
     }
 }
 
+/// The frequency of x2 (cycles per time unit) a link places at its
+/// carrier: x2's RMS frequency, `sqrt(-b) / (2 pi)`.
+///
+/// It is exact on every bounded orbit of the family, periodic or chaotic,
+/// with no spectrum to estimate: time averages of derivatives of bounded
+/// functions vanish, so `<x2 x3> = <x2 x2'> = 0` and
+/// `<x2 f(x1)> = <d F(x1) / dt> = 0` (F an antiderivative of f); then
+/// `x3' = f(x1) + b x2 + c x3` times x2 gives `-<x3^2> = b <x2^2>`, and
+/// `std(x2') / std(x2) = sqrt(-b)`. So the time scale depends on b alone
+/// and does not jump when the key changes at the rounding level (a
+/// spectral peak does: the default key's x2 spectrum has two peaks of
+/// nearly equal power, 0.124 and 0.186). A key file may set its own
+/// (`carrier_nu`). `b >= 0` has no bounded oscillation (`<x3^2> >= 0`).
+pub fn rms_frequency(p: &Params) -> Result<f64, CoreError> {
+    if !(p.b.is_finite() && p.b < 0.0) {
+        return Err(CoreError::OutOfRange {
+            what: "parameter b".into(),
+            value: p.b,
+            why: "must be negative: x2's RMS frequency is sqrt(-b) / (2 pi), and b >= 0 has no bounded oscillation".into(),
+        });
+    }
+    Ok((-p.b).sqrt() / (2.0 * std::f64::consts::PI))
+}
+
 /// Spectral peak of x2 in cycles per time unit: averaged, Hann-windowed
 /// periodograms evaluated on a frequency grid (Goertzel), no FFT crate.
+/// For description only (a peak's argmax jumps between nearly equal
+/// peaks); the link's time scale is [`rms_frequency`].
 pub fn peak_frequency(p: &Params, x0: [f64; 3]) -> Result<f64, CoreError> {
     let h = 0.05;
     let mut x = x0;
@@ -149,9 +175,10 @@ pub fn dt_in_range(dt: f64) -> bool {
     (MIN_DT..MAX_DT).contains(&dt)
 }
 
-/// Time units per sample that put the chaos's spectral peak (`nu_peak`
-/// cycles per time unit) at `carrier_hz` for a sample clock `fs`: the peak
-/// in Hz is `nu_peak * dt * fs`, so `dt = carrier_hz / (nu_peak * fs)`.
+/// Time units per sample that put x2's frequency `nu_peak` (cycles per
+/// time unit; [`rms_frequency`] unless the key sets one) at `carrier_hz`
+/// for a sample clock `fs`: it lies at `nu_peak * dt * fs` Hz, so
+/// `dt = carrier_hz / (nu_peak * fs)`.
 pub fn dt_for_carrier(nu_peak: f64, carrier_hz: f64, fs: f64) -> Result<f64, CoreError> {
     if !(carrier_hz.is_finite() && carrier_hz > 0.0 && carrier_hz < fs / 2.0) {
         return Err(CoreError::OutOfRange {
@@ -162,7 +189,7 @@ pub fn dt_for_carrier(nu_peak: f64, carrier_hz: f64, fs: f64) -> Result<f64, Cor
     }
     if !(nu_peak.is_finite() && nu_peak > 0.0) {
         return Err(CoreError::OutOfRange {
-            what: "spectral peak (cycles per time unit)".into(),
+            what: "carrier frequency of x2 (cycles per time unit)".into(),
             value: nu_peak,
             why: "must be positive".into(),
         });

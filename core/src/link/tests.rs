@@ -161,6 +161,59 @@ fn pcm16_grid_round_trips() {
     assert_eq!(pcm16_quantize(1e9, 6.0, 0.0), 32767);
 }
 
+/// The link's time scale is x2's RMS frequency sqrt(-b) / (2 pi), an
+/// identity on bounded orbits: checked against std(x3) / std(x2) / (2 pi)
+/// measured on the exact flow (a chaotic key, the periodic paper point,
+/// Linz-Sprott, and one with b = -1.3). The preset and its circuit
+/// spelling, and c moved by 1e-12, give the same dt (the spectral peak's
+/// argmax gave 0.3357 and 0.5035).
+#[test]
+fn the_time_scale_is_x2s_rms_frequency_and_does_not_jump() {
+    let b13 = Params {
+        b: -1.3,
+        ..Params::DEFAULT
+    };
+    for p in [Params::DEFAULT, Params::PAPER, Params::LINZ_SPROTT, b13] {
+        let mut f = crate::flow::jerk_flow(&p, [0.1, 0.0, 0.0], 0.05).unwrap();
+        crate::flow::settle_flow(&mut f, 500.0).unwrap();
+        let (mut m, n) = ([0.0; 4], 1_000_000);
+        for _ in 0..n {
+            f.step(&mut |_| {});
+            let x = f.state();
+            m[0] += x[1];
+            m[1] += x[1] * x[1];
+            m[2] += x[2];
+            m[3] += x[2] * x[2];
+        }
+        let nf = n as f64;
+        let v2 = m[1] / nf - (m[0] / nf).powi(2);
+        let v3 = m[3] / nf - (m[2] / nf).powi(2);
+        let measured = (v3 / v2).sqrt() / (2.0 * std::f64::consts::PI);
+        let exact = rms_frequency(&p).unwrap();
+        assert!(
+            (measured / exact - 1.0).abs() < 1e-4,
+            "b = {}: measured {measured} vs sqrt(-b)/2pi {exact}",
+            p.b
+        );
+    }
+    let circuit = crate::Circuit::parse("Rv=80.6k").unwrap().params();
+    let nudged = Params {
+        c: Params::DEFAULT.c + 1e-12,
+        ..Params::DEFAULT
+    };
+    let dt = |p: &Params| dt_for_carrier(rms_frequency(p).unwrap(), 1000.0, 16000.0).unwrap();
+    let d0 = dt(&Params::DEFAULT);
+    for p in [circuit, nudged] {
+        assert!((dt(&p) / d0 - 1.0).abs() < 1e-3, "{} vs {d0}", dt(&p));
+    }
+    assert!((d0 - std::f64::consts::PI / 8.0).abs() < 1e-12, "{d0}");
+    let bad = Params {
+        b: 0.5,
+        ..Params::DEFAULT
+    };
+    assert!(rms_frequency(&bad).unwrap_err().to_string().contains("0.5"));
+}
+
 #[test]
 fn paper_peak_frequency_matches_the_notes() {
     let f = peak_frequency(&Params::PAPER, [0.1, 0.0, 0.0]).unwrap();
@@ -274,7 +327,7 @@ fn linz_sprott_plan_locks_within_its_lead_in() {
 #[test]
 fn lock_starts_keep_the_fixed_box_unless_the_key_escapes_from_it() {
     for p in [Params::DEFAULT, Params::PAPER, Params::LINZ_SPROTT] {
-        let nu = peak_frequency(&p, plan::BASE_STATE).unwrap();
+        let nu = rms_frequency(&p).unwrap();
         let dt = dt_for_carrier(nu, 1000.0, 16000.0).unwrap();
         let mut x0 = [0.3, 0.1, -0.2];
         crate::lyapunov::settle(&p, &mut x0, 0.05, 100.0).unwrap();
