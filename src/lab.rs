@@ -3,6 +3,7 @@
 use anyhow::{Result, bail};
 use chaomask_core::lyapunov::settle;
 use chaomask_core::sync::{Integrator, SyncConfig, run_sync};
+use chaomask_core::windows::quartiles;
 use chaomask_core::{ControlLaw, Gains};
 use clap::{Args, Subcommand};
 use rand::{RngExt, SeedableRng};
@@ -61,6 +62,16 @@ pub struct SyncArgs {
     /// Seed for the initial states (printed with the result).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also run this many seeds (--seed, --seed + 1, ...) and report the
+    /// median and quartiles of the sync time and the decay time constant
+    /// over them (the trace and pictures are the first seed's).
+    #[arg(long, default_value_t = 1)]
+    pub seeds: usize,
+    /// Start the slave this far from the master (in a seeded direction)
+    /// instead of at a seeded state in [-1, 1)^3: a slave 1e-6 off tests
+    /// the synchronised state's local stability directly.
+    #[arg(long)]
+    pub near: Option<f64>,
     /// Time units to simulate.
     #[arg(long, default_value_t = 300.0)]
     pub duration: f64,
@@ -188,7 +199,54 @@ struct SyncReport {
     /// `--repeat` runs.
     integrate_s: f64,
     repeat: usize,
+    /// The spread over `--seeds` (absent for one seed).
+    over_seeds: Option<SeedSpread>,
     files: Vec<String>,
+}
+
+/// Sync time and decay time constant over several seeds.
+#[derive(Serialize)]
+struct SeedSpread {
+    seeds: usize,
+    /// Seeds whose slave synchronised within the duration.
+    locked: usize,
+    /// `[q1, median, q3]` over the seeds that locked (RC).
+    sync_time_rc: Option<[f64; 3]>,
+    /// `[q1, median, q3]` over the seeds that locked with a decay fit (RC).
+    tau_rc: Option<[f64; 3]>,
+    /// Largest final |E| over the seeds.
+    worst_final_error: f64,
+}
+
+/// The master's and the slave's start for one seed: the master from the
+/// key's initial state (or (0.1, 0, 0)) plus U(±0.1), settled 100 +
+/// U(0, 100) time units; the slave U[-1, 1)^3, or `near` away from the
+/// master in a seeded direction.
+fn sync_starts(
+    m: &chaomask_cli::Model,
+    seed: u64,
+    near: Option<f64>,
+) -> Result<([f64; 3], [f64; 3])> {
+    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
+    for v in x0.iter_mut() {
+        *v += rng.random_range(-0.1..0.1);
+    }
+    settle(
+        &m.params,
+        &mut x0,
+        0.01,
+        100.0 + rng.random_range(0.0..100.0),
+    )?;
+    let y: [f64; 3] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+    let y0 = match near {
+        Some(d) => {
+            let n = (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt().max(1e-300);
+            std::array::from_fn(|i| x0[i] + d * y[i] / n)
+        }
+        None => y,
+    };
+    Ok((x0, y0))
 }
 
 pub fn sync(a: &SyncArgs) -> Result<()> {
@@ -223,22 +281,15 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         }
         None => m.params,
     };
-    let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(a.seed);
-    let mut x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
-    for v in x0.iter_mut() {
-        *v += rng.random_range(-0.1..0.1);
+    if a.seeds == 0 || a.seeds > 10_000 {
+        bail!("--seeds = {} must be between 1 and 10000", a.seeds);
     }
-    settle(
-        &m.params,
-        &mut x0,
-        0.01,
-        100.0 + rng.random_range(0.0..100.0),
-    )?;
-    let y0 = [
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-        rng.random_range(-1.0..1.0),
-    ];
+    if let Some(d) = a.near
+        && !(d.is_finite() && d > 0.0 && d <= 10.0)
+    {
+        bail!("--near = {d} must be in (0, 10]");
+    }
+    let (x0, y0) = sync_starts(&m, a.seed, a.near)?;
     let cfg = SyncConfig {
         master: m.params,
         slave,
@@ -267,6 +318,36 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         r = Some(run);
     }
     let r = r.expect("at least one run");
+    let over_seeds = if a.seeds > 1 {
+        use rayon::prelude::*;
+        let runs: Vec<chaomask_core::sync::SyncResult> = (0..a.seeds as u64)
+            .into_par_iter()
+            .map(|k| -> Result<_> {
+                let (x0, y0) = sync_starts(&m, a.seed + k, a.near)?;
+                Ok(run_sync(&SyncConfig {
+                    x0,
+                    y0,
+                    ..cfg.clone()
+                })?)
+            })
+            .collect::<Result<_>>()?;
+        let times: Vec<f64> = runs.iter().filter_map(|r| r.sync_time).collect();
+        // A decay time only where the slave did synchronise.
+        let taus: Vec<f64> = runs
+            .iter()
+            .filter(|r| r.sync_time.is_some())
+            .filter_map(|r| r.fit.map(|f| f.tau))
+            .collect();
+        Some(SeedSpread {
+            seeds: a.seeds,
+            locked: times.len(),
+            sync_time_rc: quartiles(&times),
+            tau_rc: quartiles(&taus),
+            worst_final_error: runs.iter().map(|r| r.final_error).fold(0.0, f64::max),
+        })
+    } else {
+        None
+    };
     times.sort_by(f64::total_cmp);
     let integrate_s = times[times.len() / 2];
     let out = OutDir::open(&a.out, a.force)?;
@@ -369,6 +450,7 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
         integrator: cfg.integrator,
         integrate_s,
         repeat: a.repeat,
+        over_seeds,
         files: vec![
             csv.display().to_string(),
             out.file("sync-e1.svg").display().to_string(),
@@ -422,6 +504,21 @@ pub fn sync(a: &SyncArgs) -> Result<()> {
             f.r2
         ),
         None => println!("no decaying envelope to fit"),
+    }
+    if let Some(s) = &report.over_seeds {
+        let q = |v: &Option<[f64; 3]>| match v {
+            Some(q) => format!("median {:.2}, quartiles [{:.2}, {:.2}]", q[1], q[0], q[2]),
+            None => "none".into(),
+        };
+        println!(
+            "over {} seeds from {}: {} synchronised; sync time (RC) {}; tau (RC) {}; largest final |E| {:.3e}",
+            s.seeds,
+            a.seed,
+            s.locked,
+            q(&s.sync_time_rc),
+            q(&s.tau_rc),
+            s.worst_final_error
+        );
     }
     println!(
         "integration: {} (median of {} run(s), trace included, files not)",

@@ -135,6 +135,41 @@ fn scan_threshold_of_the_default_key_does_not_depend_on_the_grid() {
     assert!(q[0].as_f64().unwrap() <= q[2].as_f64().unwrap());
 }
 
+/// The decay time constant at beta = -10 on the default key as a
+/// distribution over 20 seeds (a single seed sits anywhere in it), and the
+/// paper's values tested directly: 20 slaves a millionth off the master
+/// never lock at -1.2 and all lock at -1.35.
+#[test]
+fn simulate_sync_over_seeds_gives_tau_and_lock_counts() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = s(dir.path());
+    let sync = |extra: &[&str]| {
+        let mut a = vec![
+            "simulate", "sync", "--json", "--force", "--out", &out, "--seeds", "20",
+        ];
+        a.extend_from_slice(extra);
+        json(&run(&a))
+    };
+    let j = sync(&["--beta", "-10"]);
+    let over = &j["over_seeds"];
+    assert_eq!(over["locked"], 20);
+    let tau = over["tau_rc"].as_array().unwrap();
+    let (q1, med, q3) = (
+        tau[0].as_f64().unwrap(),
+        tau[1].as_f64().unwrap(),
+        tau[2].as_f64().unwrap(),
+    );
+    assert!(q1 <= med && med <= q3, "{tau:?}");
+    assert!((6.5..8.5).contains(&med), "median tau {med}");
+    let near = ["--preset", "paper", "--near", "1e-6", "--duration", "1500"];
+    let mut a = near.to_vec();
+    a.extend(["--beta", "-1.2"]);
+    assert_eq!(sync(&a)["over_seeds"]["locked"], 0);
+    let mut a = near.to_vec();
+    a.extend(["--beta", "-1.35"]);
+    assert_eq!(sync(&a)["over_seeds"]["locked"], 20);
+}
+
 #[test]
 fn bad_input_gives_one_line_errors_naming_the_value() {
     let dir = tempfile::tempdir().unwrap();
