@@ -597,7 +597,7 @@ fn a_streamed_wav_on_stdin_goes_through_and_the_message_comes_out_on_stdout() {
     let key = dir.path().join("k.toml");
     std::fs::write(
         &key,
-        "[params]\na_neg = -5.8\nu_neg = 0.7\nu_pos = -0.7\nb = -1.0\nc = -0.589\n",
+        "[params]\na_neg = -5.8\nu_neg = 0.7\nu_pos = -0.7\nb = -1.0\nc = -0.62\n",
     )
     .unwrap();
     let o = run(&[

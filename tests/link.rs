@@ -437,23 +437,29 @@ fn the_receiver_follows_the_headers_design_and_names_a_mismatch() {
     assert!(!stderr(&o).contains("sized its lead-in"), "{}", stderr(&o));
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(num(&j, "signal_snr_db") > 100.0, "{j}");
-    let o = rx(&["--sigma", "1"]);
+    // A slower design (sigma = 1 no longer locks at all at this time
+    // step: its switching map's exponent is +0.078).
+    let o = rx(&["--sigma", "1.2"]);
     // Not locked when the message started: exit 6.
     assert_eq!(o.status.code(), Some(6), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(
-        e.contains("sigma = 2") && e.contains("sigma = 1") && e.contains("may not be locked"),
+        e.contains("sigma = 2") && e.contains("sigma = 1.2") && e.contains("may not be locked"),
         "{e}"
     );
     let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     let notes = j["notes"].to_string();
     assert!(notes.contains("sized its lead-in"), "{notes}");
-    // Measured: 71.7 dB, not locked when the message starts (the lead-in
+    // Measured: 45.9 dB, not locked when the message starts (the lead-in
     // was sized for sigma = 2).
     assert!(num(&j, "snr_db") < 100.0, "{j}");
-    let o = rx(&["--sigma", "1", "--beta", "-10"]);
+    let o = rx(&["--sigma", "1.2", "--beta", "-10"]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("--sigma = 1 applies"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--sigma = 1.2 applies"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 /// `--impair quantize:16` on an f64 wire reproduces the 16-bit file wire
