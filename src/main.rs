@@ -39,15 +39,17 @@ enum Cmd {
     #[command(subcommand)]
     Simulate(lab::SimulateCmd),
     /// Classify a key's orbit: equilibrium, periodic (period, Floquet
-    /// multipliers), quasi-periodic, chaotic (spectrum, Kaplan–Yorke) or
-    /// unbounded, from seeded starts; also the transmitter's map.
+    /// multipliers), quasi-periodic, chaotic (spectrum, Kaplan–Yorke),
+    /// unbounded or undetermined, from seeded starts, each followed until
+    /// it decides (up to 200 000 time units); also the transmitter's map.
     Orbit(chaos::OrbitArgs),
     /// Bifurcation diagram: Poincaré points and the largest exponent
     /// against one parameter (CSV, SVG, PNG).
     Bifurcation(chaos::BifurcationArgs),
     /// Heat map of the largest Lyapunov exponent over two parameters.
     LyapunovMap(chaos::LyapunovMapArgs),
-    /// Conditional Lyapunov exponent against a controller gain.
+    /// Conditional Lyapunov exponent against a controller gain: every
+    /// synchronisation window and the threshold, over several starts.
     Scan(scan::ScanArgs),
     /// Receiver and transmitter as two processes over loopback: speech, a
     /// 16-bit transmission file, text, and a wrong key.

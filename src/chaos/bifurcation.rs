@@ -220,7 +220,7 @@ pub fn bifurcation(a: &BifurcationArgs) -> Result<()> {
         report.model, a.steps
     );
     println!(
-        "chaotic {}, periodic {}, other {} (equilibrium, quasi-periodic or unbounded)",
+        "chaotic {}, periodic {}, other {} (equilibrium, unbounded, or undetermined within the record: `chaomask orbit` decides one point)",
         report.chaotic, report.periodic, report.other
     );
     println!("files: {}", report.files.join(", "));

@@ -50,7 +50,9 @@ pub(super) fn column(p: &Params, value: f64, cfg: &SpectrumConfig, keep: usize) 
     } else if l[0] > chaomask_core::orbit::CHAOS_MIN_EXPONENT {
         OrbitClass::Chaotic
     } else {
-        OrbitClass::QuasiPeriodic
+        // A fixed record is no evidence of a torus: a slow cycle looks the
+        // same (`chaomask orbit` follows such a point until it decides).
+        OrbitClass::Undetermined
     };
     let from = pts.len().saturating_sub(keep);
     Column {

@@ -188,7 +188,7 @@ pub fn lyapunov_map(a: &LyapunovMapArgs) -> Result<()> {
         a.x, a.y
     );
     println!(
-        "chaotic {}, periodic {}, other {} (equilibrium, quasi-periodic or unbounded); largest exponent up to {:.4}",
+        "chaotic {}, periodic {}, other {} (equilibrium, unbounded, or undetermined within the record: `chaomask orbit` decides one point); largest exponent up to {:.4}",
         summary.chaotic, summary.periodic, summary.other, summary.lambda1_max
     );
     println!("files: {}", summary.files.join(", "));

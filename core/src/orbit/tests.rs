@@ -208,6 +208,16 @@ fn a_slow_cycle_is_followed_until_it_has_converged() {
         // It took longer than the minimum record, within the cap.
         assert!(c.duration > cfg.duration && c.duration <= cfg.max_duration);
     }
+    // Closer to the cycle's bifurcation the multiplier is 0.9952: still
+    // periodic with the default settings.
+    let slower = Params {
+        c: -0.70004,
+        ..Params::PAPER
+    };
+    let c = classify_flow(&slower, X0, &cfg).unwrap();
+    assert_eq!(c.class, OrbitClass::Periodic, "{}", c.why);
+    let mu = c.periodic.unwrap().floquet[1].abs;
+    assert!(mu > 0.995 && mu < 0.996, "{mu}");
 }
 
 /// Chaos is decided with confidence from the blocks, and the block
