@@ -333,6 +333,46 @@ fn headers_that_would_pin_the_cpu_or_the_memory_are_refused() {
     assert!(took < Duration::from_secs(10), "{took:?}");
 }
 
+/// A header whose original rate is 1/125 000 of its sample rate (each
+/// inside its own limits) once built a resampler of about 2 GB before any
+/// sample arrived (5 GB peak RSS from the header alone). The factor
+/// between the rates is bounded (256), in the header's check and in the
+/// resampler, so it is refused at once; and tx refuses to build it.
+#[test]
+fn a_header_whose_rates_differ_wildly_is_refused_before_anything_is_built() {
+    let h = Header {
+        sample_rate: 1_000_000,
+        orig_sample_rate: 8,
+        orig_len: 100,
+        message_len: Some(12_500_000),
+        ..claim(0)
+    };
+    let (code, err, _, _, left) = feed(&raw(&[Frame::Header(h), data(0, 4096), end(0)]));
+    assert_eq!(code, Some(5), "{err}");
+    assert!(err.contains("header field orig_sample_rate = 8"), "{err}");
+    assert!(err.contains("256 times"), "{err}");
+    assert!(left.is_empty(), "left {left:?}");
+    let dir = tempfile::tempdir().unwrap();
+    let wav = dir.path().join("8hz.wav");
+    write_tone_wav(&wav, 8);
+    let o = run(&[
+        "tx",
+        "--input",
+        &s(&wav),
+        "--rate",
+        "1000000",
+        "--to",
+        &format!("file:{}", s(&dir.path().join("t.wav"))),
+    ]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("8 Hz -> 1000000 Hz") && e.contains("256 times"),
+        "{e}"
+    );
+    assert!(!dir.path().join("t.wav").exists());
+}
+
 #[test]
 fn an_altered_transmission_file_is_an_integrity_failure_naming_the_block() {
     let dir = tempfile::tempdir().unwrap();

@@ -617,6 +617,17 @@ impl Header {
                         "an audio message needs its original rate in 1..=1000000 Hz",
                     ));
                 }
+                if !crate::message::resample_factor_ok(self.orig_sample_rate, self.sample_rate) {
+                    return Err(bad_field(
+                        "orig_sample_rate",
+                        self.orig_sample_rate,
+                        format!(
+                            "it differs from the sample rate {} Hz by more than {} times (no transmitter resamples that far)",
+                            self.sample_rate,
+                            crate::message::MAX_RESAMPLE_FACTOR
+                        ),
+                    ));
+                }
                 if self.orig_bits == 0 {
                     return Err(bad_field(
                         "orig_bits",

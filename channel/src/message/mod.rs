@@ -64,6 +64,19 @@ pub const MAX_CHANNELS: u16 = 32;
 /// blocks of 44101 and 48000 frames. Above this the memory and delay grow
 /// without bound for no audible gain.
 pub const MAX_RESAMPLE_TERM: u32 = 1 << 17;
+/// Largest factor between the two rates the [`Resampler`] converts (up or
+/// down): its buffers hold about 1024 input frames' worth of output, so
+/// this bounds them at about 2 MB of samples (8 kHz speech at a 1 MHz
+/// simulation rate is 125 times: a header claiming it would otherwise
+/// make the receiver allocate gigabytes before any sample arrives).
+pub const MAX_RESAMPLE_FACTOR: u32 = 256;
+
+/// Whether `from_hz -> to_hz` is within [`MAX_RESAMPLE_FACTOR`] (both
+/// positive).
+pub fn resample_factor_ok(from_hz: u32, to_hz: u32) -> bool {
+    let (lo, hi) = (from_hz.min(to_hz) as u64, from_hz.max(to_hz) as u64);
+    lo > 0 && hi <= lo * MAX_RESAMPLE_FACTOR as u64
+}
 
 const TAG_PCM: u16 = 1;
 const TAG_FLOAT: u16 = 3;

@@ -5,7 +5,7 @@
 use rubato::audioadapter_buffers::direct::InterleavedSlice;
 use rubato::{Fft, FixedSync, Indexing, Resampler as _};
 
-use super::{MAX_RESAMPLE_TERM, MAX_SAMPLE_RATE};
+use super::{MAX_RESAMPLE_FACTOR, MAX_RESAMPLE_TERM, MAX_SAMPLE_RATE, resample_factor_ok};
 use crate::error::ChannelError;
 
 /// Input frames the [`Resampler`] hands rubato at a time (at least).
@@ -56,6 +56,11 @@ impl Resampler {
             if hz == 0 || hz > MAX_SAMPLE_RATE {
                 return Err(err(format!("{hz} Hz is outside 1..={MAX_SAMPLE_RATE} Hz")));
             }
+        }
+        if !resample_factor_ok(from_hz, to_hz) {
+            return Err(err(format!(
+                "the rates differ by more than {MAX_RESAMPLE_FACTOR} times (resample the message to within that of the simulation rate first)"
+            )));
         }
         let g = gcd(from_hz, to_hz);
         let (a, b) = (from_hz / g, to_hz / g);
