@@ -272,6 +272,45 @@ fn header_claims_cost_nothing_until_data_backs_them() {
     assert!(notes.contains("nothing written"), "{notes}");
 }
 
+/// A TCP data frame sent twice used to switch the stream CRC off: with one
+/// sample altered as well, rx said `ok` with `crc_ok: null` and wrote the
+/// altered audio. The CRC covers the samples used, duplicates or not.
+#[test]
+fn a_duplicated_frame_does_not_switch_the_crc_off() {
+    let (a, b) = (data(0, 4096), data(4096, 4096));
+    let mut crc = chaomask_channel::Crc::new();
+    for f in [&a, &b] {
+        if let Frame::Data(d) = f {
+            crc.update(d.format, &d.pairs);
+        }
+    }
+    let end = Frame::End(End {
+        total_samples: 8192,
+        total_frames: 2,
+        crc32: crc.value(),
+    });
+    let mut altered = b.clone();
+    if let Frame::Data(d) = &mut altered {
+        d.pairs[17][1] = 0.2001;
+    }
+    let h = Frame::Header(claim(8192 - 100));
+    let (code, err, j, _, left) = feed(&raw(&[
+        h.clone(),
+        a.clone(),
+        a.clone(),
+        altered,
+        end.clone(),
+    ]));
+    assert_eq!(code, Some(5), "{err}\n{j}");
+    assert_eq!(j["crc_ok"], false, "{j}");
+    assert!(left.is_empty(), "left {left:?}");
+    let notes = j["notes"].to_string();
+    assert!(notes.contains("4096 samples arrived again"), "{notes}");
+    // The same duplicate without the alteration: the CRC holds.
+    let (_, err, j, _, _) = feed(&raw(&[h, a.clone(), a, b, end]));
+    assert_eq!(j["crc_ok"], true, "{err}\n{j}");
+}
+
 #[test]
 fn a_frame_that_jumps_ahead_is_refused_not_free_run() {
     // first_sample 2^32 after 4096 received: minutes of CPU per frame before.

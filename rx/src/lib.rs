@@ -512,6 +512,8 @@ async fn receive(
     // Samples that carried data: what silence, CPU and disk are bounded by.
     let mut received = 0u64;
     let mut gaps = 0u64;
+    // Samples that arrived again (duplicates, overlaps) and were ignored.
+    let mut overlapped = 0u64;
     let mut out = Vec::new();
     let mut e2 = Vec::new();
     let mut end = None;
@@ -549,11 +551,14 @@ async fn receive(
                     gaps += 1;
                     crc.broken = true;
                 } else if first < expected {
-                    // Overlap (a duplicate the transport let through): keep the new part.
+                    // Overlap (a duplicate the transport let through): keep
+                    // the new part. The stream CRC still covers exactly the
+                    // samples used, in order, so it is still checked: a
+                    // duplicate must not switch it off.
                     let skip = (expected - first).min(pairs.len() as u64) as usize;
                     pairs = &pairs[skip..];
                     first += skip as u64;
-                    crc.broken = true;
+                    overlapped += skip as u64;
                 }
                 if pairs.is_empty() {
                     continue;
@@ -610,6 +615,11 @@ async fn receive(
                 });
             }
         }
+    }
+    if overlapped > 0 {
+        notes.push(format!(
+            "{overlapped} samples arrived again and were ignored (the first copy is used)"
+        ));
     }
     if crc.ok == Some(false) {
         notes.push("CRC mismatch: the samples were altered in transit".into());
