@@ -434,6 +434,46 @@ fn an_altered_transmission_file_is_an_integrity_failure_naming_the_block() {
     assert!(!out.exists());
 }
 
+/// A checksum-valid f32 transmission file whose sync channel holds a NaN,
+/// an infinity or 3e38 at one sample of the message: the receiver's state
+/// goes non-finite (or far off any attractor). It used to report `ok`
+/// (SNR 0.8 dB, silence after that point) and exit 0; now it is
+/// `diverged`, exit 6, naming the sample, and nothing is written.
+#[test]
+fn a_sync_signal_that_drives_the_receiver_non_finite_is_diverged() {
+    use chaomask_channel::transport::{FileReceiver, FileSender};
+    let dir = tempfile::tempdir().unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&speech), "--format", "f32"]);
+    let mut frames = Vec::new();
+    let mut r = FileReceiver::open(&t).unwrap();
+    while let Some(f) = r.recv().unwrap() {
+        frames.push(f);
+    }
+    for (k, bad) in [f64::NAN, f64::INFINITY, 3e38].into_iter().enumerate() {
+        let h = dir.path().join(format!("h{k}.wav"));
+        let mut w = FileSender::create(&h, false).unwrap();
+        for f in &frames {
+            let mut f = f.clone();
+            if let Frame::Data(d) = &mut f
+                && d.first_sample <= 40_000
+                && 40_000 < d.first_sample + d.pairs.len() as u64
+            {
+                d.pairs[(40_000 - d.first_sample) as usize][0] = bad;
+            }
+            w.send(&f).unwrap();
+        }
+        w.finish().unwrap();
+        let out = dir.path().join(format!("rec{k}.wav"));
+        let j = rx_from_file_expect(&h, &["--reference", &s(&speech), "--output", &s(&out)], 6);
+        assert_eq!(j["status"], "diverged", "{bad}: {j}");
+        let notes = j["notes"].to_string();
+        assert!(notes.contains("diverged at sample 40000"), "{bad}: {notes}");
+        assert!(!out.exists(), "{bad}");
+    }
+}
+
 #[test]
 fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
     let dir = tempfile::tempdir().unwrap();

@@ -57,7 +57,7 @@ use sink::Sink;
         3  nothing received\n  \
         4  incomplete: samples or the end of the stream were lost\n  \
         5  integrity: a CRC or checksum failed, or a frame broke the protocol\n  \
-        6  not locked before the message (wrong key?)\n  \
+        6  not locked before the message (wrong key?), or the receiver diverged\n  \
         7  sealed payload: not for this --identity (or a wrong passphrase)\n\
         On any code but 0 nothing is written to --output (see --keep-failed;\n\
         a payload's bytes are never written unless they decoded whole and, sealed,\n\
@@ -654,6 +654,13 @@ async fn receive(
             "the receiver had not locked (|e2| >= {thr:e}) when the message started: wrong key, beta, or too short a lead-in"
         ));
     }
+    if let Some(n) = lock.diverged_at {
+        notes.push(format!(
+            "the receiver diverged at sample {n} ({:.4} s): |e2| was not finite or above {:e} (a sync signal of infinities, NaN or huge values)",
+            n as f64 / fs,
+            lock::DIVERGED_E2
+        ));
+    }
     let resync: Vec<f64> = lock.resyncs.iter().map(|&n| n as f64 / fs).collect();
     let status = Evidence {
         received,
@@ -661,6 +668,7 @@ async fn receive(
         crc_failed: crc.ok == Some(false) || file_failed,
         text_failed: finished.scores.text_crc_ok == Some(false),
         locked: lock.locked_at_message == Some(true),
+        diverged: lock.diverged_at.is_some(),
         payload: finished.payload.as_ref().map(|p| p.verdict),
     }
     .outcome();

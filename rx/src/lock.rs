@@ -10,7 +10,12 @@ pub(crate) struct Crc32Note {
     pub(crate) ok: Option<bool>,
 }
 
-/// Tracks locking: sync time in the lead-in, resync after gaps, residual.
+/// A sync error beyond this (or not a number) means the receiver has left
+/// any attractor of the family (they span a few units): it diverged.
+pub(crate) const DIVERGED_E2: f64 = 1e6;
+
+/// Tracks locking: sync time in the lead-in, resync after gaps, residual,
+/// and the first sample where the receiver diverged.
 #[derive(Default)]
 pub(crate) struct LockTracker {
     pub(crate) thr: f64,
@@ -22,10 +27,18 @@ pub(crate) struct LockTracker {
     pub(crate) e2_max: f64,
     pub(crate) gap_start: Option<u64>,
     pub(crate) resyncs: Vec<u64>,
+    /// The first sample whose |e2| was not finite or beyond
+    /// [`DIVERGED_E2`].
+    pub(crate) diverged_at: Option<u64>,
 }
 
 impl LockTracker {
     pub(crate) fn push(&mut self, first: u64, e2: &[f64]) {
+        if self.diverged_at.is_none()
+            && let Some(i) = e2.iter().position(|&e| !(e.abs() <= DIVERGED_E2))
+        {
+            self.diverged_at = Some(first + i as u64);
+        }
         // The lead-in part (lock time), then the message part (residual),
         // as two plain loops: this runs for every sample.
         let n_lead = (self.lead_in.saturating_sub(first) as usize).min(e2.len());

@@ -11,6 +11,7 @@
 //! | 4 | `incomplete` | samples or the end of the stream were lost |
 //! | 5 | `integrity` | what arrived was altered or malformed: a stream CRC or a text CRC failed, a frame broke the protocol |
 //! | 6 | `not-locked` | the receiver never locked before the message (wrong key?) |
+//! | 6 | `diverged` | the receiver's state became non-finite or left any attractor (a sync signal of infinities, NaN or huge values) |
 //! | 7 | `wrong-key` | a sealed payload is not for this `--identity` (or the passphrase is wrong) |
 //!
 //! A digital payload decides for itself once it arrived: decoded whole
@@ -38,6 +39,7 @@ pub enum Outcome {
     Incomplete,
     Integrity,
     NotLocked,
+    Diverged,
     WrongKey,
 }
 
@@ -51,7 +53,7 @@ impl Outcome {
             Outcome::Nothing => 3,
             Outcome::Incomplete => 4,
             Outcome::Integrity => 5,
-            Outcome::NotLocked => 6,
+            Outcome::NotLocked | Outcome::Diverged => 6,
             Outcome::WrongKey => 7,
         }
     }
@@ -63,6 +65,9 @@ impl Outcome {
             Outcome::Incomplete => "incomplete: samples were lost",
             Outcome::Integrity => "integrity failure: what arrived was altered",
             Outcome::NotLocked => "never locked before the message (wrong key?)",
+            Outcome::Diverged => {
+                "the receiver diverged (its state became non-finite or left the attractor)"
+            }
             Outcome::WrongKey => "the sealed payload is not for this identity or passphrase",
         }
     }
@@ -81,6 +86,8 @@ pub struct Evidence {
     pub text_failed: bool,
     /// Locked when the message started.
     pub locked: bool,
+    /// The receiver's state became non-finite or left the attractor.
+    pub diverged: bool,
     /// A payload's verdict (payloads only).
     pub payload: Option<crate::payload::Verdict>,
 }
@@ -104,6 +111,8 @@ impl Evidence {
             Outcome::Incomplete
         } else if self.crc_failed {
             Outcome::Integrity
+        } else if self.diverged {
+            Outcome::Diverged
         } else if !self.locked {
             Outcome::NotLocked
         } else if self.text_failed || self.payload.is_some() {
