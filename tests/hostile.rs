@@ -472,6 +472,24 @@ fn a_sync_signal_that_drives_the_receiver_non_finite_is_diverged() {
         assert!(notes.contains("diverged at sample 40000"), "{bad}: {notes}");
         assert!(!out.exists(), "{bad}");
     }
+    // The report on the infinite one used to spin in its plot's tick
+    // search for ever (killed after 233 s; `run` bounds a hang at 120 s).
+    let page = dir.path().join("page");
+    let o = run(&[
+        "report",
+        "--from",
+        &format!("file:{}", s(&dir.path().join("h1.wav"))),
+        "--reference",
+        &s(&speech),
+        "--out",
+        &s(&page),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let html = std::fs::read_to_string(page.join("index.html")).unwrap();
+    assert!(
+        html.contains("diverged at sample 40000"),
+        "no divergence note"
+    );
 }
 
 #[test]

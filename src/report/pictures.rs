@@ -178,12 +178,18 @@ impl Picture for Band {
     {
         let e = |err: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("plot: {err:?}");
         root.fill(&WHITE).map_err(e)?;
-        let cols = self.series.iter().flat_map(|s| s.2.iter());
+        // Only finite columns: one infinity in a trace (a receiver driven
+        // to it) made plotters' tick search run forever.
+        let finite =
+            |&&(x, lo, hi): &&(f64, f64, f64)| x.is_finite() && lo.is_finite() && hi.is_finite();
+        let cols = self.series.iter().flat_map(|s| s.2.iter()).filter(finite);
         let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
         for &(x, lo, hi) in cols {
             (x0, x1, y0, y1) = (x0.min(x), x1.max(x), y0.min(lo), y1.max(hi));
         }
-        if let Some((y, _)) = &self.hline {
+        if let Some((y, _)) = &self.hline
+            && y.is_finite()
+        {
             (y0, y1) = (y0.min(*y), y1.max(*y));
         }
         if x0 > x1 || y0 > y1 {
@@ -211,6 +217,7 @@ impl Picture for Band {
             chart
                 .draw_series(
                     cols.iter()
+                        .filter(finite)
                         .map(|&(x, lo, hi)| PathElement::new(vec![(x, lo), (x, hi)], c)),
                 )
                 .map_err(e)?
