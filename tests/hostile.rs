@@ -621,6 +621,118 @@ fn signals_stop_tx_and_rx_and_leave_no_temporary_file() {
     }
 }
 
+/// The file transport used to ignore SIGINT, SIGTERM and SIGHUP: a
+/// transmitter writing a file and a receiver reading one ran to the end
+/// (the work never gave the signal a turn), and a receiver on a FIFO with
+/// no writer (its `open` blocks) ignored them for ten minutes. Now each
+/// stops at once with "stopped by", exit 1, and leaves nothing behind.
+#[cfg(unix)]
+#[test]
+fn the_file_transport_and_fifos_stop_on_signals() {
+    use std::process::{Command, Stdio};
+    let long = sample("speech-long-16k-mono-s16.wav");
+    for sig in ["INT", "TERM", "HUP"] {
+        let dir = tempfile::tempdir().unwrap();
+        // tx writing a file as fast as it can: 31.8 s at 1 MHz, about 2 s
+        // of work (more on a loaded machine), signalled once it started.
+        let out = dir.path().join("t.wav");
+        let child = Command::new(exe())
+            .args(["tx", "--input", &s(&long), "--rate", "1000000", "--quiet"])
+            .args(["--to", &format!("file:{}", s(&out))])
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        signal_when(&child, sig, || has_part(dir.path()));
+        let o = wait(child, Duration::from_secs(60));
+        assert_eq!(o.status.code(), Some(1), "tx SIG{sig}: {}", stderr(&o));
+        assert!(stderr(&o).contains(&format!("SIG{sig}")), "{}", stderr(&o));
+        assert_eq!(
+            std::fs::read_dir(dir.path()).unwrap().count(),
+            0,
+            "tx SIG{sig}"
+        );
+        // rx on a FIFO with no writer: blocked in open.
+        let fifo = dir.path().join("f.wav");
+        assert!(
+            Command::new("mkfifo")
+                .arg(&fifo)
+                .status()
+                .unwrap()
+                .success()
+        );
+        let rec = dir.path().join("rec.wav");
+        let rx = |fifo: &std::path::Path| {
+            Command::new(exe())
+                .args(["rx", "--from", &format!("file:{}", s(fifo))])
+                .args(["--output", &s(&rec)])
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let child = rx(&fifo);
+        std::thread::sleep(Duration::from_millis(300));
+        signal_when(&child, sig, || true);
+        let o = wait(child, Duration::from_secs(20));
+        assert_eq!(o.status.code(), Some(1), "rx SIG{sig}: {}", stderr(&o));
+        assert!(stderr(&o).contains(&format!("SIG{sig}")), "{}", stderr(&o));
+        assert!(!rec.exists(), "rx SIG{sig} left output");
+    }
+}
+
+/// `tx --input -` killed while it still reads standard input used to leave
+/// the whole input, byte for byte, in a temporary file (plaintext meant
+/// for `--seal` on disk). The spool has no name now: nothing is left in
+/// the temporary folder, whatever the signal; and the spooled input still
+/// goes through.
+#[cfg(unix)]
+#[test]
+fn a_transmitter_killed_while_spooling_stdin_leaves_nothing_on_disk() {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let speech = std::fs::read(sample("speech-16k-mono-s16.wav")).unwrap();
+    for sig in ["TERM", "INT", "KILL"] {
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tempfile::tempdir().unwrap();
+        let mut child = Command::new(exe())
+            .args(["tx", "--input", "-", "--quiet"])
+            .args(["--to", &format!("file:{}", s(&out.path().join("t.wav")))])
+            .env("TMPDIR", tmp.path())
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let mut stdin = child.stdin.take().unwrap();
+        stdin.write_all(&speech[..speech.len() / 2]).unwrap();
+        stdin.flush().unwrap();
+        std::thread::sleep(Duration::from_millis(300));
+        signal_when(&child, sig, || true);
+        let o = wait(child, Duration::from_secs(20));
+        drop(stdin);
+        assert!(!o.status.success(), "SIG{sig}");
+        let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
+        assert!(left.is_empty(), "SIG{sig} left {left:?}");
+        assert_eq!(std::fs::read_dir(out.path()).unwrap().count(), 0);
+    }
+    // The same spool, read to its end, transmits.
+    let out = tempfile::tempdir().unwrap();
+    let t = out.path().join("t.wav");
+    let mut child = Command::new(exe())
+        .args(["tx", "--input", "-", "--quiet"])
+        .args(["--to", &format!("file:{}", s(&t))])
+        .stdin(Stdio::piped())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(&speech).unwrap();
+    let o = wait(child, Duration::from_secs(60));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(t.exists());
+}
+
 #[test]
 fn a_udp_spoofer_sending_first_captures_nothing_and_strays_are_ignored() {
     let speech = sample("speech-16k-mono-s16.wav");

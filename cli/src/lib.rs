@@ -401,19 +401,26 @@ pub fn stream_id(name: &str, s: &str) -> Result<u64> {
     })
 }
 
-/// Standard input copied to a temporary file (removed when dropped), at
-/// most `max` bytes: a message that must be read twice (scanned, then
-/// streamed) can come from a pipe.
-pub fn spool_stdin(max: u64) -> Result<tempfile::NamedTempFile> {
+/// Standard input copied to a temporary file, at most `max` bytes: a
+/// message that must be read twice (scanned, then streamed) can come from
+/// a pipe.
+///
+/// On Linux the file has no name from the start (`O_TMPFILE`, or created
+/// and unlinked at once) and is read back through `/proc/self/fd/N`, so
+/// nothing of the input is ever left on disk, whatever stops the process
+/// (a signal while standard input is still being read, `kill -9`, a
+/// crash): plaintext meant for `--seal` must not outlive the run.
+/// Elsewhere it is a named temporary file removed when dropped.
+pub fn spool_stdin(max: u64) -> Result<Spool> {
     let path = Path::new("-");
     let read_err = |source| CliError::Read {
         path: path.to_path_buf(),
         source,
     };
-    let mut tmp = tempfile::NamedTempFile::new().map_err(read_err)?;
+    let mut spool = Spool::new().map_err(read_err)?;
     let n = std::io::copy(
         &mut std::io::stdin().lock().take(max.saturating_add(1)),
-        tmp.as_file_mut(),
+        &mut spool.file,
     )
     .map_err(read_err)?;
     if n > max {
@@ -422,7 +429,45 @@ pub fn spool_stdin(max: u64) -> Result<tempfile::NamedTempFile> {
             max,
         });
     }
-    Ok(tmp)
+    Ok(spool)
+}
+
+/// A spooled standard input ([`spool_stdin`]): read it by [`Spool::path`].
+#[derive(Debug)]
+pub struct Spool {
+    file: std::fs::File,
+    path: PathBuf,
+    /// The named file where no anonymous one can be read back by path.
+    _named: Option<tempfile::TempPath>,
+}
+
+impl Spool {
+    fn new() -> std::io::Result<Spool> {
+        #[cfg(target_os = "linux")]
+        {
+            use std::os::fd::AsRawFd;
+            let file = tempfile::tempfile()?;
+            let path = PathBuf::from(format!("/proc/self/fd/{}", file.as_raw_fd()));
+            if path.exists() {
+                return Ok(Spool {
+                    file,
+                    path,
+                    _named: None,
+                });
+            }
+        }
+        let (file, named) = tempfile::NamedTempFile::new()?.into_parts();
+        Ok(Spool {
+            file,
+            path: named.to_path_buf(),
+            _named: Some(named),
+        })
+    }
+
+    /// Where the spooled bytes can be opened and read.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
 }
 
 /// Longest timeout a flag accepts (seconds): one week.

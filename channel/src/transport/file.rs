@@ -661,3 +661,87 @@ fn check_fmt(fmt: &Fmt, h: &Header) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// A [`FileReceiver`] on a thread of its own, handing its frames over a
+/// small bounded channel: the async receive loop then waits on a channel,
+/// not on a blocking `open` or `read`, so a shutdown signal raced against
+/// it is seen at once, also for a FIFO with no writer yet (whose `open`
+/// blocks) or a slow one. At most four frames wait in the channel.
+#[derive(Debug)]
+pub struct FileStream {
+    frames: tokio::sync::mpsc::Receiver<Result<Option<Frame>, ChannelError>>,
+    integrity: std::sync::Arc<std::sync::Mutex<FileIntegrity>>,
+}
+
+impl FileStream {
+    /// Opens `path` on the reader thread ([`FileReceiver::open`]); its
+    /// error, if any, is returned here.
+    pub async fn open(path: &Path) -> Result<FileStream, ChannelError> {
+        use std::sync::{Arc, Mutex};
+        let (opened_tx, opened_rx) = tokio::sync::oneshot::channel();
+        let (tx, rx) = tokio::sync::mpsc::channel(4);
+        let integrity = Arc::new(Mutex::new(FileIntegrity::default()));
+        let shared = Arc::clone(&integrity);
+        let owned = path.to_path_buf();
+        let set = move |i: FileIntegrity| match shared.lock() {
+            Ok(mut g) => *g = i,
+            Err(p) => *p.into_inner() = i,
+        };
+        std::thread::Builder::new()
+            .name("chaomask-file-reader".into())
+            .spawn(move || {
+                let mut r = match FileReceiver::open(&owned) {
+                    Ok(r) => r,
+                    Err(e) => {
+                        let _ = opened_tx.send(Err(e));
+                        return;
+                    }
+                };
+                set(r.integrity());
+                if opened_tx.send(Ok(())).is_err() {
+                    return;
+                }
+                loop {
+                    let next = r.recv();
+                    set(r.integrity());
+                    let last = !matches!(next, Ok(Some(_)));
+                    if tx.blocking_send(next).is_err() || last {
+                        return;
+                    }
+                }
+            })
+            .map_err(|source| ChannelError::File {
+                path: path.to_path_buf(),
+                source,
+            })?;
+        match opened_rx.await {
+            Ok(r) => r?,
+            Err(_) => {
+                return Err(ChannelError::File {
+                    path: path.to_path_buf(),
+                    source: io::Error::other("the file reader thread stopped"),
+                });
+            }
+        }
+        Ok(FileStream {
+            frames: rx,
+            integrity,
+        })
+    }
+
+    /// The next frame, as [`FileReceiver::recv`].
+    pub async fn recv(&mut self) -> Result<Option<Frame>, ChannelError> {
+        match self.frames.recv().await {
+            Some(r) => r,
+            None => Ok(None),
+        }
+    }
+
+    /// What the checksums found so far.
+    pub fn integrity(&self) -> FileIntegrity {
+        match self.integrity.lock() {
+            Ok(g) => *g,
+            Err(p) => *p.into_inner(),
+        }
+    }
+}

@@ -27,7 +27,7 @@ use crate::error::ChannelError;
 use crate::frame::Frame;
 
 pub use checksum::FileIntegrity;
-pub use file::{FileReceiver, FileSender};
+pub use file::{FileReceiver, FileSender, FileStream};
 pub use tcp::{TcpReceiver, TcpSender};
 pub use udp::{UdpReceiver, UdpSender, UdpStats};
 
@@ -274,7 +274,14 @@ impl FrameSender {
         match self {
             FrameSender::Tcp(s) => s.send(frame).await,
             FrameSender::Udp(s) => s.send(frame).await,
-            FrameSender::File(s) => s.send(frame),
+            FrameSender::File(s) => {
+                s.send(frame)?;
+                // A file never makes the sender wait: give the runtime a
+                // turn, so a shutdown signal raced against the stream is
+                // seen (the network senders wait on their sockets).
+                tokio::task::yield_now().await;
+                Ok(())
+            }
             #[cfg(feature = "audio")]
             FrameSender::Audio(s) => s.send(frame).await,
         }
@@ -297,7 +304,8 @@ impl FrameSender {
 pub enum FrameReceiver {
     Tcp(TcpReceiver),
     Udp(UdpReceiver),
-    File(FileReceiver),
+    /// The file read on a thread of its own (see [`FileStream`]).
+    File(FileStream),
     #[cfg(feature = "audio")]
     Audio(Box<audio::AudioReceiver>),
 }
@@ -332,7 +340,7 @@ impl FrameReceiver {
                 let (r, a) = UdpReceiver::bind(addr, opts).await?;
                 (FrameReceiver::Udp(r), Some(a))
             }
-            Endpoint::File { path } => (FrameReceiver::File(FileReceiver::open(path)?), None),
+            Endpoint::File { path } => (FrameReceiver::File(FileStream::open(path).await?), None),
             #[cfg(feature = "audio")]
             Endpoint::Audio { device } => (
                 FrameReceiver::Audio(Box::new(audio::AudioReceiver::open(
@@ -352,7 +360,7 @@ impl FrameReceiver {
         match self {
             FrameReceiver::Tcp(r) => r.recv().await,
             FrameReceiver::Udp(r) => r.recv().await,
-            FrameReceiver::File(r) => r.recv(),
+            FrameReceiver::File(r) => r.recv().await,
             #[cfg(feature = "audio")]
             FrameReceiver::Audio(r) => r.recv().await,
         }
