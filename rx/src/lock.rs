@@ -35,7 +35,7 @@ pub(crate) struct LockTracker {
 impl LockTracker {
     pub(crate) fn push(&mut self, first: u64, e2: &[f64]) {
         if self.diverged_at.is_none()
-            && let Some(i) = e2.iter().position(|&e| !(e.abs() <= DIVERGED_E2))
+            && let Some(i) = e2.iter().position(|&e| e.is_nan() || e.abs() > DIVERGED_E2)
         {
             self.diverged_at = Some(first + i as u64);
         }

@@ -303,7 +303,7 @@ impl FrameSender {
 #[derive(Debug)]
 pub enum FrameReceiver {
     Tcp(TcpReceiver),
-    Udp(UdpReceiver),
+    Udp(Box<UdpReceiver>),
     /// The file read on a thread of its own (see [`FileStream`]).
     File(FileStream),
     #[cfg(feature = "audio")]
@@ -338,7 +338,7 @@ impl FrameReceiver {
             }
             Endpoint::Udp { addr } => {
                 let (r, a) = UdpReceiver::bind(addr, opts).await?;
-                (FrameReceiver::Udp(r), Some(a))
+                (FrameReceiver::Udp(Box::new(r)), Some(a))
             }
             Endpoint::File { path } => (FrameReceiver::File(FileStream::open(path).await?), None),
             #[cfg(feature = "audio")]
