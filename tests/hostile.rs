@@ -492,6 +492,51 @@ fn a_sync_signal_that_drives_the_receiver_non_finite_is_diverged() {
     );
 }
 
+/// `--output` and `--keep-ciphertext` naming one file (however spelled)
+/// used to be accepted: with `--force` the ciphertext was silently
+/// replaced by the plaintext. Now refused before anything is read, naming
+/// both flags, and the file there is kept.
+#[test]
+fn two_outputs_naming_one_file_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&sample("speech-16k-mono-s16.wav"))]);
+    let o = dir.path().join("o.bin");
+    std::fs::write(&o, b"keep me").unwrap();
+    let spelled = format!("{}/./o.bin", s(dir.path()));
+    for (a, b) in [(s(&o), s(&o)), (s(&o), spelled.clone()), (spelled, s(&o))] {
+        let r = run(&[
+            "rx",
+            "--from",
+            &format!("file:{}", s(&t)),
+            "--output",
+            &a,
+            "--keep-ciphertext",
+            &b,
+            "--force",
+        ]);
+        assert_eq!(r.status.code(), Some(1), "{}", stderr(&r));
+        let e = stderr(&r);
+        assert!(
+            e.contains("--keep-ciphertext") && e.contains("is also --output"),
+            "{e}"
+        );
+        assert_eq!(e.trim().lines().count(), 1, "{e}");
+        assert_eq!(std::fs::read(&o).unwrap(), b"keep me");
+    }
+    let r = run(&[
+        "rx",
+        "--from",
+        &format!("file:{}", s(&t)),
+        "--output",
+        &s(&dir.path().join("m.wav")),
+        "--metrics-json",
+        &s(&dir.path().join("m.wav")),
+    ]);
+    assert_eq!(r.status.code(), Some(1), "{}", stderr(&r));
+    assert!(stderr(&r).contains("--metrics-json"), "{}", stderr(&r));
+}
+
 #[test]
 fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
     let dir = tempfile::tempdir().unwrap();

@@ -342,6 +342,41 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
+/// Where an output will be: its folder resolved (symbolic links and `..`
+/// followed, when it exists) and its file name, so two spellings of one
+/// path that does not exist yet compare equal.
+fn output_place(p: &Path) -> PathBuf {
+    let name = p.file_name().map(PathBuf::from).unwrap_or_default();
+    let parent = match p.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let dir = parent
+        .canonicalize()
+        .or_else(|_| std::path::absolute(&parent))
+        .unwrap_or(parent);
+    dir.join(name)
+}
+
+/// Refuse two outputs that name one file (one would silently replace the
+/// other, e.g. the decrypted message over the ciphertext kept beside it),
+/// naming both flags.
+pub fn refuse_shared_outputs(outputs: &[(&str, Option<&Path>)]) -> Result<()> {
+    for (i, (aname, a)) in outputs.iter().enumerate() {
+        for (bname, b) in &outputs[i + 1..] {
+            if let (Some(a), Some(b)) = (a, b)
+                && (same_file(a, b) || output_place(a) == output_place(b))
+            {
+                return Err(CliError::Flag(format!(
+                    "{bname} {} is also {aname}: one output would replace the other",
+                    b.display()
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Refuse an output that is one of the inputs, naming both flags.
 pub fn refuse_overwriting_inputs(
     outputs: &[(&str, Option<&Path>)],

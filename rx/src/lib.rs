@@ -280,6 +280,12 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         Endpoint::File { path } => Some(path.as_path()),
         _ => None,
     };
+    chaomask_cli::refuse_shared_outputs(&[
+        ("--output", args.output.as_deref()),
+        ("--output (as .failed)", kept.as_deref()),
+        ("--metrics-json", args.metrics_json.as_deref()),
+        ("--keep-ciphertext", args.keep_ciphertext.as_deref()),
+    ])?;
     chaomask_cli::refuse_overwriting_inputs(
         &[
             ("--output", args.output.as_deref()),
