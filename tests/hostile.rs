@@ -311,6 +311,48 @@ fn a_duplicated_frame_does_not_switch_the_crc_off() {
     assert_eq!(j["crc_ok"], true, "{err}\n{j}");
 }
 
+/// `--json` and `--metrics-json` used to write nothing when the reception
+/// failed before it had a report (no sender, a header refused, a
+/// truncated stream): now one JSON document with `status`, `exit_code`
+/// and the error, in both places, for each.
+#[test]
+fn every_failed_reception_still_writes_its_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let m = dir.path().join("m.json");
+    let read_m =
+        || -> serde_json::Value { serde_json::from_slice(&std::fs::read(&m).unwrap()).unwrap() };
+    // No sender within the accept timeout.
+    let rx = start_rx_waiting("tcp", 1, &["--metrics-json", &s(&m)]);
+    let (code, j, err) = rx.finish();
+    assert_eq!(code, Some(3), "{err}");
+    for doc in [&j, &read_m()] {
+        assert_eq!(doc["status"], "nothing", "{doc}");
+        assert_eq!(doc["exit_code"], 3, "{doc}");
+        assert!(
+            doc["error"].as_str().unwrap().contains("no stream arrived"),
+            "{doc}"
+        );
+    }
+    // A header refused, and a stream cut after its header.
+    let bad = Header {
+        dt: 1e12,
+        ..claim(1000)
+    };
+    for (bytes, code, status) in [
+        (raw(&[Frame::Header(bad), end(0)]), 5, "integrity"),
+        (
+            raw(&[Frame::Header(claim(1 << 20)), data(0, 4096)]),
+            4,
+            "incomplete",
+        ),
+    ] {
+        let (got, err, j, _, _) = feed(&bytes);
+        assert_eq!(got, Some(code), "{err}");
+        assert_eq!(j["status"], status, "{j}");
+        assert_eq!(j["exit_code"], code, "{j}");
+    }
+}
+
 #[test]
 fn a_frame_that_jumps_ahead_is_refused_not_free_run() {
     // first_sample 2^32 after 4096 received: minutes of CPU per frame before.

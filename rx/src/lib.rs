@@ -164,6 +164,90 @@ pub struct RxArgs {
 /// process can connect to an OS-chosen port; standard output carries the
 /// report alone.
 pub fn run(args: &RxArgs) -> Result<RxReport> {
+    let r = run_checked(args);
+    if let Err(e) = &r {
+        emit_failure(args, e);
+    }
+    r
+}
+
+/// What `--json` and `--metrics-json` carry when a reception failed
+/// before it had a report of its own: the same `status` and `exit_code`
+/// keys as a report, and the error's line.
+#[derive(serde::Serialize)]
+struct FailureReport<'a> {
+    status: &'static str,
+    exit_code: i32,
+    error: String,
+    from: &'a str,
+}
+
+/// The failure's JSON where it was asked for. `--metrics-json` only for
+/// failures of the reception itself (the flag and output checks had
+/// passed, so its path is safe to write); `--json` always, on stdout (on
+/// stderr when stdout carries the message). Best effort: the error line
+/// on stderr is what counts.
+fn emit_failure(args: &RxArgs, e: &RxError) {
+    let exit_code = e.exit_code();
+    let status = match e {
+        RxError::Stopped(_) => "stopped",
+        _ => match exit_code {
+            3 => "nothing",
+            4 => "incomplete",
+            5 => "integrity",
+            _ => "error",
+        },
+    };
+    let doc = FailureReport {
+        status,
+        exit_code,
+        error: chaomask_cli::error_line(e),
+        from: &args.from,
+    };
+    let Ok(json) = serde_json::to_string_pretty(&doc) else {
+        return;
+    };
+    let during_reception = matches!(
+        e,
+        RxError::NoStream(_)
+            | RxError::EmptyStream
+            | RxError::Broken { .. }
+            | RxError::Truncated { .. }
+            | RxError::Protocol(_)
+            | RxError::Stopped(_)
+            | RxError::Endpoint { .. }
+            | RxError::Channel(_)
+    );
+    // Never over a file this run reads or writes, whatever the error.
+    let from_file = args.from.strip_prefix("file:").map(std::path::Path::new);
+    let others = [
+        from_file,
+        args.reference.as_deref(),
+        args.model.key.as_deref(),
+        args.identity.as_deref(),
+        args.passphrase_file.as_deref(),
+        args.output.as_deref(),
+        args.keep_ciphertext.as_deref(),
+    ];
+    if let Some(path) = &args.metrics_json
+        && during_reception
+        && !others
+            .iter()
+            .flatten()
+            .any(|o| chaomask_cli::same_file(o, path))
+    {
+        let _ = chaomask_channel::atomic::write_atomic(path, json.as_bytes(), args.force);
+    }
+    if args.json {
+        if args.output.as_deref() == Some(std::path::Path::new("-")) {
+            eprintln!("{json}");
+        } else {
+            let _ = print_stdout(&(json + "\n"));
+        }
+    }
+}
+
+fn run_checked(args: &RxArgs) -> Result<RxReport> {
     if args.list_devices {
         audio::print_devices()?;
         return Ok(RxReport::default());
