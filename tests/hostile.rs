@@ -579,6 +579,54 @@ fn two_outputs_naming_one_file_are_refused() {
     assert!(stderr(&r).contains("--metrics-json"), "{}", stderr(&r));
 }
 
+/// A level the wire cannot carry used to transmit and decode to garbage
+/// with exit 0 (`--level-db -100` on the 16-bit wire: `ok`, SNR -9.8 dB;
+/// -150 dB on f32: 156 413 clipped samples, `ok`). tx now refuses a level
+/// whose rounding alone leaves the recovery under 0 dB, and notes one
+/// under 20 dB.
+#[test]
+fn a_level_under_the_wires_resolution_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let speech = sample("speech-16k-mono-s16.wav");
+    let t = dir.path().join("t.wav");
+    for (format, level) in [("pcm16", "-100"), ("f32", "-150")] {
+        let o = run(&[
+            "tx",
+            "--input",
+            &s(&speech),
+            "--format",
+            format,
+            "--level-db",
+            level,
+            "--to",
+            &format!("file:{}", s(&t)),
+        ]);
+        assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+        let e = stderr(&o);
+        assert!(
+            e.contains(&format!("--level-db {level}")) && e.contains(&format!("{format} wire")),
+            "{e}"
+        );
+        assert!(!t.exists());
+    }
+    let o = run(&[
+        "tx",
+        "--input",
+        &s(&speech),
+        "--level-db",
+        "-85",
+        "--json",
+        "--to",
+        &format!("file:{}", s(&t)),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(
+        j["notes"].to_string().contains("rounding alone limits"),
+        "{j}"
+    );
+}
+
 #[test]
 fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
     let dir = tempfile::tempdir().unwrap();

@@ -579,6 +579,26 @@ impl TxPlan {
         };
 
         let wire = scaled_wire(wire, &stats, mask, orig.3);
+        let floor_db = wire_floor_db(&wire, &stats, mask, level * state_rms);
+        if floor_db < 0.0 {
+            return Err(TxError::usage(format!(
+                "--level-db {} puts the message under the {} wire's resolution: its rounding alone leaves the recovery at most {floor_db:.1} dB SNR ({})",
+                args.level_db,
+                wire.name(),
+                match wire {
+                    WireFormat::Pcm16 { .. } => "use --format f32, or a higher --level-db",
+                    WireFormat::F32 => "use the f64 network wire, or a higher --level-db",
+                    WireFormat::F64 => "use a higher --level-db",
+                }
+            )));
+        }
+        if floor_db < 20.0 {
+            notes.push(format!(
+                "at --level-db {} the {} wire's rounding alone limits the recovery to about {floor_db:.1} dB SNR",
+                args.level_db,
+                wire.name()
+            ));
+        }
         let header = Header {
             sample_rate: fs,
             kind,
@@ -711,6 +731,22 @@ impl TxPlan {
         }
         Ok(())
     }
+}
+
+/// The best recovery SNR (dB) a wire's rounding of the masked channel
+/// allows for a message of RMS `msg_rms` as sent: the message against the
+/// rounding error's RMS (a uniform error of one step, `step / sqrt(12)`;
+/// the step is the 16-bit file's full scale over 32767, or a float's unit
+/// in the last place at the masked signal's RMS). An upper bound: the
+/// sync channel's rounding perturbs the receiver too.
+fn wire_floor_db(wire: &WireFormat, stats: &AttractorStats, mask: MaskState, msg_rms: f64) -> f64 {
+    let k = mask.index();
+    let step = match wire {
+        WireFormat::Pcm16 { masked_scale, .. } => masked_scale / 32767.0,
+        WireFormat::F32 => stats.rms[k] * f64::from(f32::EPSILON),
+        WireFormat::F64 => stats.rms[k] * f64::EPSILON,
+    };
+    20.0 * (msg_rms / (step / 12f64.sqrt())).log10()
 }
 
 /// `wire` with the 16-bit file's full scales set for a stream of these
