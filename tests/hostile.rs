@@ -627,6 +627,39 @@ fn a_level_under_the_wires_resolution_is_refused() {
     );
 }
 
+/// The same fault gives the same exit code on a file as on the network:
+/// a transmission file cut short is incomplete (4, as a cut TCP stream),
+/// a flipped bit in its header chunk or its checksum chunk is integrity
+/// (5, as a malformed TCP header); they all exited 1 before.
+#[test]
+fn file_faults_exit_as_network_faults_do() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&sample("speech-16k-mono-s16.wav"))]);
+    let whole = std::fs::read(&t).unwrap();
+    let at = |tag: &[u8]| whole.windows(4).position(|w| w == tag).unwrap();
+    let mut header = whole.clone();
+    header[at(b"cmsk") + 20] ^= 0x01;
+    let mut csum = whole.clone();
+    csum[at(b"csum") + 12] ^= 0x01;
+    for (name, bytes, code, status) in [
+        (
+            "truncated",
+            whole[..whole.len() / 2].to_vec(),
+            4,
+            "incomplete",
+        ),
+        ("header", header, 5, "integrity"),
+        ("checksum chunk", csum, 5, "integrity"),
+    ] {
+        let f = dir.path().join("f.wav");
+        std::fs::write(&f, &bytes).unwrap();
+        let j = rx_from_file_expect(&f, &["--output", &s(&dir.path().join("o.wav"))], code);
+        assert_eq!(j["status"], status, "{name}: {j}");
+        assert!(!dir.path().join("o.wav").exists(), "{name}");
+    }
+}
+
 #[test]
 fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
     let dir = tempfile::tempdir().unwrap();

@@ -98,6 +98,10 @@ impl RxError {
             RxError::Broken { source, .. } if is_malformed(source) => Outcome::Integrity.code(),
             RxError::Broken { .. } => Outcome::Incomplete.code(),
             RxError::Protocol(_) => Outcome::Integrity.code(),
+            // A transmission file that does not open: cut short is
+            // incomplete, damaged is integrity, as on the network.
+            RxError::Channel(source) if is_truncated(source) => Outcome::Incomplete.code(),
+            RxError::Channel(source) if is_malformed(source) => Outcome::Integrity.code(),
             _ => crate::outcome::EXIT_ERROR,
         }
     }
@@ -115,6 +119,15 @@ impl RxError {
 
 /// Whether the channel delivered bytes that are not a valid stream (as
 /// opposed to delivering too few).
+/// Whether a transmission file ended before what it declares.
+fn is_truncated(e: &ChannelError) -> bool {
+    match e {
+        ChannelError::TruncatedWav { .. } => true,
+        ChannelError::BadWav { why, .. } => why.contains("truncated"),
+        _ => false,
+    }
+}
+
 fn is_malformed(e: &ChannelError) -> bool {
     matches!(
         e,
