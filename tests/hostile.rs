@@ -901,6 +901,26 @@ fn a_transmitter_killed_while_spooling_stdin_leaves_nothing_on_disk() {
     assert!(t.exists());
 }
 
+/// One idle TCP connection used to spend the one-shot listener: the real
+/// transmitter then got "connection refused". Connections that send
+/// nothing, or close at once, no longer count: the real sender, connecting
+/// while they are still open, is received.
+#[test]
+fn idle_tcp_connections_do_not_take_the_listener() {
+    let speech = sample("speech-16k-mono-s16.wav");
+    let rx = start_rx("tcp", &["--reference", &s(&speech)]);
+    let addr = rx.addr.trim_start_matches("tcp://").to_string();
+    let idle = std::net::TcpStream::connect(&addr).unwrap();
+    drop(std::net::TcpStream::connect(&addr).unwrap());
+    let idle2 = std::net::TcpStream::connect(&addr).unwrap();
+    let o = run(&["tx", "--input", &s(&speech), "--to", &rx.addr, "--quiet"]);
+    assert!(o.status.success(), "tx: {}", stderr(&o));
+    let (code, j, err) = rx.finish();
+    assert_eq!(code, Some(0), "{err}");
+    assert_eq!(j["status"], "ok", "{j}");
+    drop((idle, idle2));
+}
+
 #[test]
 fn a_udp_spoofer_sending_first_captures_nothing_and_strays_are_ignored() {
     let speech = sample("speech-16k-mono-s16.wav");

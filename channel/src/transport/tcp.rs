@@ -1,6 +1,13 @@
 //! TCP transport: the sender connects and streams frames through
-//! [`FrameCodec`]; the receiver listens, accepts exactly one connection and
-//! reads frames until the End frame.
+//! [`FrameCodec`]; the receiver listens, takes the first connection that
+//! opens with a frame, and reads frames until the End frame.
+//!
+//! A connection that sends no complete frame within [`FIRST_FRAME`] (or
+//! closes without one) does not spend the listener: the receiver keeps
+//! listening, up to [`MAX_PENDING`] connections at a time, within the
+//! accept timeout. So an idle stranger cannot lock the real sender out.
+//! A connection whose first bytes are not a valid frame is still the
+//! stream's failure (integrity), as before.
 
 use std::io;
 use std::net::SocketAddr;
@@ -18,6 +25,15 @@ use crate::transport::RecvOptions;
 /// Read buffer size: several maximal Data frames, so the decoder rarely
 /// waits on a partial frame.
 const READ_CAPACITY: usize = 256 * 1024;
+
+/// How long a new connection has to deliver its first complete frame
+/// before it is dropped and the receiver listens on (the read timeout
+/// when that is shorter).
+pub const FIRST_FRAME: Duration = Duration::from_secs(5);
+
+/// Connections waiting for their first frame at once; more wait in the
+/// listen backlog until one is decided.
+pub const MAX_PENDING: usize = 16;
 
 /// Sending half of a TCP stream.
 #[derive(Debug)]
@@ -121,15 +137,22 @@ impl TcpReceiver {
         }
         if self.framed.is_none() {
             let listener = self.listener.take().expect("listener until accepted");
-            let (stream, peer) = with_timeout(
+            let first = self
+                .read_timeout
+                .map_or(FIRST_FRAME, |t| t.min(FIRST_FRAME));
+            let (framed, peer, frame) = with_timeout(
                 self.accept_timeout,
                 "waiting for a TCP sender",
-                listener.accept(),
+                first_sender(&listener, first),
             )
             .await??;
-            stream.set_nodelay(true)?;
             self.peer = Some(peer);
-            self.framed = Some(FramedRead::with_capacity(stream, FrameCodec, READ_CAPACITY));
+            self.framed = Some(framed);
+            self.frames += 1;
+            if matches!(frame, Frame::End(_)) {
+                self.ended = true;
+            }
+            return Ok(Some(frame));
         }
         let framed = self.framed.as_mut().expect("connected");
         match with_timeout(
@@ -150,6 +173,40 @@ impl TcpReceiver {
             None => Err(ChannelError::ClosedMidStream {
                 frames: self.frames,
             }),
+        }
+    }
+}
+
+type Framed = FramedRead<TcpStream, FrameCodec>;
+
+/// Accept connections until one delivers a first frame within `first`
+/// (or sends bytes that are no frame: that error is returned); idle and
+/// empty connections are dropped, at most [`MAX_PENDING`] wait at once.
+async fn first_sender(
+    listener: &TcpListener,
+    first: Duration,
+) -> Result<(Framed, SocketAddr, Frame), ChannelError> {
+    use futures::stream::FuturesUnordered;
+    let mut pending = FuturesUnordered::new();
+    loop {
+        tokio::select! {
+            accepted = listener.accept(), if pending.len() < MAX_PENDING => {
+                let (stream, peer) = accepted?;
+                stream.set_nodelay(true)?;
+                let mut framed = FramedRead::with_capacity(stream, FrameCodec, READ_CAPACITY);
+                pending.push(async move {
+                    let got = tokio::time::timeout(first, framed.next()).await;
+                    (got, framed, peer)
+                });
+            }
+            Some((got, framed, peer)) = pending.next(), if !pending.is_empty() => {
+                match got {
+                    Ok(Some(Ok(frame))) => return Ok((framed, peer, frame)),
+                    Ok(Some(Err(e))) => return Err(e),
+                    // Closed without a frame, or idle: listen on.
+                    Ok(None) | Err(_) => {}
+                }
+            }
         }
     }
 }
