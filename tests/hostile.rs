@@ -940,6 +940,51 @@ fn a_udp_spoofer_sending_first_captures_nothing_and_strays_are_ignored() {
     assert!(num(&j, "ignored_datagrams") >= 2.0, "{j}");
 }
 
+/// Without `--stream-id`, a UDP stranger who sent a header and data first
+/// used to capture the reception (the real stream was ignored). Both ends
+/// now default to a stream id derived from the key: the stranger's stream
+/// is ignored and the real one received; a transmitter under another key
+/// is not taken either.
+#[test]
+fn a_udp_stranger_sending_a_whole_stream_first_captures_nothing() {
+    let speech = sample("speech-16k-mono-s16.wav");
+    let rx = start_rx("udp", &["--reference", &s(&speech)]);
+    let to = rx.addr.trim_start_matches("udp://").to_string();
+    let stranger = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    for f in [
+        Frame::Header(claim(8192 - 100)),
+        data(0, 2048),
+        data(2048, 2048),
+    ] {
+        let mut dgram = 0x5eed_u64.to_le_bytes().to_vec();
+        dgram.extend(raw(&[f]));
+        stranger.send_to(&dgram, &to).unwrap();
+    }
+    let tx = run(&["tx", "--to", &rx.addr, "--input", &s(&speech), "--quiet"]);
+    assert!(tx.status.success(), "{}", stderr(&tx));
+    let (code, j, err) = rx.finish();
+    assert_eq!(code, Some(0), "{err}\n{j}");
+    assert!(num(&j, "signal_snr_db") > 100.0, "{j}");
+    assert!(num(&j, "ignored_datagrams") >= 3.0, "{j}");
+    // A sender under another key is another stream.
+    let rx = start_rx_waiting("udp", 2, &[]);
+    let tx = run(&[
+        "tx",
+        "--to",
+        &rx.addr,
+        "--text",
+        "hi",
+        "--preset",
+        "paper",
+        "--allow-non-chaotic",
+        "--quiet",
+    ]);
+    assert!(tx.status.success(), "{}", stderr(&tx));
+    let (code, _, err) = rx.finish();
+    assert_eq!(code, Some(3), "{err}");
+    assert!(err.contains("another stream"), "{err}");
+}
+
 #[test]
 fn a_receiver_given_a_stream_id_accepts_no_other() {
     let rx = start_rx_waiting("udp", 2, &["--stream-id", "00000000000000aa"]);

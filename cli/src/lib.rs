@@ -172,6 +172,13 @@ impl ModelArgs {
 }
 
 impl Model {
+    /// The UDP stream id tx and rx use when `--stream-id` is not given
+    /// ([`chaomask_channel::transport::key_stream_id`] of the parameters).
+    pub fn stream_id(&self) -> u64 {
+        let p = &self.params;
+        chaomask_channel::transport::key_stream_id(&[p.a_neg, p.u_neg, p.a_pos, p.u_pos, p.b, p.c])
+    }
+
     /// The frequency of x2 the link places at its carrier (cycles per time
     /// unit): the key file's `carrier_nu`, else x2's RMS frequency
     /// ([`chaomask_core::link::rms_frequency`]).

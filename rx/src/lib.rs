@@ -143,8 +143,8 @@ pub struct RxArgs {
     #[arg(long, default_value_t = 60.0)]
     pub accept_timeout_s: f64,
     /// UDP: accept only this stream id (16 hex digits, as chaomask-tx
-    /// prints it). Default: the first stream that sends a header and then
-    /// data.
+    /// prints it). Default: the id derived from the key, which chaomask-tx
+    /// sends under by default (a stranger without the key cannot forge it).
     #[arg(long)]
     pub stream_id: Option<String>,
     /// Seconds of silence mid-stream before giving up.
@@ -319,7 +319,7 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         }
     }
     // The channel's options, validated once, before anything is bound.
-    let opts = RecvOptions {
+    let mut opts = RecvOptions {
         accept_timeout: Some(chaomask_cli::timeout(
             "--accept-timeout-s",
             args.accept_timeout_s,
@@ -386,6 +386,8 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         ],
     )?;
     let model = args.model.resolve()?;
+    // UDP: by default only the stream under the key's id.
+    opts.udp_stream_id = opts.udp_stream_id.or(Some(model.stream_id()));
     // Read before anything is bound: a bad identity file is a flag error.
     let opener = match (&args.identity, &args.passphrase_file) {
         (Some(p), _) => Some(payload::Opener::Identity(

@@ -145,9 +145,9 @@ pub struct TxArgs {
     /// Give up connecting after this many seconds.
     #[arg(long, default_value_t = 5.0)]
     pub connect_timeout_s: f64,
-    /// UDP: send under this stream id (16 hex digits; default: drawn at
-    /// random and printed, so that `chaomask-rx --stream-id` can insist on
-    /// it).
+    /// UDP: send under this stream id (16 hex digits; default: derived
+    /// from the key, as the receiver expects it by default, so a stranger
+    /// without the key cannot take the reception; printed).
     #[arg(long)]
     pub stream_id: Option<String>,
     /// Give up when the receiver takes no data for this many seconds (a
@@ -266,11 +266,13 @@ async fn stream(
     let opts = SendOptions {
         force: args.force,
         connect_timeout: plan.connect_timeout,
-        udp_stream_id: args
-            .stream_id
-            .as_deref()
-            .map(|s| chaomask_cli::stream_id("--stream-id", s))
-            .transpose()?,
+        udp_stream_id: Some(
+            args.stream_id
+                .as_deref()
+                .map(|s| chaomask_cli::stream_id("--stream-id", s))
+                .transpose()?
+                .unwrap_or_else(|| plan.model.stream_id()),
+        ),
     };
     let mut sender = FrameSender::open_with(endpoint, &opts, &audio::options(args, plan))
         .await

@@ -29,7 +29,7 @@ use crate::frame::Frame;
 pub use checksum::FileIntegrity;
 pub use file::{FileReceiver, FileSender, FileStream};
 pub use tcp::{TcpReceiver, TcpSender};
-pub use udp::{UdpReceiver, UdpSender, UdpStats};
+pub use udp::{UdpReceiver, UdpSender, UdpStats, key_stream_id};
 
 /// How to open a sender.
 #[derive(Debug, Clone)]
