@@ -590,6 +590,26 @@ impl UdpReceiver {
     }
 }
 
+/// The UDP stream id both ends use by default: the first 8 bytes of
+/// SHA-256 over a fixed label and the key's parameters (their bits, in
+/// order). A stranger who does not know the key cannot send under it, so
+/// without `--stream-id` a receiver binds only to a sender with its key,
+/// not to the first header that arrives. It is a fingerprint of the key:
+/// an observer of the traffic can tell transmissions under one key apart
+/// from others (and could replay them, as any observer can).
+pub fn key_stream_id(params: &[f64]) -> u64 {
+    use sha2::Digest;
+    let mut h = sha2::Sha256::new();
+    h.update(b"chaomask udp stream id v1");
+    for p in params {
+        h.update(p.to_bits().to_le_bytes());
+    }
+    let d = h.finalize();
+    let mut b = [0u8; 8];
+    b.copy_from_slice(&d[..8]);
+    u64::from_le_bytes(b)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -611,24 +631,4 @@ mod tests {
         }
         assert!(bind_with_buffer("not an address", want).await.is_err());
     }
-}
-
-/// The UDP stream id both ends use by default: the first 8 bytes of
-/// SHA-256 over a fixed label and the key's parameters (their bits, in
-/// order). A stranger who does not know the key cannot send under it, so
-/// without `--stream-id` a receiver binds only to a sender with its key,
-/// not to the first header that arrives. It is a fingerprint of the key:
-/// an observer of the traffic can tell transmissions under one key apart
-/// from others (and could replay them, as any observer can).
-pub fn key_stream_id(params: &[f64]) -> u64 {
-    use sha2::Digest;
-    let mut h = sha2::Sha256::new();
-    h.update(b"chaomask udp stream id v1");
-    for p in params {
-        h.update(p.to_bits().to_le_bytes());
-    }
-    let d = h.finalize();
-    let mut b = [0u8; 8];
-    b.copy_from_slice(&d[..8]);
-    u64::from_le_bytes(b)
 }
