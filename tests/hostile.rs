@@ -985,6 +985,56 @@ fn a_udp_stranger_sending_a_whole_stream_first_captures_nothing() {
     assert!(err.contains("another stream"), "{err}");
 }
 
+/// An End frame claiming 2^63 frames, or a sequence number near 2^64,
+/// used to be counted as that many lost frames (frames_lost 9.2e18 and
+/// 18446744073709551609). No more frames are counted lost than samples.
+#[test]
+fn absurd_frame_counts_are_not_counted_as_lost_frames() {
+    let p = chaomask_core::Params::DEFAULT;
+    let id =
+        chaomask_channel::transport::key_stream_id(&[p.a_neg, p.u_neg, p.a_pos, p.u_pos, p.b, p.c]);
+    let dgram = |f: Frame| {
+        let mut d = id.to_le_bytes().to_vec();
+        d.extend(raw(&[f]));
+        d
+    };
+    let with_seq = |seq: u64, first: u64| match data(first, 2048) {
+        Frame::Data(d) => Frame::Data(Data { seq, ..d }),
+        f => f,
+    };
+    for (frames, total_frames) in [
+        (vec![with_seq(0, 0), with_seq(1, 2048)], 1u64 << 63),
+        (
+            vec![with_seq(0, 0), with_seq(u64::MAX - 6, 2048)],
+            u64::MAX - 5,
+        ),
+    ] {
+        let rx = start_rx_waiting("udp", 5, &["--read-timeout-s", "2"]);
+        let to = rx.addr.trim_start_matches("udp://").to_string();
+        let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        sock.send_to(&dgram(Frame::Header(claim(4096 - 100))), &to)
+            .unwrap();
+        for f in frames {
+            sock.send_to(&dgram(f), &to).unwrap();
+        }
+        let end = Frame::End(End {
+            total_samples: 4096,
+            total_frames,
+            crc32: 0,
+        });
+        for _ in 0..3 {
+            sock.send_to(&dgram(end.clone()), &to).unwrap();
+        }
+        let (_, j, err) = rx.finish();
+        assert!(j["frames_lost"].is_number(), "{total_frames}: {err}\n{j}");
+        let lost = num(&j, "frames_lost");
+        assert!(
+            lost <= 4096.0,
+            "{total_frames}: frames_lost {lost}\n{err}\n{j}"
+        );
+    }
+}
+
 #[test]
 fn a_receiver_given_a_stream_id_accepts_no_other() {
     let rx = start_rx_waiting("udp", 2, &["--stream-id", "00000000000000aa"]);

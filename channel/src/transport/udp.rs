@@ -398,7 +398,7 @@ impl UdpReceiver {
             }
             let deep = self
                 .max_seq
-                .is_some_and(|m| m >= self.next_seq + UDP_GAP_DEPTH);
+                .is_some_and(|m| m >= self.next_seq.saturating_add(UDP_GAP_DEPTH));
             if self.pending.len() >= self.window || (deep && !self.pending.is_empty()) {
                 self.give_up_gap()?;
                 continue;
@@ -536,7 +536,7 @@ impl UdpReceiver {
 
     fn deliver(&mut self, d: Data) {
         self.stats.received += 1;
-        self.next_seq = d.seq + 1;
+        self.next_seq = d.seq.saturating_add(1);
         self.next_sample = d.first_sample + d.pairs.len() as u64;
         self.ready.push_back(Frame::Data(d));
     }
@@ -563,8 +563,12 @@ impl UdpReceiver {
         if frames.is_empty() {
             return;
         }
-        self.stats.lost_frames += frames.end - frames.start;
-        self.stats.lost_samples += resume_sample.saturating_sub(self.next_sample);
+        // A frame carries at least one sample: no more frames were lost
+        // than samples (a sequence number or an End's frame count that
+        // jumps far ahead, as a hostile peer may send, counts no further).
+        let samples = resume_sample.saturating_sub(self.next_sample);
+        self.stats.lost_frames += (frames.end - frames.start).min(samples);
+        self.stats.lost_samples += samples;
         self.next_sample = self.next_sample.max(resume_sample);
         if self.skipped.len() == LOST_MEMORY {
             self.skipped.pop_front();
