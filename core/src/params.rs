@@ -109,8 +109,9 @@ impl Params {
     /// Rv = 80.6 kOhm (E96) instead of 71.1 kOhm, so c = -R/Rv =
     /// -47/80.6 = -0.58313 (a = -5.8, u = +-0.7 as in the paper). The
     /// paper's own point lies in a period-4 window of the ideal model; this
-    /// one is chaotic from every start tried (largest exponent 0.062-0.074
-    /// per time unit over 20 seeded starts, `chaomask orbit`).
+    /// one is chaotic from every start tried (largest exponent median
+    /// 0.0687, quartiles 0.0650-0.0725 per time unit over 20 seeded starts,
+    /// `chaomask orbit --starts 20`).
     pub const DEFAULT: Params = Params {
         a_neg: -5.8,
         u_neg: 0.7,
