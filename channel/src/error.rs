@@ -52,7 +52,7 @@ pub enum ChannelError {
     ClosedMidStream { frames: u64 },
     #[error("UDP datagram from {from} is not exactly one frame: {why}")]
     BadDatagram { from: SocketAddr, why: String },
-    #[error("{path}: file exists; pass force to overwrite it")]
+    #[error("{path}: file exists (use --force to replace it)")]
     FileExists { path: PathBuf },
     #[error("{path}: {source}")]
     File {

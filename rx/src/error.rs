@@ -64,7 +64,7 @@ pub enum RxError {
     #[error("the stream ended before its header")]
     EmptyStream,
     /// The channel failed mid-stream.
-    #[error("the stream broke after {received} of {total} samples")]
+    #[error("the stream broke after {received} samples ({})", broken_of(*.received, *.total))]
     Broken {
         received: u64,
         total: u64,
@@ -119,6 +119,15 @@ impl RxError {
 
 /// Whether the channel delivered bytes that are not a valid stream (as
 /// opposed to delivering too few).
+/// `of 546 planned`, or, past the plan, `546 were planned`.
+fn broken_of(received: u64, total: u64) -> String {
+    if received <= total {
+        format!("of {total} planned")
+    } else {
+        format!("the header planned {total}")
+    }
+}
+
 /// Whether a transmission file ended before what it declares.
 fn is_truncated(e: &ChannelError) -> bool {
     match e {

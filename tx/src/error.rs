@@ -64,7 +64,9 @@ pub enum TxError {
     #[error("building the stream header")]
     Header(#[source] FrameError),
     /// Stopped by a signal before the stream ended.
-    #[error("stopped by {0} before the stream ended: nothing was written")]
+    #[error(
+        "stopped by {0} before the stream ended: no transmission file is written; a receiver gets an incomplete stream"
+    )]
     Stopped(String),
     #[error("starting the async runtime")]
     Runtime(#[source] std::io::Error),
