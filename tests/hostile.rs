@@ -660,6 +660,78 @@ fn file_faults_exit_as_network_faults_do() {
     }
 }
 
+/// An identity file others can read is used, with a warning naming its
+/// mode (it used to be taken silently); a secret pasted into `--seal` is
+/// not echoed in the error.
+#[cfg(unix)]
+#[test]
+fn secrets_are_not_shown_and_shared_identities_are_warned_of() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let keys = dir.path().join("keys");
+    let o = run(&["keygen", "--out", &s(&keys)]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let id = std::fs::read_dir(&keys)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| {
+            std::fs::read_to_string(p)
+                .unwrap_or_default()
+                .contains("AGE-SECRET-KEY-1")
+        })
+        .expect("an identity file");
+    std::fs::set_permissions(&id, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--text", "hi"]);
+    let o = run(&[
+        "rx",
+        "--from",
+        &format!("file:{}", s(&t)),
+        "--identity",
+        &s(&id),
+    ]);
+    assert!(stderr(&o).contains("mode 0644"), "{}", stderr(&o));
+    let secret = std::fs::read_to_string(&id)
+        .unwrap()
+        .lines()
+        .find(|l| l.starts_with("AGE-SECRET-KEY-1"))
+        .unwrap()
+        .to_string();
+    let o = run(&[
+        "tx",
+        "--text",
+        "hi",
+        "--seal",
+        &secret,
+        "--to",
+        &format!("file:{}", s(&dir.path().join("u.wav"))),
+    ]);
+    assert!(!o.status.success());
+    assert!(!stderr(&o).contains(&secret[16..]), "{}", stderr(&o));
+    // --seal with --text used to send the text unsealed, silently: it is
+    // sealed now, and opens with the identity.
+    let rcpt = std::fs::read_to_string(keys.join("recipient.txt")).unwrap();
+    let u = dir.path().join("u.wav");
+    let o = run(&[
+        "tx",
+        "--text",
+        "words in the clear?",
+        "--seal",
+        rcpt.trim(),
+        "--to",
+        &format!("file:{}", s(&u)),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    std::fs::set_permissions(&id, std::fs::Permissions::from_mode(0o600)).unwrap();
+    let out = dir.path().join("u.txt");
+    let j = rx_from_file(&u, &["--identity", &s(&id), "--output", &s(&out)]);
+    assert_eq!(j["payload"]["sealed"], true, "{j}");
+    assert_eq!(
+        std::fs::read_to_string(&out).unwrap(),
+        "words in the clear?"
+    );
+}
+
 #[test]
 fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
     let dir = tempfile::tempdir().unwrap();

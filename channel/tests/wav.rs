@@ -145,7 +145,7 @@ fn existing_files_are_kept_unless_forced_and_nothing_half_written_remains() {
     let frames = common::stream(WireFormat::F32, 100, 50);
     let err = write(&path, &frames, false).unwrap_err();
     assert!(matches!(err, ChannelError::FileExists { .. }), "{err}");
-    assert!(err.to_string().contains("pass force"), "{err}");
+    assert!(err.to_string().contains("use --force"), "{err}");
     assert_eq!(std::fs::read(&path).unwrap(), b"precious");
 
     // Created before the file appeared: the rename still refuses.

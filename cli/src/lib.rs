@@ -103,7 +103,7 @@ pub struct ModelArgs {
     /// (missing ones keep the paper's); overrides --preset.
     #[arg(long)]
     pub circuit: Option<String>,
-    /// Transmit even when the key's orbit is not chaotic (periodic,
+    /// Run even when the key's orbit is not chaotic (periodic,
     /// quasi-periodic, an equilibrium): the lab's comparisons with the
     /// paper's own values use it. Such a carrier hides nothing from a
     /// harmonic fit.

@@ -107,7 +107,8 @@ pub struct RxArgs {
     /// `chaomask keygen`, or age-keygen's).
     #[arg(long, value_name = "FILE")]
     pub identity: Option<PathBuf>,
-    /// Open a sealed payload with the passphrase on this file's first line.
+    /// Open a sealed payload with the passphrase in this file (the whole
+    /// file, less one final line break).
     #[arg(long, value_name = "FILE", conflicts_with = "identity")]
     pub passphrase_file: Option<PathBuf>,
     /// Also write the recovered sealed file (the age ciphertext as it
@@ -390,9 +391,12 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
     opts.udp_stream_id = opts.udp_stream_id.or(Some(model.stream_id()));
     // Read before anything is bound: a bad identity file is a flag error.
     let opener = match (&args.identity, &args.passphrase_file) {
-        (Some(p), _) => Some(payload::Opener::Identity(
-            chaomask_seal::read_identity_file(p)?,
-        )),
+        (Some(p), _) => {
+            warn_if_shared(p);
+            Some(payload::Opener::Identity(
+                chaomask_seal::read_identity_file(p)?,
+            ))
+        }
         (None, Some(p)) => Some(payload::Opener::Passphrase(
             chaomask_seal::read_passphrase_file(p)?,
         )),
@@ -417,6 +421,26 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         .await
     })?;
     Ok(report)
+}
+
+/// A warning on stderr when a secret file (an age identity) can be read
+/// or written by others than its owner (`chaomask keygen` writes 0600).
+fn warn_if_shared(path: &std::path::Path) {
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        if let Ok(m) = std::fs::metadata(path) {
+            let mode = m.permissions().mode() & 0o777;
+            if mode & 0o077 != 0 {
+                eprintln!(
+                    "warning: {} is a secret identity but has mode {mode:04o}: others on this machine can read it (chmod 600 it)",
+                    path.display()
+                );
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = path;
 }
 
 /// `--output -`: receive into a file in a private temporary folder, and

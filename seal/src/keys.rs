@@ -85,8 +85,17 @@ impl FromStr for Recipient {
         x25519::Recipient::from_str(s.trim())
             .map(Recipient)
             .map_err(|why| SealError::BadRecipient {
-                input: s.to_owned(),
-                why: why.to_string(),
+                // A secret key pasted by mistake is not echoed back.
+                input: if s.trim().to_ascii_uppercase().starts_with("AGE-SECRET-KEY-") {
+                    "AGE-SECRET-KEY-… (a secret identity, not shown)".to_owned()
+                } else {
+                    s.to_owned()
+                },
+                why: if s.trim().to_ascii_uppercase().starts_with("AGE-SECRET-KEY-") {
+                    "that is a secret identity: pass its public recipient (age1…), and keep the identity secret".to_owned()
+                } else {
+                    why.to_string()
+                },
             })
     }
 }
@@ -187,6 +196,23 @@ fn read_bounded(path: &Path, max: u64, what: &'static str) -> Result<Vec<u8>, Se
 mod tests {
     use super::*;
 
+    /// A secret identity passed where a recipient goes is refused without
+    /// echoing it (it used to appear whole in the error line).
+    #[test]
+    fn a_secret_given_as_a_recipient_is_not_echoed() {
+        let (id, _) = keygen();
+        let secret = id.to_secret_string();
+        let e = secret
+            .expose_secret()
+            .parse::<Recipient>()
+            .unwrap_err()
+            .to_string();
+        assert!(!e.contains(&secret.expose_secret()[16..]), "{e}");
+        assert!(e.contains("secret identity"), "{e}");
+        let e = "age1nonsense".parse::<Recipient>().unwrap_err().to_string();
+        assert!(e.contains("age1nonsense"), "{e}");
+    }
+
     #[test]
     fn keygen_gives_a_matching_pair_in_age_syntax() {
         let (id, r) = keygen();
@@ -204,13 +230,7 @@ mod tests {
 
     #[test]
     fn bad_recipients_say_what_was_given() {
-        for bad in [
-            "",
-            "age1",
-            "age1qqqq",
-            "AGE-SECRET-KEY-1XYZ",
-            "ssh-ed25519 AAAA",
-        ] {
+        for bad in ["", "age1", "age1qqqq", "ssh-ed25519 AAAA"] {
             let e = bad.parse::<Recipient>().unwrap_err();
             assert!(matches!(e, SealError::BadRecipient { .. }), "{bad}: {e}");
             assert!(e.to_string().contains(&format!("{bad:?}")), "{e}");

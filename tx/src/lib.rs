@@ -44,7 +44,7 @@ pub struct TxArgs {
     #[arg(long, value_name = "AGE1…", requires = "input")]
     pub seal: Option<String>,
     /// Seal --input with age's scrypt passphrase mode instead; the
-    /// passphrase is this file's first line.
+    /// passphrase is this file (the whole file, less one final line break).
     #[arg(long, conflicts_with = "seal", requires = "input")]
     pub seal_passphrase_file: Option<PathBuf>,
     /// --input is an age file already (sealed by `age` or `chaomask`):

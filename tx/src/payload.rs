@@ -77,12 +77,30 @@ pub struct Prepared {
 /// Open or seal the payload's bytes as the flags ask.
 pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
     if let Some(bytes) = text {
-        let len = bytes.len() as u64;
+        let plain_len = bytes.len() as u64;
+        if args.sealed_input || args.as_bytes {
+            return Err(TxError::usage(
+                "--sealed-input and --as-bytes take --input FILE, not --text or --text-file",
+            ));
+        }
+        // Sealing asked for text too: the text is sealed, never sent in
+        // the clear (it used to go unsealed, silently).
+        if let Some((mut spool, with)) = seal(args, io::Cursor::new(&bytes))? {
+            spool.rewind().map_err(TxError::Spool)?;
+            let len = spool.metadata().map_err(TxError::Spool)?.len();
+            return Ok(Prepared {
+                content: PayloadContent::Age,
+                len,
+                reader: Box::new(BufReader::with_capacity(READ_CHUNK, spool).take(len)),
+                plain_len,
+                sealed_with: Some(with),
+            });
+        }
         return Ok(Prepared {
             content: PayloadContent::Text,
-            len,
+            len: plain_len,
             reader: Box::new(io::Cursor::new(bytes)),
-            plain_len: len,
+            plain_len,
             sealed_with: None,
         });
     }
@@ -96,16 +114,8 @@ pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
     };
     let file = File::open(path).map_err(input_err)?;
     let plain_len = file.metadata().map_err(input_err)?.len();
-    let (content, sealed_with, file) = if let Some(r) = &args.seal {
-        let recipient: chaomask_seal::Recipient = r.parse()?;
-        let mut spool = spool()?;
-        chaomask_seal::seal_to(&recipient, BufReader::new(file), &mut spool)?;
-        (PayloadContent::Age, Some("an age X25519 recipient"), spool)
-    } else if let Some(pf) = &args.seal_passphrase_file {
-        let pass = chaomask_seal::read_passphrase_file(pf)?;
-        let mut spool = spool()?;
-        chaomask_seal::seal_passphrase(&pass, BufReader::new(file), &mut spool)?;
-        (PayloadContent::Age, Some("an age scrypt passphrase"), spool)
+    let (content, sealed_with, file) = if let Some((spool, with)) = seal(args, &file)? {
+        (PayloadContent::Age, Some(with), spool)
     } else if args.sealed_input {
         check_age_file(path, &file)?;
         (PayloadContent::Age, None, file)
@@ -129,6 +139,24 @@ pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
         plain_len,
         sealed_with,
     })
+}
+
+/// `input` sealed into an anonymous spool as `--seal` or
+/// `--seal-passphrase-file` asks, with how; `None` when neither is given.
+fn seal(args: &TxArgs, input: impl Read) -> Result<Option<(File, &'static str)>> {
+    if let Some(r) = &args.seal {
+        let recipient: chaomask_seal::Recipient = r.parse()?;
+        let mut spool = spool()?;
+        chaomask_seal::seal_to(&recipient, BufReader::new(input), &mut spool)?;
+        return Ok(Some((spool, "an age X25519 recipient")));
+    }
+    if let Some(pf) = &args.seal_passphrase_file {
+        let pass = chaomask_seal::read_passphrase_file(pf)?;
+        let mut spool = spool()?;
+        chaomask_seal::seal_passphrase(&pass, BufReader::new(input), &mut spool)?;
+        return Ok(Some((spool, "an age scrypt passphrase")));
+    }
+    Ok(None)
 }
 
 /// An anonymous temporary file (removed by the OS when closed).

@@ -325,6 +325,11 @@ impl TxPlan {
             || args.seal_passphrase_file.is_some()
             || args.sealed_input
             || args.as_bytes;
+        if as_payload && args.symbol_len.is_some() {
+            return Err(TxError::usage(
+                "--symbol-len sends the text as analog symbols, which cannot be sealed or sent as bytes: leave it out",
+            ));
+        }
         let (sel, audio) = match (&args.input, &args.text, &args.text_file) {
             (Some(_), None, None) if as_payload => (Sel::Payload, None),
             (Some(path), None, None) => (Sel::Audio, Some(scan_audio(path)?)),
