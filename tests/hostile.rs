@@ -1107,6 +1107,35 @@ fn absurd_frame_counts_are_not_counted_as_lost_frames() {
     }
 }
 
+/// A malformed header under the stream's own id (derived from the key)
+/// is the stream's integrity failure on UDP as on TCP (exit 5); it used to
+/// be ignored and end as "nothing received" (exit 3). A stranger's
+/// malformed datagram (another id) is still only ignored.
+#[test]
+fn a_malformed_header_under_the_streams_id_is_an_integrity_failure_on_udp() {
+    let p = chaomask_core::Params::DEFAULT;
+    let id =
+        chaomask_channel::transport::key_stream_id(&[p.a_neg, p.u_neg, p.a_pos, p.u_pos, p.b, p.c]);
+    let bad = Frame::Header(Header {
+        dt: 1e12,
+        ..claim(1000)
+    });
+    for (sender_id, code) in [(id, 5), (id ^ 1, 3)] {
+        let rx = start_rx_waiting("udp", 2, &[]);
+        let to = rx.addr.trim_start_matches("udp://").to_string();
+        let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut d = sender_id.to_le_bytes().to_vec();
+        d.extend(raw(std::slice::from_ref(&bad)));
+        sock.send_to(&d, &to).unwrap();
+        let (got, j, err) = rx.finish();
+        assert_eq!(got, Some(code), "{err}");
+        assert_eq!(j["exit_code"], code, "{j}");
+        if code == 5 {
+            assert!(err.contains("header field dt"), "{err}");
+        }
+    }
+}
+
 #[test]
 fn a_receiver_given_a_stream_id_accepts_no_other() {
     let rx = start_rx_waiting("udp", 2, &["--stream-id", "00000000000000aa"]);

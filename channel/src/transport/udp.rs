@@ -261,6 +261,9 @@ pub struct UdpReceiver {
     /// Why the last datagram was ignored (for the error when no stream
     /// ever arrives).
     last_ignored: Option<String>,
+    /// A datagram under the one accepted stream id that was no valid
+    /// frame, before any stream was bound: from its sender, and why.
+    own_malformed: Option<(SocketAddr, String)>,
     accept_timeout: Option<Duration>,
     idle_timeout: Duration,
     window: usize,
@@ -344,6 +347,7 @@ impl UdpReceiver {
                 stream_id: opts.udp_stream_id,
                 candidates: VecDeque::new(),
                 last_ignored: None,
+                own_malformed: None,
                 accept_timeout: opts.accept_timeout,
                 idle_timeout: opts.udp_idle_timeout,
                 window: opts.udp_reorder_window.max(1),
@@ -419,6 +423,14 @@ impl UdpReceiver {
             match got {
                 None if self.peer.is_none() => {
                     let after = wait.unwrap_or_default();
+                    if let Some((from, why)) = self.own_malformed.take() {
+                        return Err(ChannelError::BadDatagram {
+                            from,
+                            why: format!(
+                                "{why} (under this stream's id, and no valid stream followed within {after:?})"
+                            ),
+                        });
+                    }
                     return Err(match self.last_ignored.take() {
                         Some(last) => ChannelError::NoUdpStream {
                             after,
@@ -443,6 +455,18 @@ impl UdpReceiver {
         let (id, frame) = match parse_datagram(&self.buf[..n]) {
             Ok(p) => p,
             Err(why) => {
+                // Under the id this receiver insists on (derived from the
+                // key, or given): its own sender's, malformed, e.g. another
+                // wire version. Kept, to fail the stream as integrity if
+                // nothing valid follows.
+                if self.peer.is_none()
+                    && n >= UDP_ENVELOPE
+                    && self
+                        .stream_id
+                        .is_some_and(|want| want.to_le_bytes()[..] == self.buf[..UDP_ENVELOPE])
+                {
+                    self.own_malformed = Some((from, why.clone()));
+                }
                 self.stats.strays += 1;
                 self.last_ignored =
                     Some(format!("it was not a frame ({n} bytes from {from}: {why})"));
