@@ -17,8 +17,9 @@
 //! A digital payload decides for itself once it arrived: decoded whole
 //! (and, sealed, authenticated by age) it is `ok` even if samples were
 //! lost or altered on the way, since the error correction repaired them
-//! and the repair is reported; beyond repair, or refused by age, it is
-//! `integrity` ("authentication failed" when sealed).
+//! and the repair is reported; beyond repair it is `incomplete` when
+//! samples were lost (the first cause) and `integrity` otherwise; refused
+//! by age, `integrity` ("authentication failed").
 //!
 //! On any status but `ok` the recovered message is not written (it would
 //! look like a success); `--keep-failed` writes it as `NAME.failed.EXT`.
