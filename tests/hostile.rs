@@ -987,9 +987,12 @@ fn idle_tcp_connections_do_not_take_the_listener() {
     let idle2 = std::net::TcpStream::connect(&addr).unwrap();
     let o = run(&["tx", "--input", &s(&speech), "--to", &rx.addr, "--quiet"]);
     assert!(o.status.success(), "tx: {}", stderr(&o));
+    let bound = rx.addr.clone();
     let (code, j, err) = rx.finish();
     assert_eq!(code, Some(0), "{err}");
     assert_eq!(j["status"], "ok", "{j}");
+    // The report names the port actually bound, not the port 0 asked for.
+    assert_eq!(j["from"], bound.as_str(), "{j}");
     drop((idle, idle2));
 }
 

@@ -558,9 +558,14 @@ async fn receive(
                 source,
             },
         })?;
-    if let Some(a) = bound {
+    // The report names the address actually bound (port 0 asks the OS).
+    let from = match bound {
+        Some(a) => format!("{}://{a}", endpoint.scheme()),
+        None => args.from.clone(),
+    };
+    if bound.is_some() {
         // On stderr, so that stdout is the report alone (`--json | jq`).
-        report::announce(&format!("{}://{a}", endpoint.scheme()));
+        report::announce(&from);
     }
     audio::announce(&rxch)?;
     let header: Header = match rxch.recv().await.map_err(RxError::NoStream)? {
@@ -853,7 +858,7 @@ async fn receive(
         status,
         exit_code: status.code(),
         samples_received: received,
-        from: args.from.clone(),
+        from,
         model,
         beta: match coupling {
             Coupling::Held { beta } => Some(beta),
