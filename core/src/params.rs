@@ -237,25 +237,33 @@ impl Circuit {
             input: s.to_string(),
             why,
         };
+        let mut seen: Vec<(&str, &str)> = Vec::new();
         for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             let (k, v) = part
                 .split_once('=')
                 .ok_or_else(|| bad(format!("`{part}` is not NAME=VALUE")))?;
-            let v = parse_engineering(v.trim()).map_err(|why| bad(format!("{k}: {why}")))?;
-            let slot = match k.trim() {
-                "R" | "r" => &mut c.r,
-                "C" | "c" => &mut c.c,
-                "Rv" | "RV" | "rv" => &mut c.rv,
-                "R1" | "r1" => &mut c.r1,
-                "R2" | "r2" => &mut c.r2,
-                "Vd" | "VD" | "vd" => &mut c.vd,
+            let value = parse_engineering(v.trim()).map_err(|why| bad(format!("{k}: {why}")))?;
+            let (name, slot) = match k.trim() {
+                "R" | "r" => ("R", &mut c.r),
+                "C" | "c" => ("C", &mut c.c),
+                "Rv" | "RV" | "rv" => ("Rv", &mut c.rv),
+                "R1" | "r1" => ("R1", &mut c.r1),
+                "R2" | "r2" => ("R2", &mut c.r2),
+                "Vd" | "VD" | "vd" => ("Vd", &mut c.vd),
                 other => {
                     return Err(bad(format!(
                         "unknown component `{other}` (known: R, C, Rv, R1, R2, Vd)"
                     )));
                 }
             };
-            *slot = v;
+            if let Some((_, first)) = seen.iter().find(|(n, _)| *n == name) {
+                return Err(bad(format!(
+                    "{name} is given twice ({name}={first} and {name}={}): give each component once",
+                    v.trim()
+                )));
+            }
+            seen.push((name, v.trim()));
+            *slot = value;
         }
         for (name, v) in [
             ("R", c.r),
@@ -430,6 +438,9 @@ mod tests {
         assert!(e.contains("R = -5"), "{e}");
         let e = Circuit::parse("R47k").unwrap_err().to_string();
         assert!(e.contains("R47k"), "{e}");
+        // Given twice: refused, not last-wins.
+        let e = Circuit::parse("R=47k,r=48k").unwrap_err().to_string();
+        assert!(e.contains("R is given twice") && e.contains("48k"), "{e}");
     }
 
     #[test]
