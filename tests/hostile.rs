@@ -732,6 +732,29 @@ fn secrets_are_not_shown_and_shared_identities_are_warned_of() {
     );
 }
 
+/// A `--postfilter` band above the stream's Nyquist frequency used to be
+/// clamped silently; the report says so now.
+#[test]
+fn a_postfilter_beyond_nyquist_is_noted() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&sample("speech-16k-mono-s16.wav"))]);
+    let j = rx_from_file(
+        &t,
+        &[
+            "--postfilter",
+            "100-12000",
+            "--output",
+            &s(&dir.path().join("o.wav")),
+        ],
+    );
+    let notes = j["notes"].to_string();
+    assert!(
+        notes.contains("above this 16000 Hz stream's Nyquist"),
+        "{notes}"
+    );
+}
+
 #[test]
 fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
     let dir = tempfile::tempdir().unwrap();

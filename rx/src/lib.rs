@@ -606,9 +606,12 @@ async fn receive(
         slave: SlaveMap::with_coupling(params, coupling, header.dt, Quant::None, y0),
         mask,
     };
-    let post = match &args.postfilter {
-        Some(band) => Some(sink::parse_band(band, header.sample_rate as f64)?),
-        None => None,
+    let (post, post_note) = match &args.postfilter {
+        Some(band) => {
+            let (fir, note) = sink::parse_band(band, header.sample_rate as f64)?;
+            (Some(fir), note)
+        }
+        None => (None, None),
     };
     let mut sink = Sink::new(
         &header,
@@ -695,7 +698,7 @@ async fn receive(
             }
         }
     }
-    let mut notes: Vec<String> = mismatch.into_iter().collect();
+    let mut notes: Vec<String> = mismatch.into_iter().chain(post_note).collect();
     match end {
         Some(e) => {
             if e.total_samples != total {

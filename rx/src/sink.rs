@@ -107,8 +107,10 @@ pub struct TextSink {
     reference: Option<Vec<u8>>,
 }
 
-/// Parse `LOW-HIGH` (Hz) into the receiver's post-filter.
-pub fn parse_band(band: &str, fs: f64) -> Result<Fir> {
+/// Parse `LOW-HIGH` (Hz) into the receiver's post-filter, and a note when
+/// its upper edge lies above the stream's Nyquist frequency (it is taken
+/// there: the rate is only known from the header).
+pub fn parse_band(band: &str, fs: f64) -> Result<(Fir, Option<String>)> {
     let (lo, hi) = band.trim_end_matches("Hz").split_once('-').ok_or_else(|| {
         RxError::usage(format!(
             "--postfilter `{band}` is not LOW-HIGH in Hz, e.g. 100-4000"
@@ -122,10 +124,18 @@ pub fn parse_band(band: &str, fs: f64) -> Result<Fir> {
         .trim()
         .parse()
         .map_err(|_| RxError::usage(format!("--postfilter `{band}`: `{hi}` is not a number")))?;
-    Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511).map_err(|source| RxError::Postfilter {
-        band: band.to_string(),
-        source,
-    })
+    let note = (hi > fs / 2.0).then(|| {
+        format!(
+            "--postfilter's upper edge {hi} Hz is above this {fs} Hz stream's Nyquist frequency: the band ends at {} Hz",
+            fs / 2.0
+        )
+    });
+    let fir =
+        Fir::bandpass(lo, hi.min(fs / 2.0), fs, 511).map_err(|source| RxError::Postfilter {
+            band: band.to_string(),
+            source,
+        })?;
+    Ok((fir, note))
 }
 
 /// Most text symbols a receiver accepts (bounded before allocating).

@@ -277,7 +277,13 @@ fn sweep(a: &SweepRun) -> Result<()> {
         bail!("{} is silent", input.display());
     }
     let pf = match &a.postfilter {
-        Some(band) => Some(chaomask_rx::sink::parse_band(band, fs)?),
+        Some(band) => {
+            let (fir, note) = chaomask_rx::sink::parse_band(band, fs)?;
+            if let Some(n) = note {
+                eprintln!("note: {n}");
+            }
+            Some(fir)
+        }
         None => None,
     };
     let threads = a.threads.unwrap_or_else(|| {
