@@ -131,8 +131,19 @@ pub struct Transmitter {
 impl Transmitter {
     /// Fill `out[i] = [sync, masked]` for `msg[i]` (already scaled; zeros
     /// for the lead-in). Allocation-free.
+    ///
+    /// # Panics
+    /// When `out` is not as long as `msg` (a caller's bug: it used to
+    /// truncate silently to the shorter).
     #[inline]
     pub fn process_into(&mut self, msg: &[f64], out: &mut [[f64; 2]]) {
+        assert_eq!(
+            msg.len(),
+            out.len(),
+            "Transmitter::process_into: {} message samples, {} output pairs",
+            msg.len(),
+            out.len()
+        );
         let k = self.mask.index();
         for (m, o) in msg.iter().zip(out.iter_mut()) {
             *o = [self.master.x[1], self.master.x[k] + m];
@@ -158,8 +169,19 @@ impl Receiver {
     /// Allocation-free. `out[i] = masked - y_k` and `e2[i] = |y2 - x2|`
     /// (the synchronisation error the receiver can see), both before the
     /// step.
+    ///
+    /// # Panics
+    /// When `out` or `e2` is not as long as `input` (a caller's bug: it
+    /// used to truncate silently to the shortest).
     #[inline]
     pub fn process_into(&mut self, input: &[[f64; 2]], out: &mut [f64], e2: &mut [f64]) {
+        assert!(
+            out.len() == input.len() && e2.len() == input.len(),
+            "Receiver::process_into: {} input pairs, {} outputs, {} errors",
+            input.len(),
+            out.len(),
+            e2.len()
+        );
         let k = self.mask.index();
         for ((i, o), e) in input.iter().zip(out.iter_mut()).zip(e2.iter_mut()) {
             *o = i[1] - self.slave.y[k];

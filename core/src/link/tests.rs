@@ -380,3 +380,27 @@ fn no_injection_gain_contracts_both_linz_sprott_modes() {
     }
     assert!(best > 0.999, "a gain contracts both modes: {best}");
 }
+
+#[test]
+#[should_panic(expected = "3 message samples, 2 output pairs")]
+fn the_transmitter_refuses_mismatched_buffers() {
+    let p = Params::DEFAULT;
+    let mut tx = Transmitter {
+        master: MasterMap::new(p, 0.39, Quant::None, [0.1, 0.0, 0.0]),
+        mask: MaskState::X1,
+    };
+    let mut out = [[0.0; 2]; 2];
+    tx.process_into(&[0.0; 3], &mut out);
+}
+
+#[test]
+#[should_panic(expected = "2 input pairs, 2 outputs, 1 errors")]
+fn the_receiver_refuses_mismatched_buffers() {
+    let p = Params::DEFAULT;
+    let mut rx = Receiver {
+        slave: SlaveMap::new(p, -10.0, 0.39, Quant::None, [0.0; 3]),
+        mask: MaskState::X1,
+    };
+    let (mut out, mut e2) = ([0.0; 2], [0.0; 1]);
+    rx.process_into(&[[0.0; 2]; 2], &mut out, &mut e2);
+}
