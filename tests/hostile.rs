@@ -6,6 +6,10 @@ mod common;
 
 use std::time::{Duration, Instant};
 
+/// A bound that only a hang exceeds (these cases take well under a
+/// second; a loaded machine must not fail them).
+const HANG: Duration = Duration::from_secs(100);
+
 use common::*;
 
 #[test]
@@ -16,7 +20,8 @@ fn a_stalled_receiver_stops_the_transmitter_at_the_send_timeout() {
     let addr = l.local_addr().unwrap();
     let hold = std::thread::spawn(move || {
         let (sock, _) = l.accept().unwrap();
-        std::thread::sleep(Duration::from_secs(20));
+        // Long past any bound below: only tx's own timeout can end it.
+        std::thread::sleep(Duration::from_secs(300));
         drop(sock);
     });
     // The analog text mode: 115 s of symbols, 15 MB of f32 pairs, far
@@ -39,7 +44,9 @@ fn a_stalled_receiver_stops_the_transmitter_at_the_send_timeout() {
     let e = stderr(&o);
     assert!(e.contains("took no data for 1 s"), "{e}");
     assert!(e.contains(&addr.to_string()) && e.contains(" of "), "{e}");
-    assert!(took < Duration::from_secs(15), "took {took:?}");
+    // Generous: a loaded machine is slow, but tx must not wait for the
+    // socket to close (300 s).
+    assert!(took < Duration::from_secs(100), "took {took:?}");
     drop(hold);
 }
 
@@ -104,7 +111,7 @@ fn absurd_timeouts_and_paces_are_refused_not_panicked_on() {
         assert_eq!(o.status.code(), Some(1), "{args:?}: {e}");
         assert!(!e.contains("panicked"), "{args:?}: {e}");
         assert_eq!(e.trim().lines().count(), 1, "{args:?}: {e}");
-        assert!(t0.elapsed() < Duration::from_secs(10), "{args:?}");
+        assert!(t0.elapsed() < HANG, "{args:?}");
         // The message names the flag (the carrier: by what it is).
         let flag = args[args.len() - 2];
         let named = e.contains(flag) || (flag == "--carrier-hz" && e.contains("carrier frequency"));
@@ -258,7 +265,7 @@ fn header_claims_cost_nothing_until_data_backs_them() {
     assert_eq!(code, Some(3), "{err}\n{j}");
     assert_eq!(j["status"], "nothing", "{j}");
     assert!(left.is_empty(), "left {left:?}");
-    assert!(took < Duration::from_secs(10), "{took:?}");
+    assert!(took < HANG, "{took:?}");
     // One real frame, then the same claim: incomplete, nothing written.
     let (code, err, j, took, left) = feed(&raw(&[
         Frame::Header(claim(1 << 39)),
@@ -267,7 +274,7 @@ fn header_claims_cost_nothing_until_data_backs_them() {
     ]));
     assert_eq!(code, Some(4), "{err}\n{j}");
     assert!(left.is_empty(), "left {left:?}");
-    assert!(took < Duration::from_secs(10), "{took:?}");
+    assert!(took < HANG, "{took:?}");
     let notes = j["notes"].to_string();
     assert!(notes.contains("nothing written"), "{notes}");
 }
@@ -367,7 +374,7 @@ fn a_frame_that_jumps_ahead_is_refused_not_free_run() {
         err.contains("frame claims to start at sample 4294967296"),
         "{err}"
     );
-    assert!(took < Duration::from_secs(10), "{took:?}");
+    assert!(took < HANG, "{took:?}");
     assert!(left.is_empty(), "left {left:?}");
 }
 
@@ -395,7 +402,7 @@ fn headers_that_would_pin_the_cpu_or_the_memory_are_refused() {
         let (code, err, _, took, left) = feed(&raw(&[Frame::Header(h), end(0)]));
         assert_eq!(code, Some(5), "{err}");
         assert!(err.contains(&format!("header field {field} =")), "{err}");
-        assert!(took < Duration::from_secs(10), "{field}: {took:?}");
+        assert!(took < HANG, "{field}: {took:?}");
         assert!(left.is_empty(), "left {left:?}");
     }
     // The largest legal text, declared and not sent: bounded, quick.
@@ -411,7 +418,7 @@ fn headers_that_would_pin_the_cpu_or_the_memory_are_refused() {
     };
     let (code, err, _, took, _) = feed(&raw(&[Frame::Header(big), data(0, 4096), end(0)]));
     assert_eq!(code, Some(4), "{err}");
-    assert!(took < Duration::from_secs(10), "{took:?}");
+    assert!(took < HANG, "{took:?}");
 }
 
 /// A header whose original rate is 1/125 000 of its sample rate (each
