@@ -20,7 +20,6 @@ use std::time::{Duration, Instant};
 
 use cpal::traits::{DeviceTrait, HostTrait, StreamTrait};
 use cpal::{BufferSize, SampleFormat, StreamConfig};
-use tokio::sync::mpsc;
 
 use crate::analog::{AnalogDecoder, AnalogEncoder, LevelMeter};
 use crate::error::ChannelError;
@@ -33,10 +32,22 @@ const START_CHECK: Duration = Duration::from_millis(150);
 const START_ATTEMPTS: u32 = 12;
 /// The wait before attempt `n + 1` is `n` times this (6.6 s in all).
 const START_BACKOFF: Duration = Duration::from_millis(100);
-/// Buffers queued between `send` and the output callback (about 0.3 s).
+/// Device buffers' worth of samples in the ring between `send` and the
+/// output callback (about 0.3 s).
 const OUT_QUEUE: usize = 16;
-/// Buffers queued between the input callback and `recv` (about 20 s).
+/// Device buffers' worth of samples in the ring between the input
+/// callback and `recv` (about 20 s).
 const IN_QUEUE: usize = 1024;
+/// How often the async side looks at a ring that was full (send) or
+/// empty (recv). The callbacks never wait, lock or allocate: they copy
+/// into or out of a preallocated lock-free ring (rtrb), and the level
+/// meter runs on the async side.
+const RING_POLL: Duration = Duration::from_millis(5);
+/// Samples `recv` takes out of the capture ring at a time.
+const RECV_SCRATCH: usize = 16_384;
+
+/// A level meter on the async side (off the audio callback).
+type Meter = Box<dyn FnMut(&[f32]) + Send>;
 
 fn audio_err(what: impl std::fmt::Display) -> ChannelError {
     ChannelError::Audio {
@@ -290,20 +301,21 @@ fn start_checked<Q>(
     }
 }
 
-fn metered(meter: Option<MeterFn>, fs: u32) -> impl FnMut(&[f32]) + Send {
+fn metered(meter: Option<MeterFn>, fs: u32) -> Meter {
     let mut lm = LevelMeter::new(fs);
-    move |data: &[f32]| {
+    Box::new(move |data: &[f32]| {
         if let Some(m) = &meter {
             lm.push(data, |l| m(&l));
         }
-    }
+    })
 }
 
 /// Plays one stream out of a sound card.
 pub struct AudioSender {
     stream: cpal::Stream,
-    tx: Option<mpsc::Sender<Vec<f32>>>,
+    tx: Option<rtrb::Producer<f32>>,
     shared: Arc<Shared>,
+    meter: Meter,
     encoder: AnalogEncoder,
     scale: Option<crate::analog::AnalogScale>,
     name: String,
@@ -339,6 +351,7 @@ impl AudioSender {
             stream,
             tx: Some(tx),
             shared,
+            meter: metered(opts.meter.clone(), rate),
             encoder: AnalogEncoder::new(rate),
             scale: Some(scale),
             name,
@@ -357,48 +370,29 @@ impl AudioSender {
         name: &str,
         config: StreamConfig,
         opts: &AudioOptions,
-    ) -> Result<Started<mpsc::Sender<Vec<f32>>>, ChannelError> {
-        let rate = config.sample_rate;
-        let (tx, mut rx) = mpsc::channel::<Vec<f32>>(OUT_QUEUE);
+    ) -> Result<Started<rtrb::Producer<f32>>, ChannelError> {
+        let (tx, mut rx) =
+            rtrb::RingBuffer::<f32>::new(OUT_QUEUE * 2 * (opts.buffer_frames as usize).max(256));
         let shared = Arc::new(Shared::default());
         let (sh, sh_err) = (shared.clone(), shared.clone());
-        let mut meter = metered(opts.meter.clone(), rate);
-        let (mut cur, mut pos, mut started) = (Vec::<f32>::new(), 0usize, false);
+        let mut started = false;
         let stream = d
             .build_output_stream(
                 config,
                 move |data: &mut [f32], _: &cpal::OutputCallbackInfo| {
-                    let mut i = 0;
-                    while i < data.len() {
-                        if pos == cur.len() {
-                            match rx.try_recv() {
-                                Ok(v) => {
-                                    cur = v;
-                                    pos = 0;
-                                    if !started {
-                                        started = true;
-                                        sh.live.store(true, Ordering::Release);
-                                    }
-                                    continue;
-                                }
-                                Err(mpsc::error::TryRecvError::Empty) => {
-                                    if started && !sh.tail_queued.load(Ordering::Relaxed) {
-                                        sh.underruns.fetch_add(1, Ordering::Relaxed);
-                                    }
-                                }
-                                Err(mpsc::error::TryRecvError::Disconnected) => {
-                                    sh.drained.store(true, Ordering::Release);
-                                }
-                            }
-                            data[i..].fill(0.0);
-                            break;
-                        }
-                        let k = (cur.len() - pos).min(data.len() - i);
-                        data[i..i + k].copy_from_slice(&cur[pos..pos + k]);
-                        pos += k;
-                        i += k;
+                    let (played, rest) = rx.pop_partial_slice(data);
+                    if !played.is_empty() && !started {
+                        started = true;
+                        sh.live.store(true, Ordering::Release);
                     }
-                    meter(data);
+                    if !rest.is_empty() {
+                        if rx.is_abandoned() {
+                            sh.drained.store(true, Ordering::Release);
+                        } else if started && !sh.tail_queued.load(Ordering::Relaxed) {
+                            sh.underruns.fetch_add(1, Ordering::Relaxed);
+                        }
+                        rest.fill(0.0);
+                    }
                 },
                 move |e| sh_err.set_error(e),
                 None,
@@ -469,21 +463,27 @@ impl AudioSender {
     }
 
     async fn push_buf(&mut self) -> Result<(), ChannelError> {
-        let tx = self.tx.as_ref().ok_or_else(|| ChannelError::OutOfOrder {
+        let tx = self.tx.as_mut().ok_or_else(|| ChannelError::OutOfOrder {
             what: "send after finish".into(),
         })?;
-        for c in self.buf.chunks(self.chunk) {
+        let mut left: &[f32] = &self.buf;
+        while !left.is_empty() {
             if let Some(e) = self.shared.error() {
                 return Err(e);
             }
-            if tx.send(c.to_vec()).await.is_err() {
-                return Err(self
-                    .shared
-                    .error()
-                    .unwrap_or_else(|| audio_err("the output stream stopped")));
+            let (queued, _) = tx.push_partial_slice(&left[..left.len().min(self.chunk)]);
+            if queued.is_empty() {
+                if tx.is_abandoned() {
+                    return Err(audio_err("the output stream stopped"));
+                }
+                // The ring is full: the device plays it down.
+                tokio::time::sleep(RING_POLL).await;
+                continue;
             }
-            self.queued_frames += (c.len() / 2) as u64;
+            (self.meter)(queued);
+            left = &left[queued.len()..];
         }
+        self.queued_frames += (self.buf.len() / 2) as u64;
         Ok(())
     }
 
@@ -531,8 +531,11 @@ impl AudioSender {
 /// Captures one stream from a sound card.
 pub struct AudioReceiver {
     _stream: cpal::Stream,
-    rx: mpsc::Receiver<Vec<f32>>,
+    rx: rtrb::Consumer<f32>,
     shared: Arc<Shared>,
+    meter: Meter,
+    scratch: Vec<f32>,
+    last_data: Instant,
     decoder: AnalogDecoder,
     name: String,
     rate: u32,
@@ -566,6 +569,9 @@ impl AudioReceiver {
             _stream: stream,
             rx,
             shared,
+            meter: metered(opts.meter.clone(), rate),
+            scratch: vec![0.0; RECV_SCRATCH],
+            last_data: Instant::now(),
             decoder: AnalogDecoder::new(rate),
             name,
             rate,
@@ -581,18 +587,16 @@ impl AudioReceiver {
         name: &str,
         config: StreamConfig,
         opts: &AudioOptions,
-    ) -> Result<Started<mpsc::Receiver<Vec<f32>>>, ChannelError> {
-        let rate = config.sample_rate;
-        let (tx, rx) = mpsc::channel::<Vec<f32>>(IN_QUEUE);
+    ) -> Result<Started<rtrb::Consumer<f32>>, ChannelError> {
+        let (mut tx, rx) =
+            rtrb::RingBuffer::<f32>::new(IN_QUEUE * 2 * (opts.buffer_frames as usize).max(256));
         let shared = Arc::new(Shared::default());
         let (sh, sh_err) = (shared.clone(), shared.clone());
-        let mut meter = metered(opts.meter.clone(), rate);
         let stream = d
             .build_input_stream(
                 config,
                 move |data: &[f32], _: &cpal::InputCallbackInfo| {
-                    meter(data);
-                    if tx.try_send(data.to_vec()).is_err() {
+                    if tx.push_entire_slice(data).is_err() {
                         sh.overruns.fetch_add(1, Ordering::Relaxed);
                     }
                 },
@@ -650,22 +654,28 @@ impl AudioReceiver {
                 }
                 Duration::from_millis(200)
             };
-            match tokio::time::timeout(wait, self.rx.recv()).await {
-                Ok(Some(chunk)) => {
-                    self.decoder.push(&chunk)?;
-                    if self.decoder.found() {
-                        self.shared.live.store(true, Ordering::Release);
-                    }
+            let ready = self.rx.slots().min(self.scratch.len());
+            if ready > 0 {
+                let (got, _) = self.rx.pop_partial_slice(&mut self.scratch[..ready]);
+                let n = got.len();
+                (self.meter)(&self.scratch[..n]);
+                self.decoder.push(&self.scratch[..n])?;
+                self.last_data = Instant::now();
+                if self.decoder.found() {
+                    self.shared.live.store(true, Ordering::Release);
                 }
-                Ok(None) => return Err(audio_err("the capture stream stopped")),
-                Err(_) if self.decoder.found() => {
-                    return Err(ChannelError::Timeout {
-                        during: "capturing audio (the device delivered nothing)",
-                        after: wait,
-                    });
-                }
-                Err(_) => {}
+                continue;
             }
+            if self.rx.is_abandoned() {
+                return Err(audio_err("the capture stream stopped"));
+            }
+            if self.decoder.found() && self.last_data.elapsed() >= wait {
+                return Err(ChannelError::Timeout {
+                    during: "capturing audio (the device delivered nothing)",
+                    after: wait,
+                });
+            }
+            tokio::time::sleep(RING_POLL).await;
         }
     }
 }
