@@ -762,6 +762,33 @@ fn a_postfilter_beyond_nyquist_is_noted() {
     );
 }
 
+/// `--bits-per-symbol 16` on the 16-bit file wire was accepted by tx
+/// without a word and the payload then refused by rx: tx notes it now
+/// when its own floor trial expects the codewords to fail.
+#[test]
+fn a_bits_per_symbol_the_link_cannot_carry_is_noted() {
+    let dir = tempfile::tempdir().unwrap();
+    let notes = |bits: &str| {
+        let o = run(&[
+            "tx",
+            "--input",
+            &s(&sample("message.txt")),
+            "--as-bytes",
+            "--bits-per-symbol",
+            bits,
+            "--json",
+            "--force",
+            "--to",
+            &format!("file:{}", s(&dir.path().join("t.wav"))),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        j["notes"].to_string()
+    };
+    assert!(notes("16").contains("will likely refuse the payload"));
+    assert!(!notes("8").contains("will likely refuse"));
+}
+
 #[test]
 fn a_transmission_file_beyond_the_riff_limit_is_refused_before_writing() {
     let dir = tempfile::tempdir().unwrap();

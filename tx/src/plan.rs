@@ -482,6 +482,16 @@ impl TxPlan {
                     audio: matches!(endpoint, Endpoint::Audio { .. }),
                 }
                 .choose(&args.bits_per_symbol)?;
+                if let (false, Some(f)) = (choice.auto, &choice.floor) {
+                    let margin = 10f64.powf(theory::DEFAULT_MARGIN_DB / 20.0);
+                    let fail = codeword_failure(f, choice.bits, margin);
+                    if fail > 1e-3 {
+                        notes.push(format!(
+                            "--bits-per-symbol {}: this link's floor trial expects {:.1e} of the codewords to fail, so the receiver will likely refuse the payload (--bits-per-symbol auto picks what this link carries)",
+                            choice.bits, fail
+                        ));
+                    }
+                }
                 let params = PayloadParams::new(choice.bits, args.depth)?;
                 let info = PayloadInfo {
                     bits_per_symbol: choice.bits,
