@@ -404,6 +404,9 @@ fn arb_frame() -> impl Strategy<Value = Frame> {
                     let m = chaomask_core::text::symbols_len(n as usize, sl as usize) as u64;
                     (MessageKind::Text, n, m, 0, 0, sl)
                 } else {
+                    // Within the resampler's factor of the sample rate.
+                    let f = crate::message::MAX_RESAMPLE_FACTOR;
+                    let osr = osr.clamp(sr.div_ceil(f), sr.saturating_mul(f).min(1_000_000));
                     let m = (n as f64 * sr as f64 / osr as f64).round() as u64;
                     (MessageKind::Audio, n, m, osr, ob, 0)
                 };
