@@ -218,6 +218,18 @@ fn data(first: u64, n: usize) -> Frame {
     })
 }
 
+/// A UDP datagram: the session envelope (stream `id`) and `frame` raw.
+fn datagram(id: u64, frame: &Frame) -> Vec<u8> {
+    let mut d = id.to_le_bytes().to_vec();
+    d.extend(raw(std::slice::from_ref(frame)));
+    d
+}
+
+/// The UDP stream id both ends default to for the default key.
+fn default_key_id() -> u64 {
+    chaomask_channel::transport::key_stream_id(&chaomask_core::Params::DEFAULT)
+}
+
 /// Frames encoded raw, bypassing validation (as a hostile peer would).
 fn raw(frames: &[Frame]) -> Vec<u8> {
     let mut buf = bytes::BytesMut::new();
@@ -1060,9 +1072,9 @@ fn a_udp_spoofer_sending_first_captures_nothing_and_strays_are_ignored() {
     let to = rx.addr.trim_start_matches("udp://").to_string();
     // A spoofed header (another stream id) and a stray datagram first.
     let spoof = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-    let mut dgram = 666u64.to_le_bytes().to_vec();
-    dgram.extend(raw(&[Frame::Header(claim(1000))]));
-    spoof.send_to(&dgram, &to).unwrap();
+    spoof
+        .send_to(&datagram(666, &Frame::Header(claim(1000))), &to)
+        .unwrap();
     spoof.send_to(b"hello", &to).unwrap();
     let tx = run(&["tx", "--to", &rx.addr, "--input", &s(&speech), "--quiet"]);
     assert!(tx.status.success(), "{}", stderr(&tx));
@@ -1088,9 +1100,7 @@ fn a_udp_stranger_sending_a_whole_stream_first_captures_nothing() {
         data(0, 2048),
         data(2048, 2048),
     ] {
-        let mut dgram = 0x5eed_u64.to_le_bytes().to_vec();
-        dgram.extend(raw(&[f]));
-        stranger.send_to(&dgram, &to).unwrap();
+        stranger.send_to(&datagram(0x5eed, &f), &to).unwrap();
     }
     let tx = run(&["tx", "--to", &rx.addr, "--input", &s(&speech), "--quiet"]);
     assert!(tx.status.success(), "{}", stderr(&tx));
@@ -1122,14 +1132,8 @@ fn a_udp_stranger_sending_a_whole_stream_first_captures_nothing() {
 /// 18446744073709551609). No more frames are counted lost than samples.
 #[test]
 fn absurd_frame_counts_are_not_counted_as_lost_frames() {
-    let p = chaomask_core::Params::DEFAULT;
-    let id =
-        chaomask_channel::transport::key_stream_id(&[p.a_neg, p.u_neg, p.a_pos, p.u_pos, p.b, p.c]);
-    let dgram = |f: Frame| {
-        let mut d = id.to_le_bytes().to_vec();
-        d.extend(raw(&[f]));
-        d
-    };
+    let id = default_key_id();
+    let dgram = |f: Frame| datagram(id, &f);
     let with_seq = |seq: u64, first: u64| match data(first, 2048) {
         Frame::Data(d) => Frame::Data(Data { seq, ..d }),
         f => f,
@@ -1173,9 +1177,7 @@ fn absurd_frame_counts_are_not_counted_as_lost_frames() {
 /// malformed datagram (another id) is still only ignored.
 #[test]
 fn a_malformed_header_under_the_streams_id_is_an_integrity_failure_on_udp() {
-    let p = chaomask_core::Params::DEFAULT;
-    let id =
-        chaomask_channel::transport::key_stream_id(&[p.a_neg, p.u_neg, p.a_pos, p.u_pos, p.b, p.c]);
+    let id = default_key_id();
     let bad = Frame::Header(Header {
         dt: 1e12,
         ..claim(1000)
@@ -1184,9 +1186,7 @@ fn a_malformed_header_under_the_streams_id_is_an_integrity_failure_on_udp() {
         let rx = start_rx_waiting("udp", 2, &[]);
         let to = rx.addr.trim_start_matches("udp://").to_string();
         let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
-        let mut d = sender_id.to_le_bytes().to_vec();
-        d.extend(raw(std::slice::from_ref(&bad)));
-        sock.send_to(&d, &to).unwrap();
+        sock.send_to(&datagram(sender_id, &bad), &to).unwrap();
         let (got, j, err) = rx.finish();
         assert_eq!(got, Some(code), "{err}");
         assert_eq!(j["exit_code"], code, "{j}");

@@ -173,10 +173,9 @@ impl ModelArgs {
 
 impl Model {
     /// The UDP stream id tx and rx use when `--stream-id` is not given
-    /// ([`chaomask_channel::transport::key_stream_id`] of the parameters).
+    /// ([`chaomask_channel::transport::key_stream_id`]).
     pub fn stream_id(&self) -> u64 {
-        let p = &self.params;
-        chaomask_channel::transport::key_stream_id(&[p.a_neg, p.u_neg, p.a_pos, p.u_pos, p.b, p.c])
+        chaomask_channel::transport::key_stream_id(&self.params)
     }
 
     /// The frequency of x2 the link places at its carrier (cycles per time

@@ -90,20 +90,28 @@ impl RxError {
     /// [`Outcome`](crate::Outcome) (3 nothing, 4 incomplete, 5 integrity),
     /// 1 when the receiver could not run.
     pub fn exit_code(&self) -> i32 {
+        self.outcome()
+            .map_or(crate::outcome::EXIT_ERROR, crate::Outcome::code)
+    }
+
+    /// The reception outcome this error amounts to, when it is one (no
+    /// stream, a lost or an altered one); `None` when the receiver could
+    /// not run.
+    pub fn outcome(&self) -> Option<crate::Outcome> {
         use crate::Outcome;
-        match self {
-            RxError::NoStream(source) if is_malformed(source) => Outcome::Integrity.code(),
-            RxError::NoStream(_) | RxError::EmptyStream => Outcome::Nothing.code(),
-            RxError::Truncated { .. } => Outcome::Incomplete.code(),
-            RxError::Broken { source, .. } if is_malformed(source) => Outcome::Integrity.code(),
-            RxError::Broken { .. } => Outcome::Incomplete.code(),
-            RxError::Protocol(_) => Outcome::Integrity.code(),
+        Some(match self {
+            RxError::NoStream(source) if is_malformed(source) => Outcome::Integrity,
+            RxError::NoStream(_) | RxError::EmptyStream => Outcome::Nothing,
+            RxError::Truncated { .. } => Outcome::Incomplete,
+            RxError::Broken { source, .. } if is_malformed(source) => Outcome::Integrity,
+            RxError::Broken { .. } => Outcome::Incomplete,
+            RxError::Protocol(_) => Outcome::Integrity,
             // A transmission file that does not open: cut short is
             // incomplete, damaged is integrity, as on the network.
-            RxError::Channel(source) if is_truncated(source) => Outcome::Incomplete.code(),
-            RxError::Channel(source) if is_malformed(source) => Outcome::Integrity.code(),
-            _ => crate::outcome::EXIT_ERROR,
-        }
+            RxError::Channel(source) if is_truncated(source) => Outcome::Incomplete,
+            RxError::Channel(source) if is_malformed(source) => Outcome::Integrity,
+            _ => return None,
+        })
     }
 
     /// Shorthand for a [`RxError::Usage`].

@@ -192,12 +192,7 @@ fn emit_failure(args: &RxArgs, e: &RxError) {
     let exit_code = e.exit_code();
     let status = match e {
         RxError::Stopped(_) => "stopped",
-        _ => match exit_code {
-            3 => "nothing",
-            4 => "incomplete",
-            5 => "integrity",
-            _ => "error",
-        },
+        _ => e.outcome().map_or("error", Outcome::name),
     };
     let doc = FailureReport {
         status,
@@ -221,21 +216,13 @@ fn emit_failure(args: &RxArgs, e: &RxError) {
     );
     // Never over a file this run reads or writes, whatever the error.
     let from_file = args.from.strip_prefix("file:").map(std::path::Path::new);
-    let others = [
-        from_file,
-        args.reference.as_deref(),
-        args.model.key.as_deref(),
-        args.identity.as_deref(),
-        args.passphrase_file.as_deref(),
-        args.output.as_deref(),
-        args.keep_ciphertext.as_deref(),
-    ];
+    let others = input_files(args, from_file)
+        .into_iter()
+        .map(|(_, p)| p)
+        .chain([args.output.as_deref(), args.keep_ciphertext.as_deref()]);
     if let Some(path) = &args.metrics_json
         && during_reception
-        && !others
-            .iter()
-            .flatten()
-            .any(|o| chaomask_cli::same_file(o, path))
+        && !others.flatten().any(|o| chaomask_cli::same_file(o, path))
     {
         let _ = chaomask_channel::atomic::write_atomic(path, json.as_bytes(), args.force);
     }
@@ -246,6 +233,21 @@ fn emit_failure(args: &RxArgs, e: &RxError) {
             let _ = print_stdout(&(json + "\n"));
         }
     }
+}
+
+/// The files a reception reads, by flag (`from_file`: the transmission
+/// file, when it comes from one).
+fn input_files<'a>(
+    args: &'a RxArgs,
+    from_file: Option<&'a std::path::Path>,
+) -> [(&'static str, Option<&'a std::path::Path>); 5] {
+    [
+        ("--from", from_file),
+        ("--reference", args.reference.as_deref()),
+        ("--key", args.model.key.as_deref()),
+        ("--identity", args.identity.as_deref()),
+        ("--passphrase-file", args.passphrase_file.as_deref()),
+    ]
 }
 
 fn run_checked(args: &RxArgs) -> Result<RxReport> {
@@ -365,27 +367,14 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
         Endpoint::File { path } => Some(path.as_path()),
         _ => None,
     };
-    chaomask_cli::refuse_shared_outputs(&[
+    let outputs = [
         ("--output", args.output.as_deref()),
         ("--output (as .failed)", kept.as_deref()),
         ("--metrics-json", args.metrics_json.as_deref()),
         ("--keep-ciphertext", args.keep_ciphertext.as_deref()),
-    ])?;
-    chaomask_cli::refuse_overwriting_inputs(
-        &[
-            ("--output", args.output.as_deref()),
-            ("--metrics-json", args.metrics_json.as_deref()),
-            ("--output (as .failed)", kept.as_deref()),
-            ("--keep-ciphertext", args.keep_ciphertext.as_deref()),
-        ],
-        &[
-            ("--from", from_file),
-            ("--reference", args.reference.as_deref()),
-            ("--key", args.model.key.as_deref()),
-            ("--identity", args.identity.as_deref()),
-            ("--passphrase-file", args.passphrase_file.as_deref()),
-        ],
-    )?;
+    ];
+    chaomask_cli::refuse_shared_outputs(&outputs)?;
+    chaomask_cli::refuse_overwriting_inputs(&outputs, &input_files(args, from_file))?;
     let model = args.model.resolve()?;
     // UDP: by default only the stream under the key's id.
     opts.udp_stream_id = opts.udp_stream_id.or(Some(model.stream_id()));

@@ -59,6 +59,19 @@ impl Outcome {
         }
     }
 
+    /// The status's name, as the report's `status` carries it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Ok => "ok",
+            Outcome::Nothing => "nothing",
+            Outcome::Incomplete => "incomplete",
+            Outcome::Integrity => "integrity",
+            Outcome::NotLocked => "not-locked",
+            Outcome::Diverged => "diverged",
+            Outcome::WrongKey => "wrong-key",
+        }
+    }
+
     pub fn describe(self) -> &'static str {
         match self {
             Outcome::Ok => "ok",
@@ -141,6 +154,16 @@ pub fn failed_name(path: &Path) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn names_are_the_serialized_statuses() {
+        use Outcome::*;
+        for o in [
+            Ok, Nothing, Incomplete, Integrity, NotLocked, Diverged, WrongKey,
+        ] {
+            assert_eq!(serde_json::to_value(o).unwrap(), o.name());
+        }
+    }
 
     #[test]
     fn the_first_cause_decides_and_codes_are_distinct() {

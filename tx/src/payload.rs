@@ -85,16 +85,9 @@ pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
         }
         // Sealing asked for text too: the text is sealed, never sent in
         // the clear (it used to go unsealed, silently).
-        if let Some((mut spool, with)) = seal(args, io::Cursor::new(&bytes))? {
-            spool.rewind().map_err(TxError::Spool)?;
-            let len = spool.metadata().map_err(TxError::Spool)?.len();
-            return Ok(Prepared {
-                content: PayloadContent::Age,
-                len,
-                reader: Box::new(BufReader::with_capacity(READ_CHUNK, spool).take(len)),
-                plain_len,
-                sealed_with: Some(with),
-            });
+        if let Some((spool, with)) = seal(args, io::Cursor::new(&bytes))? {
+            return Prepared::of_file(spool, PayloadContent::Age, plain_len, Some(with))
+                .map_err(TxError::Spool);
         }
         return Ok(Prepared {
             content: PayloadContent::Text,
@@ -122,23 +115,35 @@ pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
     } else {
         (PayloadContent::File, None, file)
     };
-    let mut file = file;
-    file.rewind().map_err(input_err)?;
-    let len = file.metadata().map_err(input_err)?.len();
-    if len == 0 {
+    let prepared = Prepared::of_file(file, content, plain_len, sealed_with).map_err(input_err)?;
+    if prepared.len == 0 {
         return Err(TxError::usage(format!(
             "--input {} is empty: there is no payload to send",
             path.display()
         )));
     }
-    Ok(Prepared {
-        content,
-        len,
-        // Exactly the length the header announces, even if the file grows.
-        reader: Box::new(BufReader::with_capacity(READ_CHUNK, file).take(len)),
-        plain_len,
-        sealed_with,
-    })
+    Ok(prepared)
+}
+
+impl Prepared {
+    /// `file` read from its start, exactly the length it has now (the
+    /// length the header announces, even if the file grows).
+    fn of_file(
+        mut file: File,
+        content: PayloadContent,
+        plain_len: u64,
+        sealed_with: Option<&'static str>,
+    ) -> io::Result<Prepared> {
+        file.rewind()?;
+        let len = file.metadata()?.len();
+        Ok(Prepared {
+            content,
+            len,
+            reader: Box::new(BufReader::with_capacity(READ_CHUNK, file).take(len)),
+            plain_len,
+            sealed_with,
+        })
+    }
 }
 
 /// `input` sealed into an anonymous spool as `--seal` or

@@ -625,12 +625,12 @@ impl UdpReceiver {
 /// not to the first header that arrives. It is a fingerprint of the key:
 /// an observer of the traffic can tell transmissions under one key apart
 /// from others (and could replay them, as any observer can).
-pub fn key_stream_id(params: &[f64]) -> u64 {
+pub fn key_stream_id(p: &chaomask_core::Params) -> u64 {
     use sha2::Digest;
     let mut h = sha2::Sha256::new();
     h.update(b"chaomask udp stream id v1");
-    for p in params {
-        h.update(p.to_bits().to_le_bytes());
+    for v in [p.a_neg, p.u_neg, p.a_pos, p.u_pos, p.b, p.c] {
+        h.update(v.to_bits().to_le_bytes());
     }
     let d = h.finalize();
     let mut b = [0u8; 8];
