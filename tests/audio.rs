@@ -15,6 +15,7 @@
 
 #![cfg(feature = "audio")]
 
+#[path = "it/common.rs"]
 mod common;
 
 use std::io::BufReader;

@@ -13,7 +13,6 @@
 //! passes, unless `CHAOMASK_REQUIRE_BROWSER` is set (`.ci/run` sets it,
 //! after installing Debian's chromium and chromium-driver): then it fails.
 
-mod common;
 
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
@@ -22,7 +21,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use base64::Engine;
-use common::*;
+use crate::common::*;
 use serde_json::{Value, json};
 
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";

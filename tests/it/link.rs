@@ -2,9 +2,8 @@
 //! processes over TCP, UDP and the transmission file, with speech and
 //! text, asserting the recovery metrics.
 
-mod common;
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn speech_over_tcp_f32_recovers_above_100_db_with_exact_length() {

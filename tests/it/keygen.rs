@@ -1,13 +1,12 @@
 //! `chaomask keygen`: a receiver identity (mode 0600, never replaced)
 //! and its public recipient, usable by the reference `age` command.
 
-mod common;
 
 use std::io::Write;
 use std::os::unix::fs::PermissionsExt;
 use std::process::{Command, Stdio};
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn keygen_writes_a_private_identity_and_prints_its_recipient() {

@@ -3,12 +3,11 @@
 //! under the chaos, arrives byte for byte over every wire; and every way
 //! it can go wrong is refused with nothing written.
 
-mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use common::*;
+use crate::common::*;
 
 /// `chaomask keygen --out DIR/NAME`: (identity file, recipient).
 fn keygen(dir: &Path, name: &str) -> (PathBuf, String) {

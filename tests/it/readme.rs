@@ -9,13 +9,12 @@
 //! is not run inside the test suite). Anything else a block asks of cargo
 //! fails the test, so a block cannot quietly stop being runnable.
 
-mod common;
 
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 
 /// A marked block: the marker's line number (1-based), its kind, its text.
 struct Block {

@@ -2,7 +2,6 @@
 //! or broken peers, absurd flags and stalled endpoints end in a clear
 //! one-line error, in bounded time, with real processes.
 
-mod common;
 
 use std::time::{Duration, Instant};
 
@@ -10,7 +9,7 @@ use std::time::{Duration, Instant};
 /// second; a loaded machine must not fail them).
 const HANG: Duration = Duration::from_secs(100);
 
-use common::*;
+use crate::common::*;
 
 #[test]
 fn a_stalled_receiver_stops_the_transmitter_at_the_send_timeout() {

@@ -2,8 +2,8 @@
 //! round-trips, and refusals, garbage, wrong versions, truncation and
 //! silent peers all end in a clear error.
 
-mod common;
 
+use crate::common;
 use std::time::Duration;
 
 use chaomask_channel::transport::{TcpReceiver, TcpSender};

@@ -2,13 +2,12 @@
 //! merging (empty shards, strangers, the cluster scripts), run statuses,
 //! the sigma axis, default folders, and bad grids.
 
-mod common;
 
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-use common::*;
+use crate::common::*;
 
 /// `chaomask ARGS` run in the folder `cwd`.
 fn run_in(cwd: &Path, args: &[&str]) -> std::process::Output {

@@ -1,9 +1,8 @@
 //! Whole-program tests of the lab CLI: design, simulate, scan, and the
 //! one-line errors for bad input.
 
-mod common;
 
-use common::*;
+use crate::common::*;
 
 fn json(o: &std::process::Output) -> serde_json::Value {
     assert!(o.status.success(), "{}", stderr(o));

@@ -3,8 +3,8 @@
 //! byte. Without the binary the tests skip loudly, unless
 //! `CHAOMASK_REQUIRE_AGE=1` (CI sets it), when a missing binary fails.
 
-mod common;
 
+use crate::common;
 use std::io::Write;
 use std::path::PathBuf;
 use std::process::Command;

@@ -1,8 +1,8 @@
 //! Sealing and opening through the public API: round trips, wrong keys,
 //! altered and truncated files, and that a failed open leaves no file.
 
-mod common;
 
+use crate::common;
 use std::path::Path;
 
 use chaomask_seal::{

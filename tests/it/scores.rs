@@ -3,11 +3,10 @@
 //! output equal to the original sample for sample reported as such; a
 //! stereo reference's downmix reported.
 
-mod common;
 
 use std::path::Path;
 
-use common::*;
+use crate::common::*;
 
 /// A WAV's samples as hound reads them, scaled to [-1, 1), mono mean.
 fn read_wav(path: &Path) -> (hound::WavSpec, Vec<f64>) {

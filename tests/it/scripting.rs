@@ -4,9 +4,8 @@
 //! not produce is refused before any work, and the version, completions
 //! and man page come from the clap definitions.
 
-mod common;
 
-use common::*;
+use crate::common::*;
 
 /// rx on `scheme` with `--json` (its listening line read from stderr),
 /// tx into it with `--json`; rx's report, parsed from the whole of its

@@ -2,8 +2,8 @@
 //! datagram sequences (dropped, reordered, duplicated) are put back in order
 //! with the losses counted in `UdpStats`.
 
-mod common;
 
+use crate::common;
 use std::net::SocketAddr;
 use std::time::Duration;
 

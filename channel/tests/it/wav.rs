@@ -2,8 +2,8 @@
 //! quantiser, other readers (hound) can open the files, and broken or
 //! foreign files are refused with a clear error.
 
-mod common;
 
+use crate::common;
 use std::path::Path;
 
 use chaomask_channel::transport::{FileReceiver, FileSender};
