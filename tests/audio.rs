@@ -33,6 +33,12 @@ fn require_loopback() {
 
 /// rx from the sound card, then tx into it; returns the rx JSON report.
 fn through_the_loopback(rx_args: &[&str], tx_args: &[&str]) -> serde_json::Value {
+    through_the_loopback_expect(rx_args, tx_args, 0)
+}
+
+/// [`through_the_loopback`], asserting rx exits with `code` and its
+/// report says so.
+fn through_the_loopback_expect(rx_args: &[&str], tx_args: &[&str], code: i32) -> serde_json::Value {
     require_loopback();
     let mut rx = Command::new(exe())
         .args([
@@ -67,8 +73,10 @@ fn through_the_loopback(rx_args: &[&str], tx_args: &[&str]) -> serde_json::Value
     assert!(tx.status.success(), "tx failed: {}", stderr(&tx));
     let out = wait(rx, Duration::from_secs(120));
     let rest = drain.join().unwrap_or_default();
-    assert!(out.status.success(), "rx failed: {rest}");
-    serde_json::from_slice(&out.stdout).expect("rx JSON")
+    assert_eq!(out.status.code(), Some(code), "rx: {rest}");
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).expect("rx JSON");
+    assert_eq!(j["exit_code"], code, "{j}");
+    j
 }
 
 #[test]
@@ -236,6 +244,52 @@ fn a_silent_input_is_a_clear_error() {
         e.contains("audio input is silent") && e.contains("dBFS"),
         "{e}"
     );
+}
+
+/// The sound card's cells of the exit-code table (`tests/it/exits.rs`
+/// drives the others): nothing heard is 3, a wrong key 6, a sealed
+/// payload for another identity 7, each with its status in the report.
+#[test]
+fn the_sound_card_exits_as_the_other_transports_do() {
+    require_loopback();
+    let o = run(&[
+        "rx",
+        "--from",
+        "audio",
+        "--json",
+        "--accept-timeout-s",
+        "1.5",
+    ]);
+    assert_eq!(o.status.code(), Some(3), "{}", stderr(&o));
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("rx JSON");
+    assert_eq!(j["status"], "nothing", "{j}");
+
+    let dir = tempfile::tempdir().unwrap();
+    let key = dir.path().join("wrong.toml");
+    let mut p = chaomask_core::Params::DEFAULT;
+    p.c *= 1.10;
+    let k = chaomask_core::Key {
+        params: p,
+        initial: None,
+        carrier_nu: None,
+    };
+    std::fs::write(&key, k.to_toml_string()).unwrap();
+    let speech = s(&sample("speech-16k-mono-s16.wav"));
+    let j = through_the_loopback_expect(&["--key", &s(&key)], &["--input", &speech], 6);
+    assert_eq!(j["status"], "not-locked", "{j}");
+
+    for d in ["a", "b"] {
+        std::fs::create_dir(dir.path().join(d)).unwrap();
+    }
+    let (_, recipient) = keygen(&dir.path().join("a"));
+    let (other, _) = keygen(&dir.path().join("b"));
+    let msg = s(&sample("message.txt"));
+    let j = through_the_loopback_expect(
+        &["--identity", &s(&other)],
+        &["--seal", &recipient, "--input", &msg],
+        7,
+    );
+    assert_eq!(j["status"], "wrong-key", "{j}");
 }
 
 #[test]

@@ -5,8 +5,10 @@
 //! `cargo test -p chaomask --test it hostile::`.
 
 mod common;
+mod frames;
 
 mod attack;
+mod exits;
 mod hostile;
 mod keygen;
 mod lab;
