@@ -83,6 +83,14 @@ pub enum RxError {
     Runtime(#[source] std::io::Error),
     #[error("writing the report")]
     Report(#[source] serde_json::Error),
+    /// The reception's report could not be written after its output was.
+    #[error("{} was written, but not the report {}", output.display(), report.display())]
+    ReportAfterOutput {
+        output: PathBuf,
+        report: PathBuf,
+        #[source]
+        source: ChannelError,
+    },
 }
 
 impl RxError {

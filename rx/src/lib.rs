@@ -256,21 +256,50 @@ fn run_checked(args: &RxArgs) -> Result<RxReport> {
         return Ok(RxReport::default());
     }
     checks::check_outputs(args)?;
+    // The report's file is made (as a part file beside it) before anything
+    // is received, so a folder it cannot be written in fails the run
+    // before an output is published.
+    let metrics = args
+        .metrics_json
+        .as_deref()
+        .map(|p| chaomask_channel::atomic::part_file(p, args.force).map(|f| (p, f)))
+        .transpose()?;
     let report = if args.output.as_deref() == Some(std::path::Path::new("-")) {
         run_to_stdout(args)?
     } else {
         reception(args)?
     };
-    emit(args, &report)?;
+    emit(args, &report, metrics)?;
     Ok(report)
 }
 
-/// The report where it was asked for: `--metrics-json`, then stdout (or
-/// stderr when stdout carries the message).
-fn emit(args: &RxArgs, report: &RxReport) -> Result<()> {
-    if let Some(path) = &args.metrics_json {
+/// The report where it was asked for: `--metrics-json` (into its part
+/// file), then stdout (or stderr when stdout carries the message).
+fn emit(
+    args: &RxArgs,
+    report: &RxReport,
+    metrics: Option<(&std::path::Path, tempfile::NamedTempFile)>,
+) -> Result<()> {
+    if let Some((path, mut part)) = metrics {
         let json = serde_json::to_vec_pretty(report).map_err(RxError::Report)?;
-        chaomask_channel::atomic::write_atomic(path, &json, args.force)?;
+        let written = part
+            .write_all(&json)
+            .and_then(|()| part.as_file_mut().sync_all())
+            .map_err(|source| chaomask_channel::ChannelError::File {
+                path: path.to_path_buf(),
+                source,
+            })
+            .and_then(|()| chaomask_channel::atomic::persist(part, path, args.force));
+        if let Err(source) = written {
+            return Err(match report.output.as_ref() {
+                Some(output) => RxError::ReportAfterOutput {
+                    output: output.into(),
+                    report: path.to_path_buf(),
+                    source,
+                },
+                None => source.into(),
+            });
+        }
     }
     if args.json || args.verbosity.normal() {
         let text = if args.json {

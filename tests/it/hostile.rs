@@ -1285,3 +1285,30 @@ fn the_receivers_help_documents_its_exit_codes() {
         assert!(h.contains(line), "{line}: {h}");
     }
 }
+
+/// A `--metrics-json` that cannot be written used to fail the run (exit
+/// 1) only after the recovered WAV was published. Its file is now made
+/// before anything is received: the run fails first, nothing written.
+#[test]
+fn a_report_that_cannot_be_written_fails_before_the_output_is_published() {
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--text", "hi"]);
+    let out = dir.path().join("o.txt");
+    let m = dir.path().join("no-such-folder").join("m.json");
+    let from = format!("file:{}", s(&t));
+    let o = run(&[
+        "rx",
+        "--from",
+        &from,
+        "--output",
+        &s(&out),
+        "--metrics-json",
+        &s(&m),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("m.json"), "{}", stderr(&o));
+    assert!(!out.exists(), "the output was published");
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(left.len(), 1, "{left:?}");
+}
