@@ -1,11 +1,11 @@
 //! `chaomask keygen --out DIR`: a receiver identity for sealed
-//! transmissions (issue 13). An age X25519 identity (age-encryption.org/v1,
+//! transmissions. An age X25519 identity (age-encryption.org/v1,
 //! through `chaomask-seal`) written to `DIR/identity.txt` with mode 0600,
 //! never over an existing one; its public recipient (`age1…`) is printed
 //! and kept beside it in `DIR/recipient.txt`, which is not secret. The
 //! chaos key file is a separate thing and stays what it is.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use chaomask_cli::Verbosity;
@@ -36,20 +36,22 @@ pub fn run(a: &KeygenArgs) -> Result<()> {
             );
         }
     }
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let (id, recipient) = chaomask_seal::keygen();
-    chaomask_seal::write_identity_file(&identity, &id)?;
     let public = recipient.to_string();
-    let written = chaomask_channel::atomic::write_atomic(
-        &recipient_file,
-        format!("{public}\n").as_bytes(),
-        false,
-    );
-    if let Err(e) = written {
-        // Keep the pair together: no identity without its recipient file.
-        std::fs::remove_file(&identity).ok();
-        return Err(e).with_context(|| format!("writing {}", recipient_file.display()));
-    }
+    in_new_folders(&a.out, || {
+        chaomask_seal::write_identity_file(&identity, &id)?;
+        let written = chaomask_channel::atomic::write_atomic(
+            &recipient_file,
+            format!("{public}\n").as_bytes(),
+            false,
+        );
+        if let Err(e) = written {
+            // Keep the pair together: no identity without its recipient file.
+            std::fs::remove_file(&identity).ok();
+            return Err(e).with_context(|| format!("writing {}", recipient_file.display()));
+        }
+        Ok(())
+    })?;
     if a.json {
         let j = serde_json::json!({
             "identity": identity.display().to_string(),
@@ -69,10 +71,52 @@ pub fn run(a: &KeygenArgs) -> Result<()> {
     Ok(())
 }
 
+/// Runs `write` in `dir`, creating the folders it needs; when `write`
+/// fails, the folders this call created are removed again (a failed
+/// keygen, on a full disk say, leaves no empty folder behind).
+fn in_new_folders(dir: &Path, write: impl FnOnce() -> Result<()>) -> Result<()> {
+    // The folders that do not exist yet, deepest first.
+    let created: Vec<&Path> = dir
+        .ancestors()
+        .take_while(|p| !p.as_os_str().is_empty() && !p.exists())
+        .collect();
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let result = write();
+    if result.is_err() {
+        for d in created {
+            // Only if empty: never anything that something else put there.
+            let _ = std::fs::remove_dir(d);
+        }
+    }
+    result
+}
+
 /// Standard output; a closed one (`| head`) is not an error: the files
 /// are written either way.
 fn say(text: &str) {
     use std::io::Write;
     let mut out = std::io::stdout().lock();
     let _ = out.write_all(text.as_bytes()).and_then(|()| out.flush());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_failed_write_leaves_no_folder_it_made() {
+        let base = tempfile::tempdir().unwrap();
+        let deep = base.path().join("a").join("b");
+        let r = in_new_folders(&deep, || bail!("disk full"));
+        assert!(r.is_err());
+        assert!(!base.path().join("a").exists(), "left a folder behind");
+        // A folder that was there stays, with what it holds.
+        std::fs::create_dir(base.path().join("kept")).unwrap();
+        let inside = base.path().join("kept").join("new");
+        assert!(in_new_folders(&inside, || bail!("disk full")).is_err());
+        assert!(base.path().join("kept").is_dir() && !inside.exists());
+        // A success keeps them.
+        in_new_folders(&deep, || Ok(())).unwrap();
+        assert!(deep.is_dir());
+    }
 }
