@@ -19,9 +19,25 @@ use std::path::Path;
 pub(crate) const MAX_CHUNKS: usize = 1024;
 
 /// Opens `path` for a walk: a buffered reader at its first byte, and the
-/// file's length to check every size against.
+/// file's length to check every size against. A FIFO (or any file that
+/// is not a regular one) is first copied whole into an anonymous
+/// temporary file, which the walk can seek in: at most a RIFF file's
+/// largest size, 8 bytes over 4 GiB.
 pub(crate) fn open(path: &Path) -> io::Result<(BufReader<File>, u64)> {
-    let file = File::open(path)?;
+    let mut file = File::open(path)?;
+    if !file.metadata()?.is_file() {
+        const RIFF_MAX: u64 = u32::MAX as u64 + 8;
+        let mut spool = tempfile::tempfile()?;
+        let copied = io::copy(&mut (&mut file).take(RIFF_MAX + 1), &mut spool)?;
+        if copied > RIFF_MAX {
+            return Err(io::Error::new(
+                io::ErrorKind::InvalidData,
+                format!("more than {RIFF_MAX} bytes arrived, more than any WAV file holds"),
+            ));
+        }
+        spool.rewind()?;
+        file = spool;
+    }
     let file_len = file.metadata()?.len();
     Ok((BufReader::with_capacity(64 * 1024, file), file_len))
 }

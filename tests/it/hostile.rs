@@ -808,6 +808,17 @@ fn signal_when(child: &std::process::Child, sig: &str, ready: impl Fn() -> bool)
     assert!(k.success());
 }
 
+/// Whether process `pid` holds a file in `dir` open (a deleted one too).
+#[cfg(target_os = "linux")]
+fn has_fd_in(pid: u32, dir: &std::path::Path) -> bool {
+    let Ok(fds) = std::fs::read_dir(format!("/proc/{pid}/fd")) else {
+        return false;
+    };
+    fds.flatten()
+        .filter_map(|fd| std::fs::read_link(fd.path()).ok())
+        .any(|target| target.starts_with(dir))
+}
+
 /// A hidden `.NAME.XXXX.part` temporary in `dir`.
 fn has_part(dir: &std::path::Path) -> bool {
     std::fs::read_dir(dir)
@@ -931,6 +942,48 @@ fn the_file_transport_and_fifos_stop_on_signals() {
     }
 }
 
+/// A FIFO used to be refused as a transmission file ("0 bytes is too
+/// short") and as an `--as-bytes` input ("Illegal seek"), where a sealed
+/// input from one worked. Both are read whole into an anonymous spool
+/// first, and go through.
+#[cfg(unix)]
+#[test]
+fn fifos_carry_transmission_files_and_payload_inputs() {
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let mkfifo = |p: &std::path::Path| {
+        let ok = std::process::Command::new("mkfifo")
+            .arg(p)
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    };
+    let text = sample("message.txt");
+    let bytes = std::fs::read(&text).unwrap();
+    // tx reads --as-bytes from a FIFO.
+    let fin = dir.path().join("in.fifo");
+    mkfifo(&fin);
+    let writer = {
+        let (fin, bytes) = (fin.clone(), bytes.clone());
+        std::thread::spawn(move || std::fs::File::create(fin).unwrap().write_all(&bytes))
+    };
+    let t = dir.path().join("t.wav");
+    tx_to_file(&t, &["--input", &s(&fin), "--as-bytes"]);
+    writer.join().unwrap().unwrap();
+    // rx reads the transmission file from a FIFO.
+    let ft = dir.path().join("t-fifo.wav");
+    mkfifo(&ft);
+    let writer = {
+        let (ft, whole) = (ft.clone(), std::fs::read(&t).unwrap());
+        std::thread::spawn(move || std::fs::File::create(ft).unwrap().write_all(&whole))
+    };
+    let out = dir.path().join("o.bin");
+    let j = rx_from_file(&ft, &["--output", &s(&out)]);
+    writer.join().unwrap().unwrap();
+    assert_eq!(j["status"], "ok", "{j}");
+    assert_eq!(std::fs::read(&out).unwrap(), bytes);
+}
+
 /// `tx --input -` killed while it still reads standard input used to leave
 /// the whole input, byte for byte, in a temporary file (plaintext meant
 /// for `--seal` on disk). The spool has no name now: nothing is left in
@@ -957,11 +1010,18 @@ fn a_transmitter_killed_while_spooling_stdin_leaves_nothing_on_disk() {
         let mut stdin = child.stdin.take().unwrap();
         stdin.write_all(&speech[..speech.len() / 2]).unwrap();
         stdin.flush().unwrap();
-        std::thread::sleep(Duration::from_millis(300));
-        signal_when(&child, sig, || true);
+        // Signalled once the spool is open (an anonymous file in TMPDIR).
+        let pid = child.id();
+        signal_when(&child, sig, || has_fd_in(pid, tmp.path()));
         let o = wait(child, Duration::from_secs(20));
         drop(stdin);
-        assert!(!o.status.success(), "SIG{sig}");
+        if sig == "KILL" {
+            assert!(!o.status.success(), "SIG{sig}");
+        } else {
+            // Its handler was in place: a clean stop that names the signal.
+            assert_eq!(o.status.code(), Some(1), "SIG{sig}: {}", stderr(&o));
+            assert!(stderr(&o).contains(&format!("SIG{sig}")), "{}", stderr(&o));
+        }
         let left: Vec<_> = std::fs::read_dir(tmp.path()).unwrap().collect();
         assert!(left.is_empty(), "SIG{sig} left {left:?}");
         assert_eq!(std::fs::read_dir(out.path()).unwrap().count(), 0);

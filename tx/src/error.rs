@@ -68,6 +68,10 @@ pub enum TxError {
         "stopped by {0} before the stream ended: no transmission file is written; a receiver gets an incomplete stream"
     )]
     Stopped(String),
+    /// Stopped by a signal before the stream started (reading standard
+    /// input, checking the key): nothing was sent or written.
+    #[error("stopped by {0} before the stream started: nothing was sent or written")]
+    StoppedBeforeStream(String),
     #[error("starting the async runtime")]
     Runtime(#[source] std::io::Error),
     #[error("writing the report")]

@@ -206,23 +206,36 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
         audio::print_devices()?;
         return Ok(TxReport::default());
     }
-    // `--input -`: the message is read twice (scanned, then streamed), so
-    // standard input is spooled to a temporary file first (bounded).
-    let spool;
-    let stdin_args;
-    let args = if args.input.as_deref() == Some(std::path::Path::new("-")) {
-        spool = chaomask_cli::spool_stdin(MAX_STDIN_BYTES)?;
-        stdin_args = TxArgs {
-            input: Some(spool.path().to_path_buf()),
-            ..args.clone()
-        };
-        &stdin_args
-    } else {
-        args
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .map_err(TxError::Runtime)?;
+    // The signal handlers go in first, before standard input is spooled
+    // or the key checked: a signal at any point takes the one shutdown
+    // path (and a transmission file's temporary is removed with the
+    // stream it belongs to).
+    let mut stop = Box::pin({
+        let _in_runtime = rt.enter();
+        chaomask_channel::shutdown::os_shutdown()
+    });
+    let owned = args.clone();
+    let prepared = rt.block_on(async {
+        tokio::select! {
+            r = tokio::task::spawn_blocking(move || prepare_run(owned)) => Ok(r),
+            why = &mut stop => Err(why),
+        }
+    });
+    let (_spool, args, endpoint, mut plan) = match prepared {
+        Ok(Ok(r)) => r?,
+        Ok(Err(join)) => std::panic::resume_unwind(join.into_panic()),
+        Err(why) => {
+            // The preparation may be blocked reading standard input: leave
+            // it, do not wait for it.
+            rt.shutdown_background();
+            return Err(TxError::StoppedBeforeStream(why));
+        }
     };
-    let endpoint = Endpoint::parse(&args.to)?;
-    let args = &audio::prepare(args, &endpoint)?;
-    let mut plan = TxPlan::new(args, &endpoint)?;
+    let args = &args;
     args.verbosity.detail(format_args!(
         "chaomask-tx: plan: {}; sample clock {} Hz, dt = {:.6} time units/sample (chaos peak at {} Hz); lead-in {} samples for {}; {} message samples; wire {}",
         plan.model.describe(),
@@ -234,18 +247,11 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
         plan.header.message_len.unwrap_or(0),
         plan.header.wire.name()
     ));
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()
-        .map_err(TxError::Runtime)?;
-    // A signal drops the stream where it stands: a transmission file's
-    // temporary is removed with it.
+    // A signal drops the stream where it stands.
     let report = rt.block_on(async {
-        // The handlers go in before the stream starts.
-        let stop = chaomask_channel::shutdown::os_shutdown();
         tokio::select! {
             r = stream(args, &endpoint, &mut plan, t0) => r,
-            why = stop => Err(TxError::Stopped(why)),
+            why = &mut stop => Err(TxError::Stopped(why)),
         }
     })?;
     if args.json {
@@ -255,6 +261,29 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
         print_report(&report);
     }
     Ok(report)
+}
+
+/// Everything before the stream, off the signal-watching thread: standard
+/// input spooled (`--input -`: the message is read twice, scanned then
+/// streamed, so it goes to an anonymous temporary file first, bounded),
+/// the endpoint, the audio rate, the plan (the key's orbit check).
+fn prepare_run(args: TxArgs) -> Result<(Option<chaomask_cli::Spool>, TxArgs, Endpoint, TxPlan)> {
+    let mut spool = None;
+    let args = if args.input.as_deref() == Some(std::path::Path::new("-")) {
+        let s = chaomask_cli::spool_stdin(MAX_STDIN_BYTES)?;
+        let a = TxArgs {
+            input: Some(s.path().to_path_buf()),
+            ..args
+        };
+        spool = Some(s);
+        a
+    } else {
+        args
+    };
+    let endpoint = Endpoint::parse(&args.to)?;
+    let args = audio::prepare(&args, &endpoint)?;
+    let plan = TxPlan::new(&args, &endpoint)?;
+    Ok((spool, args, endpoint, plan))
 }
 
 async fn stream(

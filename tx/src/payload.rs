@@ -105,7 +105,15 @@ pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
         path: path.to_path_buf(),
         source,
     };
-    let file = File::open(path).map_err(input_err)?;
+    let mut file = File::open(path).map_err(input_err)?;
+    if !file.metadata().map_err(input_err)?.is_file() {
+        // A FIFO or a device: read it once, whole, into an anonymous
+        // spool, whose length the header can announce.
+        let mut s = spool()?;
+        io::copy(&mut file, &mut s).map_err(input_err)?;
+        s.rewind().map_err(input_err)?;
+        file = s;
+    }
     let plain_len = file.metadata().map_err(input_err)?.len();
     let (content, sealed_with, file) = if let Some((spool, with)) = seal(args, &file)? {
         (PayloadContent::Age, Some(with), spool)
