@@ -1346,9 +1346,10 @@ fn the_receivers_help_documents_its_exit_codes() {
     }
 }
 
-/// A `--metrics-json` that cannot be written used to fail the run (exit
-/// 1) only after the recovered WAV was published. Its file is now made
-/// before anything is received: the run fails first, nothing written.
+/// A `--metrics-json` that cannot be written used to fail the run, with
+/// exit code 1, only after the recovered WAV was published. Its file is
+/// now made before anything is received: the run fails first, and
+/// nothing is written.
 #[test]
 fn a_report_that_cannot_be_written_fails_before_the_output_is_published() {
     let dir = tempfile::tempdir().unwrap();
