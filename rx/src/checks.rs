@@ -2,6 +2,7 @@
 //! when one fails.
 
 use std::net::IpAddr;
+use std::path::Path;
 
 use chaomask_channel::Endpoint;
 
@@ -29,15 +30,41 @@ pub(crate) fn check_loopback(ep: &Endpoint, allow_remote: bool) -> Result<()> {
 }
 
 /// Refuse output names whose extension the writers do not produce
-/// (`-` is standard output).
+/// (`-` is standard output). `--output` is checked against what the
+/// stream carries once its header arrives ([`check_output_for`]).
 pub(crate) fn check_outputs(args: &RxArgs) -> Result<()> {
-    // A sealed payload can be any file: with a key to open one, any name.
-    let sealed = args.identity.is_some() || args.passphrase_file.is_some();
-    if let Some(p) = args.output.as_ref().filter(|_| !sealed) {
-        chaomask_cli::output_extension("--output", p, &["wav", "txt", "bin"])?;
-    }
     if let Some(p) = &args.metrics_json {
         chaomask_cli::output_extension("--metrics-json", p, &["json"])?;
+    }
+    Ok(())
+}
+
+/// `--output` against what the header says the stream carries, before
+/// anything is written: audio is written as WAV, so its name ends in
+/// `.wav`; a text is not a WAV; a file's bytes (`--as-bytes`, a sealed
+/// payload) take any name, as the file they are.
+pub(crate) fn check_output_for(kind: &chaomask_channel::MessageKind, output: &Path) -> Result<()> {
+    use chaomask_channel::{MessageKind, PayloadContent};
+    if output == Path::new("-") {
+        return Ok(());
+    }
+    let is_wav = output
+        .extension()
+        .and_then(|e| e.to_str())
+        .is_some_and(|e| e.eq_ignore_ascii_case("wav"));
+    let text = matches!(kind, MessageKind::Text)
+        || matches!(kind, MessageKind::Payload(i) if i.content == PayloadContent::Text);
+    if matches!(kind, MessageKind::Audio) && !is_wav {
+        return Err(RxError::usage(format!(
+            "--output {}: the stream carries audio, written as a WAV file: name it .wav",
+            output.display()
+        )));
+    }
+    if text && is_wav {
+        return Err(RxError::usage(format!(
+            "--output {}: the stream carries a text, not audio: name it .txt (or anything but .wav)",
+            output.display()
+        )));
     }
     Ok(())
 }

@@ -130,6 +130,10 @@ pub struct RxArgs {
     /// data, an integrity failure, no lock), as NAME.failed.EXT.
     #[arg(long)]
     pub keep_failed: bool,
+    /// `--output -`: `output` is the spool that goes to stdout, whatever
+    /// the stream carries (its name is not the user's).
+    #[arg(skip)]
+    pub output_is_stdout_spool: bool,
     /// Seed for the slave's initial state (printed).
     #[arg(long, default_value_t = 2)]
     pub seed: u64,
@@ -469,6 +473,7 @@ fn run_to_stdout(args: &RxArgs) -> Result<RxReport> {
     let file = spool.path().join("message");
     let mut a = args.clone();
     a.output = Some(file.clone());
+    a.output_is_stdout_spool = true;
     a.keep_failed = false;
     let mut report = reception(&a)?;
     if report.output.is_some() {
@@ -631,6 +636,13 @@ async fn receive(
         }
         None => (None, None),
     };
+    if let Some(p) = args
+        .output
+        .as_deref()
+        .filter(|_| !args.output_is_stdout_spool)
+    {
+        checks::check_output_for(&header.kind, p)?;
+    }
     let mut sink = Sink::new(
         &header,
         args.output.as_deref(),

@@ -180,20 +180,26 @@ use chaomask_channel::{Data, End, Frame, Header, MessageKind};
 
 use crate::frames::*;
 
-/// Feed `bytes` to a TCP receiver writing to DIR/out.wav; its exit code,
-/// stderr, report, how long it took, and what it left in DIR.
-fn feed(
-    bytes: &[u8],
-) -> (
+/// What a TCP receiver fed raw bytes came to: its exit code, stderr,
+/// report, how long it took, and what it left in its folder.
+type Fed = (
     Option<i32>,
     String,
     serde_json::Value,
     Duration,
     Vec<String>,
-) {
+);
+
+/// Feed `bytes` to a TCP receiver writing to DIR/out.wav.
+fn feed(bytes: &[u8]) -> Fed {
+    feed_as(bytes, "out.wav")
+}
+
+/// [`feed`], the output named DIR/`name`.
+fn feed_as(bytes: &[u8], name: &str) -> Fed {
     use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out.wav");
+    let out = dir.path().join(name);
     let rx = start_rx("tcp", &["--read-timeout-s", "5", "--output", &s(&out)]);
     let t0 = Instant::now();
     {
@@ -369,7 +375,10 @@ fn headers_that_would_pin_the_cpu_or_the_memory_are_refused() {
         message_len: Some(chaomask_core::text::symbols_len(n, 1 << 16) as u64),
         ..claim(0)
     };
-    let (code, err, _, took, _) = feed(&raw(&[Frame::Header(big), data(0, 4096), end(0)]));
+    let (code, err, _, took, _) = feed_as(
+        &raw(&[Frame::Header(big), data(0, 4096), end(0)]),
+        "out.txt",
+    );
     assert_eq!(code, Some(4), "{err}");
     assert!(took < HANG, "{took:?}");
 }

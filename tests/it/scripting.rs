@@ -95,29 +95,45 @@ fn quiet_keeps_the_json_asked_for_and_drops_the_summary() {
     );
 }
 
+/// An output's name must fit what the stream carries: audio is a WAV, a
+/// text is not one; a file's bytes (`--as-bytes`) take any name, as
+/// sealed ones do. Checked when the header arrives, before anything is
+/// written.
 #[test]
 fn an_output_the_writer_does_not_produce_is_refused_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
-    let mp3 = dir.path().join("x.mp3");
-    // Over TCP: refused before binding (no listening line, no file).
-    let o = run(&[
-        "rx",
-        "--from",
-        "tcp://127.0.0.1:0",
-        "--output",
-        &s(&mp3),
-        "--accept-timeout-s",
-        "1",
-    ]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
-    let e = stderr(&o);
-    assert_eq!(e.lines().count(), 1, "{e}");
-    assert!(
-        e.contains("x.mp3") && e.contains(".mp3") && e.contains(".wav") && e.contains(".txt"),
-        "{e}"
+    let speech = s(&sample("speech-16k-mono-s16.wav"));
+    let (audio, text, bytes) = (
+        dir.path().join("a.wav"),
+        dir.path().join("t.wav"),
+        dir.path().join("b.wav"),
     );
-    assert!(!e.contains("listening"), "{e}");
-    assert!(!mp3.exists());
+    tx_to_file(&audio, &["--input", &speech]);
+    tx_to_file(&text, &["--text", "hi"]);
+    tx_to_file(&bytes, &["--input", &speech, "--as-bytes"]);
+    for (from, out, what) in [
+        (&audio, "x.mp3", ".wav"),
+        (&audio, "x.txt", ".wav"),
+        (&text, "x.wav", ".txt"),
+    ] {
+        let o = dir.path().join(out);
+        let got = run(&[
+            "rx",
+            "--from",
+            &format!("file:{}", s(from)),
+            "--output",
+            &s(&o),
+        ]);
+        assert_eq!(got.status.code(), Some(1), "{out}: {}", stderr(&got));
+        let e = stderr(&got);
+        assert!(e.contains(out) && e.contains(what), "{out}: {e}");
+        assert!(!o.exists(), "{out}");
+    }
+    // A file's bytes under any name, byte for byte.
+    let o = dir.path().join("copy.mp3");
+    rx_from_file(&bytes, &["--output", &s(&o)]);
+    assert_eq!(std::fs::read(&o).unwrap(), std::fs::read(&speech).unwrap());
+    let mp3 = dir.path().join("x.mp3");
     let m = dir.path().join("m.csv");
     let o = run(&[
         "rx",
