@@ -487,6 +487,27 @@ fn run_to_stdout(args: &RxArgs) -> Result<RxReport> {
     Ok(report)
 }
 
+/// A note when the header's message gain puts the message's full scale
+/// under one step of the wire (16-bit: the masked channel's step; floats:
+/// the rounding of a carrier of unit size, about what x1 and x3 are): the
+/// recovered message is then mostly the wire's rounding. A transmitter of
+/// this project refuses such a level; another one, or a hand-made
+/// header, may not.
+fn gain_under_the_wire(h: &Header) -> Option<String> {
+    let step = match h.wire {
+        WireFormat::Pcm16 { masked_scale, .. } => masked_scale / 32767.0,
+        WireFormat::F32 => f64::from(f32::EPSILON),
+        WireFormat::F64 => f64::EPSILON,
+    };
+    (h.msg_gain.abs() < step).then(|| {
+        format!(
+            "the header's message gain {:e} is under one step of the {} wire ({step:.1e}): the message sits below what the wire resolves, and what comes back is mostly its rounding",
+            h.msg_gain,
+            h.wire.name()
+        )
+    })
+}
+
 /// The receiver's coupling from `--beta` / `--sigma` and the header's
 /// design: by default exactly the coupling the transmitter sized its
 /// lead-in for; any other choice is honoured, with the mismatch named.
@@ -807,6 +828,9 @@ async fn receive(
         notes.push(format!(
             "the receiver had not locked (|e2| >= {thr:e}) when the message started: wrong key, beta, or too short a lead-in"
         ));
+    }
+    if let Some(note) = gain_under_the_wire(&header) {
+        notes.push(note);
     }
     if let Some(n) = lock.diverged_at {
         notes.push(format!(

@@ -1382,3 +1382,40 @@ fn a_report_that_cannot_be_written_fails_before_the_output_is_published() {
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert_eq!(left.len(), 1, "{left:?}");
 }
+
+/// A header whose message gain is under one step of its wire (here 1e-9
+/// on the f32 wire, whose step for a unit carrier is 1.2e-7) is received
+/// with a note saying the message is below what the wire resolves; the
+/// transmitter's own level (0.01) gets none.
+#[test]
+fn a_message_gain_under_the_wires_step_is_noted() {
+    let (a, b) = (data(0, 4096), data(4096, 4096));
+    let b = match b {
+        Frame::Data(d) => Frame::Data(Data { seq: 1, ..d }),
+        f => f,
+    };
+    let mut crc = chaomask_channel::Crc::new();
+    for f in [&a, &b] {
+        if let Frame::Data(d) = f {
+            crc.update(d.format, &d.pairs);
+        }
+    }
+    let end = Frame::End(End {
+        total_samples: 8192,
+        total_frames: 2,
+        crc32: crc.value(),
+    });
+    for (gain, noted) in [(1e-9, true), (0.01, false)] {
+        let h = Header {
+            msg_gain: gain,
+            ..claim(8192 - 100)
+        };
+        let (_, err, j, _, _) = feed(&raw(&[Frame::Header(h), a.clone(), b.clone(), end.clone()]));
+        let notes = j["notes"].to_string();
+        assert_eq!(
+            notes.contains("under one step of the f32 wire"),
+            noted,
+            "{gain}: {notes}\n{err}"
+        );
+    }
+}
