@@ -711,6 +711,11 @@ async fn receive(
                 frames += 1;
                 let mut pairs: &[[f64; 2]] = &d.pairs;
                 let mut first = d.first_sample;
+                if first > expected && rxch.in_order() {
+                    return Err(RxError::protocol(format!(
+                        "frames out of order: a frame starts at sample {first} where sample {expected} was next (this transport delivers in order: the sender skipped or swapped frames)"
+                    )));
+                }
                 if first > expected {
                     let gap = first - expected;
                     if gap > max_gap(received) || first > total {

@@ -319,6 +319,24 @@ fn every_failed_reception_still_writes_its_json() {
     }
 }
 
+/// TCP delivers in order, so two data frames swapped are the sender's
+/// fault, not a loss: an integrity failure that says the frames are out
+/// of order (it used to read "samples were lost").
+#[test]
+fn swapped_tcp_frames_are_out_of_order_not_lost() {
+    let (code, err, j, _, left) = feed(&raw(&[
+        Frame::Header(claim(8192 - 100)),
+        data(4096, 4096),
+        data(0, 4096),
+        end(8192),
+    ]));
+    assert_eq!(code, Some(5), "{err}\n{j}");
+    assert_eq!(j["status"], "integrity", "{j}");
+    assert!(!err.contains("lost"), "{err}");
+    assert!(err.contains("out of order"), "{err}");
+    assert!(left.is_empty(), "left {left:?}");
+}
+
 #[test]
 fn a_frame_that_jumps_ahead_is_refused_not_free_run() {
     // first_sample 2^32 after 4096 received: minutes of CPU per frame before.
@@ -330,11 +348,28 @@ fn a_frame_that_jumps_ahead_is_refused_not_free_run() {
     ]));
     assert_eq!(code, Some(5), "{err}");
     assert!(
-        err.contains("frame claims to start at sample 4294967296"),
+        err.contains("frames out of order: a frame starts at sample 4294967296"),
         "{err}"
     );
     assert!(took < HANG, "{took:?}");
     assert!(left.is_empty(), "left {left:?}");
+    // On UDP a gap is loss, up to what arrived bounds: this one is not.
+    let rx = start_rx_waiting("udp", 5, &["--read-timeout-s", "2"]);
+    let to = rx.addr.trim_start_matches("udp://").to_string();
+    let sock = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+    let jump = match data(1 << 32, 16) {
+        Frame::Data(d) => Frame::Data(Data { seq: 1, ..d }),
+        f => f,
+    };
+    for f in [Frame::Header(claim(1 << 36)), data(0, 4096), jump] {
+        sock.send_to(&datagram(default_key_id(), &f), &to).unwrap();
+    }
+    let (code, _, err) = rx.finish();
+    assert_eq!(code, Some(5), "{err}");
+    assert!(
+        err.contains("frame claims to start at sample 4294967296"),
+        "{err}"
+    );
 }
 
 #[test]

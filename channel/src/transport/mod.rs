@@ -366,6 +366,14 @@ impl FrameReceiver {
         }
     }
 
+    /// Whether the transport delivers frames exactly in the order sent
+    /// (TCP, a file): there a frame that starts after the next sample is
+    /// the sender's doing, never a loss. UDP loses and reorders; the sound
+    /// card's capture may drop.
+    pub fn in_order(&self) -> bool {
+        matches!(self, FrameReceiver::Tcp(_) | FrameReceiver::File(_))
+    }
+
     /// For the sound card: the capture device and rate in use.
     pub fn audio_device(&self) -> Option<(String, u32)> {
         match self {
