@@ -139,6 +139,9 @@ const VARYING: &[(&str, &str)] = &[
     // age's random padding: the sealed file's length, and so the samples
     ("", " bytes (sealed)"),
     ("received ", ""),
+    (" samples in ", ""),
+    ("", " bits per sample"),
+    ("noise floor ", ""),
     // times
     ("", " s wall"),
     ("", "x real time"),
@@ -197,8 +200,10 @@ fn mask(text: &str) -> String {
 #[test]
 fn masking_hides_what_varies_and_nothing_else() {
     assert_eq!(
-        mask("age1abc\nchaomask-rx <- tcp://127.0.0.1:42285\n  payload: 315597 bytes (sealed), 16 bits\n  0.041 s wall from the header to the end, 276.3x real time\n18 runs of 9.85 s on 2 threads in 1.34 s\n  received 180858 samples in 45 frames\n"),
-        "age1#\nchaomask-rx <- tcp://127.0.0.1:#\n  payload: # bytes (sealed), 16 bits\n  # s wall from the header to the end, #x real time\n18 runs of 9.85 s on # threads in # s\n  received # samples in 45 frames\n"
+        mask(
+            "age1abc\nchaomask-rx <- tcp://127.0.0.1:42285\n  payload: 315597 bytes (sealed), 16 bits\n  0.041 s wall from the header to the end, 276.3x real time\n18 runs of 9.85 s on 2 threads in 1.34 s\n  received 180858 samples in 45 frames\n  depth 64, 13.990 bits per sample\n"
+        ),
+        "age1#\nchaomask-rx <- tcp://127.0.0.1:#\n  payload: # bytes (sealed), 16 bits\n  # s wall from the header to the end, #x real time\n18 runs of 9.85 s on # threads in # s\n  received # samples in # frames\n  depth 64, # bits per sample\n"
     );
 }
 
@@ -213,7 +218,13 @@ fn assert_same(at: &str, shown: &str, got: &str) {
             .zip(b.lines().map(Some).chain(std::iter::repeat(None)))
             .take_while(|(x, y)| x.is_some() || y.is_some())
             .filter(|(x, y)| x != y)
-            .map(|(x, y)| format!("shown: {}\n  got: {}", x.unwrap_or("<none>"), y.unwrap_or("<none>")))
+            .map(|(x, y)| {
+                format!(
+                    "shown: {}\n  got: {}",
+                    x.unwrap_or("<none>"),
+                    y.unwrap_or("<none>")
+                )
+            })
             .collect();
         panic!(
             "{at}: the output shown is not what the commands print (masked):\n{}\n--- printed ---\n{got}",
@@ -364,7 +375,11 @@ fn the_books_key_file_is_the_default_preset_and_links() {
         .into_iter()
         .filter(|b| b.kind == Kind::Key)
         .collect();
-    assert_eq!(keys.len(), 1, "one key-file example in the README and the book");
+    assert_eq!(
+        keys.len(),
+        1,
+        "one key-file example in the README and the book"
+    );
     let key = chaomask_core::Key::from_toml_str(&keys[0].text)
         .unwrap_or_else(|e| panic!("{}: {e}", keys[0].at));
     assert_eq!(key.params, chaomask_core::Params::DEFAULT);
@@ -487,11 +502,16 @@ fn every_link_in_the_readme_and_the_book_resolves() {
 fn the_readme_is_a_guide_and_the_docs_name_no_issues() {
     let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
     let n = readme.lines().count();
-    assert!(n < 300, "README.md has {n} lines; the depth goes to docs/src/");
+    assert!(
+        n < 300,
+        "README.md has {n} lines; the depth goes to docs/src/"
+    );
     for file in doc_files() {
         let doc = prose(&std::fs::read_to_string(&file).unwrap()).to_lowercase();
         for (i, _) in doc.match_indices("issue ").chain(doc.match_indices('#')) {
-            let after = doc[i..].trim_start_matches("issue ").trim_start_matches('#');
+            let after = doc[i..]
+                .trim_start_matches("issue ")
+                .trim_start_matches('#');
             assert!(
                 !after.starts_with(|c: char| c.is_ascii_digit()),
                 "{}: names an issue: {}",
