@@ -117,7 +117,7 @@ pub fn phase(a: &PhaseArgs) -> Result<()> {
     let l = m.check_chaotic(false)?;
     a.verbosity
         .detail(format_args!("chaomask simulate phase: {}", m.describe()));
-    let x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
+    let x0 = m.start_state();
     let mut flow = chaomask_core::flow::jerk_flow(&m.params, x0, a.h)?;
     chaomask_core::flow::settle_flow(&mut flow, 200.0)?;
     let n = (a.duration / a.h) as usize;
@@ -228,7 +228,7 @@ fn sync_starts(
     near: Option<f64>,
 ) -> Result<([f64; 3], [f64; 3])> {
     let mut rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut x0 = m.initial.unwrap_or([0.1, 0.0, 0.0]);
+    let mut x0 = m.start_state();
     for v in x0.iter_mut() {
         *v += rng.random_range(-0.1..0.1);
     }

@@ -209,7 +209,7 @@ pub fn scan(a: &ScanArgs) -> Result<()> {
     {
         bail!("--dt = {dt} must be in (0, 1) time units per sample");
     }
-    let base = m.initial.unwrap_or(chaomask_core::link::plan::BASE_STATE);
+    let base = m.start_state();
     let strongest = a.from.abs().max(a.to.abs());
     let cfg = SpectrumConfig {
         h: conditional_step(ControlLaw::Linear(gain.gains(strongest)), a.h.max(0.05)),

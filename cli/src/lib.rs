@@ -172,6 +172,14 @@ impl ModelArgs {
 }
 
 impl Model {
+    /// Where the key's orbit starts: the key file's `initial`, else
+    /// [`BASE_STATE`](chaomask_core::link::plan::BASE_STATE), (0.1, 0, 0).
+    /// Every lab command starts there; the link seeds around it.
+    pub fn start_state(&self) -> [f64; 3] {
+        self.initial
+            .unwrap_or(chaomask_core::link::plan::BASE_STATE)
+    }
+
     /// The UDP stream id tx and rx use when `--stream-id` is not given
     /// ([`chaomask_channel::transport::key_stream_id`]).
     pub fn stream_id(&self) -> u64 {
@@ -240,7 +248,7 @@ impl Model {
     /// an error when `transmits` (unless `--allow-non-chaotic`), else a
     /// warning on stderr.
     pub fn check_chaotic(&self, transmits: bool) -> Result<Classification> {
-        let x0 = self.initial.unwrap_or([0.1, 0.0, 0.0]);
+        let x0 = self.start_state();
         let cfg = SpectrumConfig {
             duration: 1000.0,
             ..SpectrumConfig::default()

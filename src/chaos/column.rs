@@ -26,7 +26,12 @@ pub(super) fn column(p: &Params, value: f64, cfg: &SpectrumConfig, keep: usize) 
     if p.validate().is_err() {
         return fail(OrbitClass::Unbounded);
     }
-    let Ok(mut f) = Flow::new(Pwa::jerk(p), &[0.1, 0.0, 0.0], cfg.h, Some(0)) else {
+    let Ok(mut f) = Flow::new(
+        Pwa::jerk(p),
+        &chaomask_core::link::plan::BASE_STATE,
+        cfg.h,
+        Some(0),
+    ) else {
         return fail(OrbitClass::Unbounded);
     };
     if settle_flow(&mut f, cfg.transient).is_err() {

@@ -89,7 +89,7 @@ pub fn orbit(a: &OrbitArgs) -> Result<()> {
         duration: check_span("--duration", a.duration, 10.0, 1e6)?,
         ..SpectrumConfig::default()
     };
-    let base = m.initial.unwrap_or([0.1, 0.0, 0.0]);
+    let base = m.start_state();
     let starts = seeded_starts(base, a.starts, a.seed);
     let runs: Vec<Classification> = starts
         .par_iter()

@@ -325,7 +325,7 @@ fn sweep(a: &SweepRun) -> Result<()> {
                 let nu = model.carrier_nu()?;
                 let v: Vec<(u64, Scale)> = carriers
                     .par_iter()
-                    .map(|&c| Ok((c.to_bits(), scale(&key, c, fs, nu)?)))
+                    .map(|&c| Ok((c.to_bits(), scale(&key, model.initial, c, fs, nu)?)))
                     .collect::<Result<_>>()?;
                 Ok((nu, v.into_iter().collect()))
             },

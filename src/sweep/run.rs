@@ -4,10 +4,8 @@
 use anyhow::Result;
 use chaomask_channel::{ImpairContext, ImpairSpec, Impairments, WireFormat};
 use chaomask_core::filter::Fir;
-use chaomask_core::link::plan::BASE_STATE;
 use chaomask_core::link::{
-    Coupling, Design, LinkPlan, MasterMap, Quant, Receiver, SlaveMap, Transmitter, master_start,
-    receiver_start,
+    Coupling, Design, LinkPlan, MasterMap, Quant, Receiver, SlaveMap, Transmitter, receiver_start,
 };
 use chaomask_core::metrics::{seg_snr_db, snr_db};
 use chaomask_core::{Params, metrics};
@@ -26,12 +24,20 @@ pub(super) fn run_seed(base: u64, point: usize, rep: u32) -> u64 {
 /// Everything a carrier's runs share: the link plan (core).
 pub(super) type Scale = LinkPlan;
 
-pub(super) fn scale(p: &Params, carrier: f64, fs: f64, nu: f64) -> Result<Scale> {
+/// The plan for one carrier: the key's parameters, and its initial state
+/// when the key file gives one (as `chaomask-tx` plans it).
+pub(super) fn scale(
+    p: &Params,
+    initial: Option<[f64; 3]>,
+    carrier: f64,
+    fs: f64,
+    nu: f64,
+) -> Result<Scale> {
     let design = Design::Injection {
         sigma: chaomask_core::link::DESIGN_SIGMA,
     };
     Ok(LinkPlan::with_nu(
-        p, fs, carrier, nu, design, BASE_STATE, None,
+        p, fs, carrier, nu, design, initial, None,
     )?)
 }
 
@@ -128,7 +134,7 @@ pub(super) fn transmit(
 ) -> Result<(Vec<f64>, RunStatus)> {
     // The same seeded starts as `chaomask-tx --seed s` and
     // `chaomask-rx --seed s+1` (core::link::plan).
-    let x0 = master_start(key, BASE_STATE, seed)?;
+    let x0 = sc.master_start(seed)?;
     let y0 = receiver_start(seed.wrapping_add(1));
     let k = pt.mask.index();
     let mut tx = Transmitter {

@@ -206,21 +206,46 @@ fn bad_grids_name_the_bad_part() {
 /// The in-process lab is the real link: one sweep point, with its run
 /// seed, equals `chaomask-tx --seed s` → f32 file → `chaomask-rx --seed
 /// s+1` (the same link plan and seeded starts, `core::link::plan`), to
-/// the ten digits the sweep writes.
+/// the ten digits the sweep writes: for the default key, and for a key
+/// file with an `initial` state (which the sweep used to ignore).
 #[test]
 fn a_sweep_point_equals_the_real_processes() {
     let dir = tempfile::tempdir().unwrap();
-    let o = run(&[
+    sweep_point_equals_tx_and_rx(&dir.path().join("default"), &[]);
+    let key = dir.path().join("initial.toml");
+    let k = chaomask_core::Key {
+        params: chaomask_core::Params::DEFAULT,
+        initial: Some([0.12, 0.05, -0.02]),
+        carrier_nu: None,
+    };
+    std::fs::write(&key, k.to_toml_string()).unwrap();
+    assert!(std::fs::read_to_string(&key).unwrap().contains("initial"));
+    let with_initial =
+        sweep_point_equals_tx_and_rx(&dir.path().join("initial"), &["--key", &s(&key)]);
+    let default = sweep_point_equals_tx_and_rx(&dir.path().join("again"), &[]);
+    assert_ne!(
+        with_initial, default,
+        "the key's initial state changed nothing"
+    );
+}
+
+/// One sweep point under `key_args`, checked against tx and rx; its SNR.
+fn sweep_point_equals_tx_and_rx(dir: &Path, key_args: &[&str]) -> f64 {
+    std::fs::create_dir_all(dir).unwrap();
+    let out = s(dir);
+    let mut a = vec![
         "sweep",
         "--axis",
         "level_db=-30",
         "--seeds",
         "1",
         "--out",
-        &s(dir.path()),
-    ]);
+        &out,
+    ];
+    a.extend_from_slice(key_args);
+    let o = run(&a);
     assert!(o.status.success(), "{}", stderr(&o));
-    let runs = std::fs::read_to_string(dir.path().join("sweep-runs.csv")).unwrap();
+    let runs = std::fs::read_to_string(dir.join("sweep-runs.csv")).unwrap();
     let row: Vec<String> = runs
         .lines()
         .filter(|l| !l.starts_with('#'))
@@ -234,32 +259,29 @@ fn a_sweep_point_equals_the_real_processes() {
         row[3].parse().unwrap(),
         row[4].parse().unwrap(),
     );
-    let t = dir.path().join("t.wav");
+    let t = dir.join("t.wav");
     let speech = sample("speech-16k-mono-s16.wav");
-    tx_to_file(
-        &t,
-        &[
-            "--input",
-            &s(&speech),
-            "--format",
-            "f32",
-            "--seed",
-            &seed.to_string(),
-        ],
-    );
+    let seed_s = seed.to_string();
+    let speech_s = s(&speech);
+    let mut tx = vec!["--input", &speech_s, "--format", "f32", "--seed", &seed_s];
+    tx.extend_from_slice(key_args);
+    tx_to_file(&t, &tx);
     let rx_seed = seed.wrapping_add(1).to_string();
-    let j = rx_from_file(&t, &["--reference", &s(&speech), "--seed", &rx_seed]);
+    let mut rx = vec!["--reference", &speech_s, "--seed", &rx_seed];
+    rx.extend_from_slice(key_args);
+    let j = rx_from_file(&t, &rx);
     // The sweep scores the recovered signal; rx scores that too, beside
     // the score of its (16-bit) output.
     let (p_snr, p_seg) = (num(&j, "signal_snr_db"), num(&j, "signal_seg_snr_db"));
     assert!(
         (p_snr - snr).abs() <= 1e-9 * snr.abs(),
-        "{p_snr} vs sweep {snr}"
+        "{key_args:?}: {p_snr} vs sweep {snr}"
     );
     assert!(
         (p_seg - seg).abs() <= 1e-9 * seg.abs(),
-        "{p_seg} vs sweep {seg}"
+        "{key_args:?}: {p_seg} vs sweep {seg}"
     );
+    snr
 }
 
 /// Shards of another sweep, the same shard twice, or shards of another

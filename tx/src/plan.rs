@@ -8,7 +8,6 @@ use chaomask_channel::{
 use chaomask_cli::{Model, finite, read_bounded};
 use chaomask_core::link::{
     AttractorStats, Design, FullScale, LinkPlan, MaskState, MasterMap, Quant, Transmitter,
-    master_start,
 };
 use chaomask_core::payload::{PayloadParams, theory};
 use chaomask_core::text;
@@ -367,9 +366,6 @@ impl TxPlan {
 
         // Time scale, statistics, receiver coupling and lead-in: the link
         // plan (core), the one place they are computed.
-        let base = model
-            .initial
-            .unwrap_or(chaomask_core::link::plan::BASE_STATE);
         let lead_override = match args.lead_in_s {
             Some(s) => {
                 if !(0.0..=3600.0).contains(&s) {
@@ -405,7 +401,7 @@ impl TxPlan {
             carrier_hz,
             carrier_nu,
             want,
-            base,
+            model.initial,
             lead_override,
         )
         .map_err(plan_error)?;
@@ -424,10 +420,7 @@ impl TxPlan {
                 fs as f64 / 6.0
             ));
         }
-        let x0 = match model.initial {
-            Some(x) => x,
-            None => master_start(&p, base, args.seed)?,
-        };
+        let x0 = link.master_start(args.seed)?;
         let k = mask.index();
         let state_rms = stats.std[k];
         let level = 10f64.powf(args.level_db / 20.0);

@@ -69,22 +69,37 @@ pub struct LinkPlan {
     /// Samples of pure chaos before the message.
     pub lead_in: u64,
     pub stats: AttractorStats,
+    /// The key file's initial state: the master starts exactly there.
+    /// Without one it starts seeded around [`BASE_STATE`]
+    /// ([`LinkPlan::master_start`]).
+    pub initial: Option<[f64; 3]>,
 }
 
 impl LinkPlan {
-    /// Plan a link at x2's RMS frequency ([`rms_frequency`]). `base` is
-    /// the key's initial state (or [`BASE_STATE`]); `lead_in` overrides the
-    /// measured one.
+    /// Plan a link at x2's RMS frequency ([`rms_frequency`]). `initial` is
+    /// the key file's initial state, if it gives one (the statistics start
+    /// there, and so does the master); `lead_in` overrides the measured
+    /// one.
     pub fn new(
         params: &Params,
         fs: f64,
         carrier_hz: f64,
         design: Design,
-        base: [f64; 3],
+        initial: Option<[f64; 3]>,
         lead_in: Option<u64>,
     ) -> Result<LinkPlan, CoreError> {
         let nu = rms_frequency(params)?;
-        Self::with_nu(params, fs, carrier_hz, nu, design, base, lead_in)
+        Self::with_nu(params, fs, carrier_hz, nu, design, initial, lead_in)
+    }
+
+    /// The master's start for run `seed`: the key's initial state when it
+    /// has one (every seed alike), else [`master_start`] around
+    /// [`BASE_STATE`]. The one rule tx, the sweep and the report follow.
+    pub fn master_start(&self, seed: u64) -> Result<[f64; 3], CoreError> {
+        match self.initial {
+            Some(x) => Ok(x),
+            None => master_start(&self.params, BASE_STATE, seed),
+        }
     }
 
     /// [`LinkPlan::new`] with the frequency of x2 that goes at the carrier
@@ -95,9 +110,10 @@ impl LinkPlan {
         carrier_hz: f64,
         carrier_nu: f64,
         design: Design,
-        base: [f64; 3],
+        initial: Option<[f64; 3]>,
         lead_in: Option<u64>,
     ) -> Result<LinkPlan, CoreError> {
+        let base = initial.unwrap_or(BASE_STATE);
         let dt = dt_for_carrier(carrier_nu, carrier_hz, fs)?;
         let stats = AttractorStats::measure(params, dt, base, STATS_TRANSIENT, STATS_DURATION)?;
         let (coupling, cle) = match design {
@@ -128,6 +144,7 @@ impl LinkPlan {
             cle,
             lead_in,
             stats,
+            initial,
         })
     }
 

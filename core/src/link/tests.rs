@@ -282,15 +282,7 @@ fn linz_sprott_plan() -> LinkPlan {
     let design = Design::Injection {
         sigma: DESIGN_SIGMA,
     };
-    LinkPlan::new(
-        &Params::LINZ_SPROTT,
-        16000.0,
-        1000.0,
-        design,
-        plan::BASE_STATE,
-        None,
-    )
-    .unwrap()
+    LinkPlan::new(&Params::LINZ_SPROTT, 16000.0, 1000.0, design, None, None).unwrap()
 }
 
 #[test]
