@@ -69,7 +69,7 @@ pub use impair::{
 };
 pub use message::{
     MAX_MESSAGE_FRAMES, MessageReader, MessageWriter, Resampler, SampleFormat, WavInfo,
-    read_message, resample_all,
+    read_message, read_message_from, resample_all,
 };
 pub use transport::{
     AudioDeviceInfo, AudioOptions, FileIntegrity, FrameReceiver, FrameSender, MeterFn, RecvOptions,

@@ -1,34 +1,39 @@
 //! The message WAV reader (`MessageReader`, what tx reads its audio with)
 //! on arbitrary bytes.
 //!
-//! The input is written to a file, opened, and read with `read_mono` in
-//! pieces of varying size until it returns 0 or fails. Checks: nothing
+//! The input is read from memory (`MessageReader::from_reader` on a
+//! `Cursor`; no file is written) with `read_mono` in pieces of varying
+//! size until it returns 0 or fails. Checks: nothing
 //! panics; `read_mono` appends exactly what it says, never more than asked;
 //! every sample is finite, and integer formats stay in [-1, 1] (a float
 //! WAV may exceed full scale, a non-finite sample is an error); a reading
 //! that ends without an
 //! error has read exactly `info().frames`, a count the file's size bounds;
-//! and `read_message` on the same file gives the same samples.
+//! and `read_message_from` on the same bytes gives the same samples.
 #![no_main]
 
-use chaomask_channel::message::{MessageReader, read_message};
+use std::io::Cursor;
+use std::path::Path;
+
+use chaomask_channel::message::{MessageReader, read_message_from};
 use libfuzzer_sys::fuzz_target;
 
 /// Piece sizes asked of `read_mono`, cycling.
 const PIECES: [usize; 6] = [1, 7, 4096, 3, 100_000, 8193];
 
 fuzz_target!(|data: &[u8]| {
-    let path = &chaomask_fuzz::scratch_dir().join("message.wav");
-    std::fs::write(path, data).expect("write the input");
-    let Ok(mut r) = MessageReader::open(path) else {
+    let name = Path::new("<fuzz input>");
+    let Ok(mut r) = MessageReader::from_reader(Cursor::new(data), name) else {
         assert!(
-            read_message(path).is_err(),
-            "read_message opens what open refuses"
+            read_message_from(Cursor::new(data), name).is_err(),
+            "read_message_from opens what from_reader refuses"
         );
         return;
     };
     let info = r.info();
     assert!(info.frames > 0, "open accepted an empty message: {info:?}");
+    // 24-bit samples may sit in 4-byte containers: the frame is at least
+    // this long.
     let frame_bytes = u64::from(info.channels) * u64::from(info.bits / 8);
     assert!(
         info.frames * frame_bytes <= data.len() as u64,
@@ -62,14 +67,15 @@ fuzz_target!(|data: &[u8]| {
     }
     if !failed {
         assert_eq!(out.len() as u64, info.frames, "stopped short of {info:?}");
-        let (whole_info, whole) = read_message(path).expect("read_message of a readable file");
+        let (whole_info, whole) =
+            read_message_from(Cursor::new(data), name).expect("read_message_from of a readable input");
         assert_eq!(whole_info, info);
         assert!(
             whole
                 .iter()
                 .map(|x| x.to_bits())
                 .eq(out.iter().map(|x| x.to_bits())),
-            "read_message and read_mono in pieces give other samples"
+            "read_message_from and read_mono in pieces give other samples"
         );
     }
 });

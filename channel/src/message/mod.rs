@@ -1,11 +1,14 @@
 //! The message: reading the audio a transmitter hides, writing the audio a
 //! receiver recovers, and changing its sample rate to the simulation's.
 //!
-//! - [`MessageReader`] streams a WAV file of any common PCM layout (8/16/24/32-bit
-//!   integer or 32-bit float, plain or `WAVE_FORMAT_EXTENSIBLE`, 1..=32 channels)
-//!   as mono `f64` in `[-1, 1]`. Every size in the header is checked against the
-//!   file length before anything is allocated or read. [`read_message`] reads a
-//!   whole file.
+//! - [`MessageReader`] streams a WAV file (or any `Read + Seek`: bytes in
+//!   memory) of any common PCM layout (8/16/24/32-bit integer, 24-bit in 3-
+//!   or 4-byte containers, or 32-bit float, plain or
+//!   `WAVE_FORMAT_EXTENSIBLE`, 1..=32 channels) as mono `f64` in `[-1, 1]`.
+//!   hound parses the format and decodes the samples; every size in the
+//!   header is checked against the input's length, and the format against
+//!   the limits below, before anything is allocated or read.
+//!   [`read_message`] ([`read_message_from`]) reads a whole file (input).
 //! - [`MessageWriter`] streams mono samples to a temporary file beside the
 //!   destination and renames it into place on [`MessageWriter::finish`], so an
 //!   interrupted run leaves nothing behind and an existing file is only
@@ -18,7 +21,7 @@
 //!
 //! The code: `message/mod.rs` holds the limits, [`WavInfo`] and the sample
 //! encodings shared by `reader.rs` ([`MessageReader`], [`read_message`], the
-//! RIFF/`fmt ` parsing) and `writer.rs` ([`MessageWriter`] and the header it
+//! RIFF walk and the checks around hound) and `writer.rs` ([`MessageWriter`] and the header it
 //! writes); `resample.rs` holds [`Resampler`] and [`resample_all`]; `tests.rs`
 //! the unit tests.
 //!
@@ -49,7 +52,7 @@ mod resample;
 mod tests;
 mod writer;
 
-pub use reader::{MessageReader, read_message};
+pub use reader::{MessageReader, read_message, read_message_from};
 pub use resample::{Resampler, resample_all};
 pub use writer::MessageWriter;
 

@@ -1,21 +1,30 @@
 //! Reading a message WAV: [`MessageReader`] (streaming, downmixed to mono)
-//! and [`read_message`] (a whole file), with the RIFF walk to the `data`
-//! chunk and the `fmt ` chunk parsing that validate a file before anything
-//! large is allocated.
+//! and [`read_message`] / [`read_message_from`] (a whole file).
+//!
+//! hound (the crate the design names) parses the `fmt ` chunk and decodes
+//! the samples. Around it, the project's bounds: the RIFF walk to the
+//! `data` chunk ([`crate::riff::Chunks`]) checks every chunk size against
+//! the input's real length before anything is allocated or read, the
+//! format is held to [`MAX_CHANNELS`], [`MAX_SAMPLE_RATE`] and the sample
+//! layouts the writer can write back, and the data length (hound's `len()`
+//! comes from it) is checked against the input and [`MAX_MESSAGE_FRAMES`].
+//! hound then reads a header rebuilt from the checked `fmt ` body and the
+//! checked length, followed by the input from its first sample: a streamed
+//! WAV's length marker, odd chunks' pad bytes and a trailing partial frame
+//! never reach it.
 
+use std::fmt;
 use std::fs::File;
-use std::io::{self, BufReader, Read, Seek};
+use std::io::{self, BufReader, Chain, Cursor, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
-use super::{
-    Encoding, MAX_CHANNELS, MAX_MESSAGE_FRAMES, MAX_SAMPLE_RATE, SUBTYPE_TAIL, TAG_EXTENSIBLE,
-    TAG_FLOAT, TAG_PCM, WavInfo,
-};
+use super::{MAX_CHANNELS, MAX_MESSAGE_FRAMES, MAX_SAMPLE_RATE, SUBTYPE_TAIL, WavInfo};
+use super::{TAG_EXTENSIBLE, TAG_FLOAT, TAG_PCM};
 use crate::error::ChannelError;
-use crate::riff::{self, Chunks};
+use crate::riff::Chunks;
 
-/// Frames decoded per underlying read, bounding the raw buffer to
-/// `READ_CHUNK_FRAMES * 32 channels * 4 bytes` = 1 MiB.
+/// Frames decoded per batch, bounding the sample buffer to
+/// `READ_CHUNK_FRAMES * 32 channels` values.
 const READ_CHUNK_FRAMES: usize = 8192;
 /// Largest `fmt ` chunk accepted (WAVE_FORMAT_EXTENSIBLE is 40 bytes).
 const MAX_FMT_LEN: u32 = 64;
@@ -24,60 +33,111 @@ const MAX_FMT_LEN: u32 = 64;
 /// to a pipe).
 pub const STREAMED_DATA_LEN: [u32; 3] = [0, 0x7FFF_F000, u32::MAX];
 
-/// Streaming reader of a message WAV: PCM 8/16/24/32-bit integer or 32-bit
-/// float, 1..=32 channels, any rate in 1..=1_000_000 Hz; downmixes to mono
-/// (mean of channels) and normalises to [-1, 1] (i16 / 32768, etc.; float
-/// samples are read as they are, beyond full scale too; a NaN or infinite
-/// sample is an error naming it).
-#[derive(Debug)]
-pub struct MessageReader {
-    path: PathBuf,
-    input: BufReader<File>,
+/// What hound reads from: the rebuilt header, then the input.
+type Decoded<R> = hound::WavReader<Chain<Cursor<Vec<u8>>, Input<R>>>;
+
+/// Streaming reader of a message WAV from a file ([`MessageReader::open`])
+/// or any `Read + Seek` ([`MessageReader::from_reader`]): PCM 8/16/24/32-bit
+/// integer (24-bit in 3- or 4-byte containers) or 32-bit float, plain or
+/// `WAVE_FORMAT_EXTENSIBLE`, 1..=32 channels, any rate in 1..=1_000_000 Hz;
+/// downmixes to mono (mean of channels) and normalises to [-1, 1] (i16 /
+/// 32768, etc.; float samples are read as they are, beyond full scale too;
+/// a NaN or infinite sample is an error naming it).
+pub struct MessageReader<R = BufReader<File>> {
+    name: PathBuf,
+    wav: Decoded<R>,
     info: WavInfo,
-    encoding: Encoding,
+    block_align: u16,
     frames_left: u64,
-    raw: Vec<u8>,
+    samples: Vec<f64>,
 }
 
-impl MessageReader {
-    /// Validates before allocating anything large: not a WAV / not RIFF,
-    /// truncated (data chunk declares more than the file holds), empty (0
-    /// frames), absurd header sizes, unsupported format (e.g. 64-bit float,
-    /// A-law, 12-bit) — each a `ChannelError` naming the file and the value.
-    /// Frames above [`MAX_MESSAGE_FRAMES`] (2^32) rejected.
-    pub fn open(path: &Path) -> Result<MessageReader, ChannelError> {
-        let file_err = |source| ChannelError::File {
+impl<R> fmt::Debug for MessageReader<R> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("MessageReader")
+            .field("name", &self.name)
+            .field("info", &self.info)
+            .field("frames_left", &self.frames_left)
+            .finish_non_exhaustive()
+    }
+}
+
+impl MessageReader<BufReader<File>> {
+    /// Opens a file: [`MessageReader::from_reader`] on it, buffered.
+    pub fn open(path: &Path) -> Result<MessageReader<BufReader<File>>, ChannelError> {
+        let file = File::open(path).map_err(|source| ChannelError::File {
             path: path.to_path_buf(),
             source,
-        };
-        let (mut input, file_len) = riff::open(path).map_err(file_err)?;
-        let layout = match parse_until_data(&mut input, file_len) {
+        })?;
+        MessageReader::from_reader(BufReader::with_capacity(64 * 1024, file), path)
+    }
+}
+
+impl<R: Read + Seek> MessageReader<R> {
+    /// Reads the header of the WAV that starts at `input`'s position and
+    /// ends at its end; `name` (a path, or e.g. `<stdin>`) is what errors
+    /// call it.
+    ///
+    /// Validates before allocating anything sized from the header: not a
+    /// WAV / not RIFF, truncated (data chunk declares more than the input
+    /// holds), empty (0 frames), absurd header sizes, unsupported format
+    /// (e.g. 64-bit float, A-law, 12-bit) — each a `ChannelError` naming
+    /// `name` and the value. Frames above [`MAX_MESSAGE_FRAMES`] (2^32)
+    /// rejected.
+    pub fn from_reader(
+        mut input: R,
+        name: impl Into<PathBuf>,
+    ) -> Result<MessageReader<R>, ChannelError> {
+        let name = name.into();
+        let found = input_len(&mut input).and_then(|len| walk(&mut input, len));
+        let layout = match found {
             Ok(Ok(layout)) => layout,
-            Ok(Err(Problem::Bad(why))) => {
-                return Err(ChannelError::BadMessage {
-                    path: path.to_path_buf(),
-                    why,
-                });
-            }
+            Ok(Err(Problem::Bad(why))) => return Err(ChannelError::BadMessage { path: name, why }),
             Ok(Err(Problem::Truncated {
                 declared,
                 available,
             })) => {
                 return Err(ChannelError::TruncatedWav {
-                    path: path.to_path_buf(),
+                    path: name,
                     declared,
                     available,
                 });
             }
-            Err(e) => return Err(file_err(e)),
+            Err(source) => return Err(ChannelError::File { path: name, source }),
         };
+        let Layout {
+            fmt,
+            info,
+            data_len,
+        } = layout;
+        // `input` stands at the first sample.
+        let header = Cursor::new(rebuilt_header(&fmt.body, data_len));
+        let wav = match hound::WavReader::new(header.chain(Input(input))) {
+            Ok(wav) => wav,
+            Err(e) => {
+                return Err(ChannelError::BadMessage {
+                    path: name,
+                    why: format!("the WAV decoder refuses the checked header: {e}"),
+                });
+            }
+        };
+        let samples = info.frames * u64::from(info.channels);
+        if u64::from(wav.len()) != samples {
+            return Err(ChannelError::BadMessage {
+                path: name,
+                why: format!(
+                    "the WAV decoder reads {} samples where the header gives {samples}",
+                    wav.len()
+                ),
+            });
+        }
         Ok(MessageReader {
-            path: path.to_path_buf(),
-            input,
-            info: layout.info,
-            encoding: layout.encoding,
-            frames_left: layout.info.frames,
-            raw: Vec::new(),
+            name,
+            wav,
+            info,
+            block_align: fmt.block_align,
+            frames_left: info.frames,
+            samples: Vec::new(),
         })
     }
 
@@ -94,75 +154,110 @@ impl MessageReader {
         max_frames: usize,
     ) -> Result<usize, ChannelError> {
         let channels = usize::from(self.info.channels);
-        let width = self.encoding.width();
-        let frame_bytes = channels * width;
         let mut done = 0usize;
         while done < max_frames && self.frames_left > 0 {
             let n = (max_frames - done)
                 .min(READ_CHUNK_FRAMES)
                 .min(usize::try_from(self.frames_left).unwrap_or(usize::MAX));
-            self.raw.resize(n * frame_bytes, 0);
-            if let Err(e) = self.input.read_exact(&mut self.raw) {
-                return Err(if e.kind() == io::ErrorKind::UnexpectedEof {
-                    // The file shrank after `open` checked its length.
-                    let declared = self.info.frames * frame_bytes as u64;
-                    let read = (self.info.frames - self.frames_left) * frame_bytes as u64;
-                    ChannelError::TruncatedWav {
-                        path: self.path.clone(),
-                        declared,
-                        available: read,
-                    }
-                } else {
-                    ChannelError::File {
-                        path: self.path.clone(),
-                        source: e,
-                    }
-                });
-            }
-            out.reserve(n);
-            let enc = self.encoding;
-            if enc == Encoding::F32
-                && let Some(i) = self
-                    .raw
-                    .chunks_exact(width)
-                    .position(|b| !enc.decode(b).is_finite())
+            let first_frame = self.info.frames - self.frames_left;
+            self.decode(n * channels)
+                .map_err(|e| self.read_error(e, first_frame))?;
+            if self.info.float
+                && let Some(i) = self.samples.iter().position(|v| !v.is_finite())
             {
-                let frame = self.info.frames - self.frames_left + (i / channels) as u64;
+                let frame = first_frame + (i / channels) as u64;
                 return Err(ChannelError::BadMessage {
-                    path: self.path.clone(),
+                    path: self.name.clone(),
                     why: format!(
                         "sample {frame} (channel {}) is {}: not a usable message",
                         i % channels,
-                        enc.decode(&self.raw[i * width..(i + 1) * width])
+                        self.samples[i]
                     ),
                 });
             }
+            out.reserve(n);
             if channels == 1 {
-                out.extend(self.raw.chunks_exact(width).map(|b| enc.decode(b)));
+                out.extend_from_slice(&self.samples);
             } else {
                 let k = channels as f64;
-                out.extend(self.raw.chunks_exact(frame_bytes).map(|frame| {
-                    frame
-                        .chunks_exact(width)
-                        .map(|b| enc.decode(b))
-                        .sum::<f64>()
-                        / k
-                }));
+                out.extend(
+                    self.samples
+                        .chunks_exact(channels)
+                        .map(|frame| frame.iter().sum::<f64>() / k),
+                );
             }
             self.frames_left -= n as u64;
             done += n;
         }
         Ok(done)
     }
+
+    /// Replaces `self.samples` with the next `count` samples (interleaved),
+    /// normalised as `Encoding::decode` does it.
+    fn decode(&mut self, count: usize) -> Result<(), hound::Error> {
+        self.samples.clear();
+        self.samples.reserve(count);
+        if self.info.float {
+            for s in self.wav.samples::<f32>().take(count) {
+                self.samples.push(f64::from(s?));
+            }
+        } else {
+            let scale = f64::from(1u32 << (self.info.bits - 1));
+            for s in self.wav.samples::<i32>().take(count) {
+                self.samples.push(f64::from(s?) / scale);
+            }
+        }
+        if self.samples.len() < count {
+            // `from_reader` checked hound's length against the header's.
+            return Err(hound::Error::IoError(io::ErrorKind::UnexpectedEof.into()));
+        }
+        Ok(())
+    }
+
+    fn read_error(&self, e: hound::Error, first_frame: u64) -> ChannelError {
+        let frame_bytes = u64::from(self.block_align);
+        match e {
+            // The input shrank after `from_reader` checked its length.
+            hound::Error::IoError(e) if e.kind() == io::ErrorKind::UnexpectedEof => {
+                ChannelError::TruncatedWav {
+                    path: self.name.clone(),
+                    declared: self.info.frames * frame_bytes,
+                    available: first_frame * frame_bytes,
+                }
+            }
+            hound::Error::IoError(source) => ChannelError::File {
+                path: self.name.clone(),
+                source,
+            },
+            e => ChannelError::BadMessage {
+                path: self.name.clone(),
+                why: format!("decoding from frame {first_frame}: {e}"),
+            },
+        }
+    }
 }
 
-/// Whole file at once (convenience; bounded by [`MAX_MESSAGE_FRAMES`]).
+/// Whole file at once (convenience; bounded by [`MAX_MESSAGE_FRAMES`] and
+/// the file's size).
 pub fn read_message(path: &Path) -> Result<(WavInfo, Vec<f64>), ChannelError> {
-    let mut r = MessageReader::open(path)?;
+    read_all(MessageReader::open(path)?)
+}
+
+/// [`read_message`] from any `Read + Seek` (e.g. a `Cursor` over bytes in
+/// memory); `name` is what errors call it.
+pub fn read_message_from<R: Read + Seek>(
+    input: R,
+    name: impl Into<PathBuf>,
+) -> Result<(WavInfo, Vec<f64>), ChannelError> {
+    read_all(MessageReader::from_reader(input, name)?)
+}
+
+fn read_all<R: Read + Seek>(mut r: MessageReader<R>) -> Result<(WavInfo, Vec<f64>), ChannelError> {
     let info = r.info();
-    // `open` proved the frames are in the file, so this is bounded by its size.
+    // `from_reader` proved the frames are in the input, so this is bounded
+    // by its size.
     let frames = usize::try_from(info.frames).map_err(|_| ChannelError::BadMessage {
-        path: path.to_path_buf(),
+        path: r.name.clone(),
         why: format!(
             "{} frames do not fit in memory on this platform",
             info.frames
@@ -173,29 +268,61 @@ pub fn read_message(path: &Path) -> Result<(WavInfo, Vec<f64>), ChannelError> {
     Ok((info, out))
 }
 
+/// The input, whose end before the checked length (a file that shrank
+/// while read) is an `UnexpectedEof` error rather than hound's
+/// "Failed to read enough bytes".
+struct Input<R>(R);
+
+impl<R: Read> Read for Input<R> {
+    fn read(&mut self, buf: &mut [u8]) -> io::Result<usize> {
+        loop {
+            match self.0.read(buf) {
+                Ok(0) if !buf.is_empty() => return Err(io::ErrorKind::UnexpectedEof.into()),
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                r => return r,
+            }
+        }
+    }
+}
+
+/// Bytes from `r`'s position to its end; `r` is left where it was.
+fn input_len<R: Seek>(r: &mut R) -> io::Result<u64> {
+    let start = r.stream_position()?;
+    let end = r.seek(SeekFrom::End(0))?;
+    r.seek(SeekFrom::Start(start))?;
+    Ok(end.saturating_sub(start))
+}
+
 enum Problem {
     Bad(String),
     Truncated { declared: u64, available: u64 },
 }
 
-struct Layout {
+/// A `fmt ` chunk hound reads and the project accepts.
+struct Fmt {
+    body: Vec<u8>,
+    /// Without frames.
     info: WavInfo,
-    encoding: Encoding,
+    block_align: u16,
+}
+
+struct Layout {
+    fmt: Fmt,
+    info: WavInfo,
+    /// Whole frames, within the input.
+    data_len: u32,
 }
 
 fn bad<T>(why: String) -> io::Result<Result<T, Problem>> {
     Ok(Err(Problem::Bad(why)))
 }
 
-/// Walks the chunks up to `data`, leaving `r` at its first sample. The outer
-/// `io::Result` is for read failures; the inner error says why the file is
-/// unusable.
-fn parse_until_data<R: Read + Seek>(
-    r: &mut R,
-    file_len: u64,
-) -> io::Result<Result<Layout, Problem>> {
-    let mut chunks = Chunks::new(r, file_len);
-    let mut fmt: Option<(WavInfo, Encoding, u16)> = None;
+/// Walks the chunks up to `data`, checking the `fmt ` chunk on the way, and
+/// leaves `r` at the first sample. The outer `io::Result` is for read
+/// failures; the inner error says why the input is unusable.
+fn walk<R: Read + Seek>(r: &mut R, input_len: u64) -> io::Result<Result<Layout, Problem>> {
+    let mut chunks = Chunks::new(r, input_len);
+    let mut fmt: Option<Fmt> = None;
     loop {
         let chunk = match chunks.next_chunk()? {
             Ok(chunk) => chunk,
@@ -204,7 +331,7 @@ fn parse_until_data<R: Read + Seek>(
         let len = chunk.len;
         match &chunk.id {
             b"data" => {
-                let Some((mut info, encoding, block_align)) = fmt else {
+                let Some(fmt) = fmt else {
                     return bad("data chunk before the fmt chunk".into());
                 };
                 // A streamed WAV (sox or ffmpeg writing to a pipe) cannot
@@ -225,7 +352,9 @@ fn parse_until_data<R: Read + Seek>(
                     }));
                 }
                 // A trailing partial frame is ignored, as players do.
-                info.frames = len / u64::from(block_align);
+                let align = u64::from(fmt.block_align);
+                let mut info = fmt.info;
+                info.frames = len / align;
                 if info.frames == 0 {
                     return bad(format!(
                         "no audio: the data chunk holds 0 frames ({len} bytes)"
@@ -237,7 +366,16 @@ fn parse_until_data<R: Read + Seek>(
                         info.frames
                     ));
                 }
-                return Ok(Ok(Layout { info, encoding }));
+                let Ok(data_len) = u32::try_from(info.frames * align) else {
+                    return bad(format!(
+                        "{len} bytes of streamed audio exceed the 4 GiB a WAV data chunk holds"
+                    ));
+                };
+                return Ok(Ok(Layout {
+                    fmt,
+                    info,
+                    data_len,
+                }));
             }
             b"fmt " => {
                 if !(16..=MAX_FMT_LEN).contains(&len) {
@@ -249,7 +387,7 @@ fn parse_until_data<R: Read + Seek>(
                     Ok(body) => body,
                     Err(why) => return bad(why),
                 };
-                match parse_fmt(&body) {
+                match check_fmt(body) {
                     Ok(f) => fmt = Some(f),
                     Err(why) => return bad(why),
                 }
@@ -259,52 +397,71 @@ fn parse_until_data<R: Read + Seek>(
     }
 }
 
-/// The `fmt ` chunk to (info without frames, encoding, block align).
-fn parse_fmt(b: &[u8]) -> Result<(WavInfo, Encoding, u16), String> {
-    let u16_at = |i: usize| u16::from_le_bytes([b[i], b[i + 1]]);
-    let u32_at = |i: usize| u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
-    let mut tag = u16_at(0);
-    let channels = u16_at(2);
-    let sample_rate = u32_at(4);
+/// A RIFF/WAVE header of the `fmt ` chunk `fmt` (as it was in the file, no
+/// pad byte: hound expects none) and a `data` chunk of `data_len` bytes.
+fn rebuilt_header(fmt: &[u8], data_len: u32) -> Vec<u8> {
+    let fmt_len = fmt.len() as u32; // at most MAX_FMT_LEN
+    let riff_len = (4 + 8 + fmt_len + 8).saturating_add(data_len);
+    let mut h = Vec::with_capacity(28 + fmt.len());
+    h.extend_from_slice(b"RIFF");
+    h.extend_from_slice(&riff_len.to_le_bytes());
+    h.extend_from_slice(b"WAVEfmt ");
+    h.extend_from_slice(&fmt_len.to_le_bytes());
+    h.extend_from_slice(fmt);
+    h.extend_from_slice(b"data");
+    h.extend_from_slice(&data_len.to_le_bytes());
+    h
+}
+
+/// The `fmt ` body (16..=64 bytes) as hound reads it, held to the
+/// project's limits and the sample layouts `Encoding`
+/// knows. Every refusal names the value.
+fn check_fmt(body: Vec<u8>) -> Result<Fmt, String> {
+    let spec = match hound::WavReader::new(Cursor::new(rebuilt_header(&body, 0))) {
+        Ok(wav) => wav.spec(),
+        Err(e) => return Err(explain_refusal(&body, &e)),
+    };
+    let u16_at = |i: usize| u16::from_le_bytes([body[i], body[i + 1]]);
+    let (channels, sample_rate) = (spec.channels, spec.sample_rate);
+    let (bits, container_bits) = (spec.bits_per_sample, u16_at(14));
     let block_align = u16_at(12);
-    let bits = u16_at(14);
-    if tag == TAG_EXTENSIBLE {
-        if b.len() < 40 || u16_at(16) < 22 {
-            return Err(format!(
-                "WAVE_FORMAT_EXTENSIBLE fmt chunk of {} bytes is too short (needs 40)",
-                b.len()
-            ));
-        }
-        let valid_bits = u16_at(18);
-        if valid_bits > bits {
-            return Err(format!("{valid_bits} valid bits in a {bits}-bit container"));
-        }
-        if b[26..40] != SUBTYPE_TAIL {
-            return Err("WAVE_FORMAT_EXTENSIBLE with a non-standard sub-format GUID".into());
-        }
-        tag = u16_at(24);
+    let float = spec.sample_format == hound::SampleFormat::Float;
+    supported(bits, float)?;
+    if bits > container_bits {
+        return Err(format!(
+            "{bits} valid bits in a {container_bits}-bit container"
+        ));
     }
-    let encoding = match (tag, bits) {
-        (TAG_PCM, 8 | 16 | 24 | 32) => Encoding::from_bits(bits, false),
-        (TAG_FLOAT, 32) => Encoding::from_bits(bits, true),
-        (TAG_PCM, _) => {
-            return Err(format!(
-                "{bits}-bit integer PCM is not supported (use 8, 16, 24 or 32 bits, e.g. `sox in.wav -b 16 out.wav`)"
-            ));
-        }
-        (TAG_FLOAT, _) => {
-            return Err(format!(
-                "{bits}-bit float is not supported (use 32-bit float or 16-bit PCM, e.g. `sox in.wav -b 16 out.wav`)"
-            ));
-        }
-        _ => {
-            return Err(format!(
-                "format tag {tag} ({}) is not supported; convert to PCM or 32-bit float, e.g. `sox in.wav -e signed -b 16 out.wav`",
-                tag_name(tag)
-            ));
-        }
+    limits(channels, sample_rate)?;
+    aligned(block_align, channels, bits)?;
+    let info = WavInfo {
+        sample_rate,
+        channels,
+        bits,
+        float,
+        frames: 0,
+    };
+    Ok(Fmt {
+        body,
+        info,
+        block_align,
+    })
+}
+
+/// Whether `Encoding` has `bits`/`float`.
+fn supported(bits: u16, float: bool) -> Result<(), String> {
+    match (float, bits) {
+        (false, 8 | 16 | 24 | 32) | (true, 32) => Ok(()),
+        (false, _) => Err(format!(
+            "{bits}-bit integer PCM is not supported (use 8, 16, 24 or 32 bits, e.g. `sox in.wav -b 16 out.wav`)"
+        )),
+        (true, _) => Err(format!(
+            "{bits}-bit float is not supported (use 32-bit float or 16-bit PCM, e.g. `sox in.wav -b 16 out.wav`)"
+        )),
     }
-    .expect("the arms above only pass supported sizes");
+}
+
+fn limits(channels: u16, sample_rate: u32) -> Result<(), String> {
     if channels == 0 || channels > MAX_CHANNELS {
         return Err(format!("{channels} channels (expected 1..={MAX_CHANNELS})"));
     }
@@ -313,20 +470,81 @@ fn parse_fmt(b: &[u8]) -> Result<(WavInfo, Encoding, u16), String> {
             "sample rate {sample_rate} Hz (expected 1..={MAX_SAMPLE_RATE})"
         ));
     }
-    let want_align = channels * bits / 8;
-    if block_align != want_align {
-        return Err(format!(
-            "block align {block_align} bytes disagrees with {channels} channels of {bits} bits ({want_align} bytes)"
-        ));
+    Ok(())
+}
+
+/// A frame is `channels` samples of `bits / 8` bytes, or of 4 bytes for
+/// 24 bits (24-bit samples in 4-byte containers, as `arecord -f S24_LE`
+/// writes them).
+fn aligned(block_align: u16, channels: u16, bits: u16) -> Result<(), String> {
+    let want = u32::from(channels) * u32::from(bits / 8);
+    let padded = u32::from(channels) * 4;
+    if u32::from(block_align) == want || (bits == 24 && u32::from(block_align) == padded) {
+        return Ok(());
     }
-    let info = WavInfo {
-        sample_rate,
-        channels,
-        bits,
-        float: encoding == Encoding::F32,
-        frames: 0,
+    let or = if bits == 24 {
+        format!(", or {padded} in 4-byte containers")
+    } else {
+        String::new()
     };
-    Ok((info, encoding, block_align))
+    Err(format!(
+        "block align {block_align} bytes disagrees with {channels} channels of {bits} bits ({want} bytes{or})"
+    ))
+}
+
+/// Why hound refuses a `fmt ` body, naming the value where the fields say
+/// it; hound's own reason otherwise.
+fn explain_refusal(b: &[u8], e: &hound::Error) -> String {
+    let u16_at = |i: usize| u16::from_le_bytes([b[i], b[i + 1]]);
+    let u32_at = |i: usize| u32::from_le_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+    let mut tag = u16_at(0);
+    let channels = u16_at(2);
+    let sample_rate = u32_at(4);
+    let byte_rate = u32_at(8);
+    let block_align = u16_at(12);
+    let mut bits = u16_at(14);
+    let named = (|| {
+        if tag == TAG_EXTENSIBLE {
+            if b.len() < 40 || u16_at(16) != 22 {
+                return Err(format!(
+                    "WAVE_FORMAT_EXTENSIBLE fmt chunk of {} bytes with an extension of {} (needs 40 and 22)",
+                    b.len(),
+                    u16_at(16)
+                ));
+            }
+            if b[26..40] != SUBTYPE_TAIL {
+                return Err("WAVE_FORMAT_EXTENSIBLE with a non-standard sub-format GUID".into());
+            }
+            tag = u16_at(24);
+            bits = match u16_at(18) {
+                0 => bits,
+                valid => valid,
+            };
+        }
+        match tag {
+            TAG_PCM => supported(bits, false)?,
+            TAG_FLOAT => supported(bits, true)?,
+            _ => {
+                return Err(format!(
+                    "format tag {tag} ({}) is not supported; convert to PCM or 32-bit float, e.g. `sox in.wav -e signed -b 16 out.wav`",
+                    tag_name(tag)
+                ));
+            }
+        }
+        limits(channels, sample_rate)?;
+        aligned(block_align, channels, bits)?;
+        let want = u64::from(block_align) * u64::from(sample_rate);
+        if u64::from(byte_rate) != want {
+            return Err(format!(
+                "byte rate {byte_rate} disagrees with {block_align}-byte frames at {sample_rate} Hz ({want})"
+            ));
+        }
+        Ok(())
+    })();
+    match named {
+        Err(why) => why,
+        Ok(()) => format!("fmt chunk of {} bytes refused: {e}", b.len()),
+    }
 }
 
 fn tag_name(tag: u16) -> &'static str {

@@ -716,3 +716,220 @@ fn message_resampler_takes_non_finite_and_huge_samples_without_panicking() {
             .all(|(a, b)| (a - b).abs() <= 1e-6 * b.abs().max(1.0))
     );
 }
+
+/// Every sample of a hound reading to its end, normalised as the message
+/// reader does (integers over 2^(bits-1)), with the spec; `None` when
+/// hound refuses the file or fails before its end.
+fn hound_reading(path: &Path) -> Option<(hound::WavSpec, Vec<f64>)> {
+    let mut h = hound::WavReader::open(path).ok()?;
+    let spec = h.spec();
+    let samples = match spec.sample_format {
+        hound::SampleFormat::Float => h
+            .samples::<f32>()
+            .map(|s| s.map(f64::from))
+            .collect::<Result<Vec<_>, _>>(),
+        hound::SampleFormat::Int => {
+            let scale = f64::from(1u32 << (spec.bits_per_sample.clamp(1, 32) - 1));
+            h.samples::<i32>()
+                .map(|s| s.map(|v| f64::from(v) / scale))
+                .collect::<Result<Vec<_>, _>>()
+        }
+    };
+    Some((spec, samples.ok()?))
+}
+
+/// The mean of each frame of interleaved `samples`, as the reader
+/// downmixes (mono as it is).
+fn downmix(samples: &[f64], channels: usize) -> Vec<f64> {
+    if channels == 1 {
+        return samples.to_vec();
+    }
+    samples
+        .chunks_exact(channels)
+        .map(|f| f.iter().sum::<f64>() / channels as f64)
+        .collect()
+}
+
+#[test]
+fn message_reads_every_hound_test_sample_hound_reads() {
+    // hound 3.5.1's own `testsamples/` (channel/tests/data/hound/README.md).
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/hound");
+    let mut files: Vec<PathBuf> = [root.clone(), root.join("fuzz")]
+        .iter()
+        .flat_map(|d| std::fs::read_dir(d).unwrap())
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "wav"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 22, "{files:?}");
+    let mut read = Vec::new();
+    for path in &files {
+        let name = path.file_name().unwrap().to_string_lossy().into_owned();
+        let ours = read_message(path);
+        let Some((spec, samples)) = hound_reading(path) else {
+            // Nothing hound refuses here is a message either.
+            assert!(ours.is_err(), "{name}: hound refuses it, we read it");
+            println!("{name}: refused by both: {}", ours.unwrap_err());
+            continue;
+        };
+        let (info, y) = ours.unwrap_or_else(|e| panic!("{name}: hound reads it, we refuse: {e}"));
+        let channels = usize::from(spec.channels);
+        assert_eq!(
+            info,
+            WavInfo {
+                sample_rate: spec.sample_rate,
+                channels: spec.channels,
+                bits: spec.bits_per_sample,
+                float: spec.sample_format == hound::SampleFormat::Float,
+                frames: (samples.len() / channels) as u64,
+            },
+            "{name}"
+        );
+        let want = downmix(&samples, channels);
+        assert!(
+            y.iter()
+                .map(|v| v.to_bits())
+                .eq(want.iter().map(|v| v.to_bits())),
+            "{name}: {y:?} vs hound's {want:?}"
+        );
+        // From memory, the same.
+        let bytes = std::fs::read(path).unwrap();
+        let (info2, y2) = read_message_from(std::io::Cursor::new(bytes), path).unwrap();
+        assert_eq!((info2, &y2), (info, &y), "{name} from memory");
+        read.push(name);
+    }
+    println!("read: {read:?}");
+    // All 16 outside `fuzz/` (both 24-bit-in-4-byte files among them); the
+    // 6 in `fuzz/` are refused by both.
+    assert_eq!(read.len(), 16, "{read:?}");
+    assert!(
+        read.iter()
+            .any(|n| n.starts_with("pcmwaveformat-24bit-4byte"))
+    );
+    assert!(
+        read.iter()
+            .any(|n| n.starts_with("waveformatextensible-24bit-4byte"))
+    );
+}
+
+/// issue 21: a legal WAVE_FORMAT_PCM file with 24-bit samples in 4-byte
+/// containers (block align 8 for stereo, as `arecord -f S24_LE` writes)
+/// was refused ("block align 8 bytes disagrees with 2 channels of 24
+/// bit"); hound reads it, and so does the reader now.
+#[test]
+fn message_24_bit_samples_in_4_byte_containers_are_read() {
+    let rate = 48_000u32;
+    let mut f = fmt(1, 2, rate, 24);
+    f[8..12].copy_from_slice(&(rate * 8).to_le_bytes());
+    f[12..14].copy_from_slice(&8u16.to_le_bytes());
+    // (left, right) codes; the container's top byte is the sign
+    // extension, or garbage hound masks off.
+    let frames: [(i32, i32); 4] = [(0x7F_FFFF, -0x80_0000), (0x40_0000, 0), (-1, 1), (5, -7)];
+    let mut data = Vec::new();
+    for (i, (l, r)) in frames.iter().enumerate() {
+        let top = if i == 3 { 0xA5 } else { 0 };
+        for v in [l, r] {
+            let mut b = v.to_le_bytes();
+            if top != 0 {
+                b[3] = top;
+            }
+            data.extend_from_slice(&b);
+        }
+    }
+    let bytes = wav(&f, &[], data.len() as u32, &data);
+    let want: Vec<f64> = frames
+        .iter()
+        .map(|&(l, r)| (f64::from(l) / 8388608.0 + f64::from(r) / 8388608.0) / 2.0)
+        .collect();
+    let (_d, path, r) = open_bytes("s24-in-4.wav", &bytes);
+    let mut r = r.unwrap();
+    assert_eq!(
+        r.info(),
+        WavInfo {
+            sample_rate: rate,
+            channels: 2,
+            bits: 24,
+            float: false,
+            frames: 4
+        }
+    );
+    let mut y = Vec::new();
+    assert_eq!(r.read_mono(&mut y, 10).unwrap(), 4);
+    assert_eq!(y, want);
+    // hound agrees.
+    let (spec, samples) = hound_reading(&path).unwrap();
+    assert_eq!((spec.bits_per_sample, spec.channels), (24, 2));
+    assert_eq!(downmix(&samples, 2), want);
+    // Neither 4-byte containers for 16 bits nor a 3-byte frame for stereo.
+    let mut f16 = fmt(1, 2, rate, 16);
+    f16[8..12].copy_from_slice(&(rate * 8).to_le_bytes());
+    f16[12..14].copy_from_slice(&8u16.to_le_bytes());
+    expect_bad(&wav(&f16, &[], 32, &[0; 32]), &["block align 8", "16 bits"]);
+    let mut f24 = fmt(1, 2, rate, 24);
+    f24[8..12].copy_from_slice(&(rate * 7).to_le_bytes());
+    f24[12..14].copy_from_slice(&7u16.to_le_bytes());
+    expect_bad(
+        &wav(&f24, &[], 28, &[0; 28]),
+        &["block align 7", "(6 bytes, or 8 in 4-byte containers)"],
+    );
+}
+
+#[test]
+fn message_reader_reads_from_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("mem.wav");
+    let x = signal(3000);
+    write_file(&path, 16_000, 24, false, &x);
+    let bytes = std::fs::read(&path).unwrap();
+    let from_file = read_message(&path).unwrap();
+    let name = Path::new("<memory>");
+    assert_eq!(
+        read_message_from(std::io::Cursor::new(&bytes[..]), name).unwrap(),
+        from_file
+    );
+    // The WAV starts at the input's position: here after 5 other bytes.
+    let mut shifted = b"junk!".to_vec();
+    shifted.extend_from_slice(&bytes);
+    let mut cur = std::io::Cursor::new(shifted);
+    cur.set_position(5);
+    let mut r = MessageReader::from_reader(cur, name).unwrap();
+    let mut y = Vec::new();
+    while r.read_mono(&mut y, 500).unwrap() > 0 {}
+    assert_eq!((r.info(), y), from_file);
+    // A cut copy in memory is truncated against its own length, and the
+    // error names what the caller called it.
+    let cut = &bytes[..bytes.len() - 10];
+    match MessageReader::from_reader(std::io::Cursor::new(cut), name) {
+        Err(ChannelError::TruncatedWav {
+            path, available, ..
+        }) => {
+            assert_eq!(path, name);
+            assert_eq!(available, 3000 * 3 - 10);
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn message_project_samples_read_as_hound_reads_them() {
+    // samples/*.wav (16-bit mono): the reader gives exactly i16 / 32768,
+    // as the hand-written reader before hound did.
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../samples");
+    let mut n = 0;
+    for e in std::fs::read_dir(&root).unwrap() {
+        let path = e.unwrap().path();
+        if path.extension().is_none_or(|e| e != "wav") {
+            continue;
+        }
+        let (info, y) = read_message(&path).unwrap();
+        let mut h = hound::WavReader::open(&path).unwrap();
+        assert_eq!((info.bits, info.channels, info.float), (16, 1, false));
+        let want: Vec<f64> = h
+            .samples::<i16>()
+            .map(|s| f64::from(s.unwrap()) / 32768.0)
+            .collect();
+        assert_eq!(y, want, "{}", path.display());
+        n += 1;
+    }
+    assert!(n >= 3, "{n} sample files");
+}

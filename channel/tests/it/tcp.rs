@@ -2,7 +2,6 @@
 //! round-trips, and refusals, garbage, wrong versions, truncation and
 //! silent peers all end in a clear error.
 
-
 use crate::common;
 use std::time::Duration;
 

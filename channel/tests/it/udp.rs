@@ -2,7 +2,6 @@
 //! datagram sequences (dropped, reordered, duplicated) are put back in order
 //! with the losses counted in `UdpStats`.
 
-
 use crate::common;
 use std::net::SocketAddr;
 use std::time::Duration;

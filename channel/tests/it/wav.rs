@@ -2,7 +2,6 @@
 //! quantiser, other readers (hound) can open the files, and broken or
 //! foreign files are refused with a clear error.
 
-
 use crate::common;
 use std::path::Path;
 
