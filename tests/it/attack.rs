@@ -1,7 +1,6 @@
 //! `chaomask attack` as a whole program: a real `tx` writes a transmission
 //! file, then the eavesdropper (no key) attacks it and reports JSON.
 
-
 use crate::common::{num, run, s, sample, stderr, tx_to_file};
 
 fn attack(tx_args: &[&str], reference: &str) -> serde_json::Value {

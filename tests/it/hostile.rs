@@ -2,7 +2,6 @@
 //! or broken peers, absurd flags and stalled endpoints end in a clear
 //! one-line error, in bounded time, with real processes.
 
-
 use std::time::{Duration, Instant};
 
 /// A bound that only a hang exceeds (these cases take well under a

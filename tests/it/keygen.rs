@@ -1,7 +1,6 @@
 //! `chaomask keygen`: a receiver identity (mode 0600, never replaced)
 //! and its public recipient, usable by the reference `age` command.
 
-
 use std::io::Write;
 use std::os::unix::fs::PermissionsExt;
 use std::process::{Command, Stdio};

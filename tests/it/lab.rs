@@ -1,7 +1,6 @@
 //! Whole-program tests of the lab CLI: design, simulate, scan, and the
 //! one-line errors for bad input.
 
-
 use crate::common::*;
 
 fn json(o: &std::process::Output) -> serde_json::Value {

@@ -2,7 +2,6 @@
 //! processes over TCP, UDP and the transmission file, with speech and
 //! text, asserting the recovery metrics.
 
-
 use crate::common::*;
 
 #[test]

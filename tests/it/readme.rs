@@ -9,7 +9,6 @@
 //! is not run inside the test suite). Anything else a block asks of cargo
 //! fails the test, so a block cannot quietly stop being runnable.
 
-
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;

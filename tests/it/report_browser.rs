@@ -13,15 +13,14 @@
 //! passes, unless `CHAOMASK_REQUIRE_BROWSER` is set (`.ci/run` sets it,
 //! after installing Debian's chromium and chromium-driver): then it fails.
 
-
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use base64::Engine;
 use crate::common::*;
+use base64::Engine;
 use serde_json::{Value, json};
 
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";

@@ -3,7 +3,6 @@
 //! output equal to the original sample for sample reported as such; a
 //! stereo reference's downmix reported.
 
-
 use std::path::Path;
 
 use crate::common::*;

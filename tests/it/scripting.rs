@@ -4,7 +4,6 @@
 //! not produce is refused before any work, and the version, completions
 //! and man page come from the clap definitions.
 
-
 use crate::common::*;
 
 /// rx on `scheme` with `--json` (its listening line read from stderr),

@@ -3,7 +3,6 @@
 //! under the chaos, arrives byte for byte over every wire; and every way
 //! it can go wrong is refused with nothing written.
 
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 

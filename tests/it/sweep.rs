@@ -2,7 +2,6 @@
 //! merging (empty shards, strangers, the cluster scripts), run statuses,
 //! the sigma axis, default folders, and bad grids.
 
-
 use std::path::Path;
 use std::process::Command;
 use std::time::Duration;

@@ -3,7 +3,6 @@
 //! byte. Without the binary the tests skip loudly, unless
 //! `CHAOMASK_REQUIRE_AGE=1` (CI sets it), when a missing binary fails.
 
-
 use crate::common;
 use std::io::Write;
 use std::path::PathBuf;

@@ -1,7 +1,6 @@
 //! Sealing and opening through the public API: round trips, wrong keys,
 //! altered and truncated files, and that a failed open leaves no file.
 
-
 use crate::common;
 use std::path::Path;
 
