@@ -505,10 +505,15 @@ fn explain_refusal(b: &[u8], e: &hound::Error) -> String {
     let mut bits = u16_at(14);
     let named = (|| {
         if tag == TAG_EXTENSIBLE {
-            if b.len() < 40 || u16_at(16) != 22 {
+            if b.len() < 40 {
                 return Err(format!(
-                    "WAVE_FORMAT_EXTENSIBLE fmt chunk of {} bytes with an extension of {} (needs 40 and 22)",
-                    b.len(),
+                    "WAVE_FORMAT_EXTENSIBLE fmt chunk of {} bytes is too short (needs 40)",
+                    b.len()
+                ));
+            }
+            if u16_at(16) != 22 {
+                return Err(format!(
+                    "WAVE_FORMAT_EXTENSIBLE extension of {} bytes (needs 22)",
                     u16_at(16)
                 ));
             }

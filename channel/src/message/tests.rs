@@ -394,6 +394,12 @@ fn message_bad_files_are_errors_not_panics() {
     ext.extend_from_slice(&3u16.to_le_bytes());
     ext.extend_from_slice(&SUBTYPE_TAIL);
     expect_bad(&wav(&ext, &[], 200, &data), &["64-bit float"]);
+    // Extensible in a 16-byte fmt chunk (found by the message_wav fuzz
+    // target: explaining hound's refusal read past the chunk).
+    expect_bad(
+        &wav(&fmt(0xFFFE, 1, 8000, 16), &[], 200, &data),
+        &["WAVE_FORMAT_EXTENSIBLE fmt chunk of 16 bytes is too short"],
+    );
 }
 
 #[test]
