@@ -387,7 +387,7 @@ impl TxPlan {
             .carrier_hz
             .unwrap_or_else(|| chaomask_core::link::default_carrier_hz(fs as f64));
         let plan_error = |source| TxError::Plan {
-            design: link_design(want).to_string(),
+            design: want.to_string(),
             fs,
             source,
         };
@@ -623,7 +623,7 @@ impl TxPlan {
             text_amplitude: text_amp,
             orig_len,
             // The contract: the coupling the lead-in was sized for.
-            design: link_design(link.design),
+            design: link.design,
         };
         header.validate().map_err(TxError::Header)?;
         let tx = Transmitter {
@@ -803,12 +803,4 @@ fn build_impairments(
         masked_full_scale: f.masked,
     };
     Ok(Some(Impairments::new(spec, &ctx, seed)?))
-}
-
-/// The coupling a link is planned for, as the header names it.
-fn link_design(d: Design) -> chaomask_channel::LinkDesign {
-    match d {
-        Design::Held { beta } => chaomask_channel::LinkDesign::Held { beta },
-        Design::Injection { sigma } => chaomask_channel::LinkDesign::Injection { sigma },
-    }
 }

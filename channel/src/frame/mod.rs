@@ -395,27 +395,11 @@ pub struct Header {
     pub design: LinkDesign,
 }
 
-/// The receiver coupling a transmission's lead-in was sized for: a
-/// receiver with another one may not be locked when the message starts.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum LinkDesign {
-    /// The injection gain designed on the discrete map with error decay
-    /// `sigma` per time unit (`chaomask-rx --sigma`).
-    Injection { sigma: f64 },
-    /// The paper's `u = beta e2`, sampled and held (`chaomask-rx --beta`).
-    Held { beta: f64 },
-}
-
-impl std::fmt::Display for LinkDesign {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        match self {
-            LinkDesign::Injection { sigma } => {
-                write!(f, "the designed injection with sigma = {sigma}")
-            }
-            LinkDesign::Held { beta } => write!(f, "the held u = beta e2 with beta = {beta}"),
-        }
-    }
-}
+/// The receiver coupling a transmission's lead-in was sized for, as the
+/// header carries it: the link plan's own [`Design`](chaomask_core::link::Design)
+/// (a receiver with another one may not be locked when the message
+/// starts).
+pub use chaomask_core::link::Design as LinkDesign;
 
 /// A run of consecutive `[sync, masked]` sample pairs.
 #[derive(Debug, Clone, PartialEq)]

@@ -41,13 +41,25 @@ pub fn default_carrier_hz(fs: f64) -> f64 {
     1000f64.min(fs / 16.0)
 }
 
-/// The receiver coupling a link is planned for.
+/// The receiver coupling a link is planned for (the header carries it).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Design {
-    /// The injection gain designed on the map, error decay `sigma`.
+    /// The injection gain designed on the discrete map with error decay
+    /// `sigma` per time unit (`chaomask-rx --sigma`).
     Injection { sigma: f64 },
-    /// The paper's held `u = beta e2`.
+    /// The paper's `u = beta e2`, sampled and held (`chaomask-rx --beta`).
     Held { beta: f64 },
+}
+
+impl std::fmt::Display for Design {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Design::Injection { sigma } => {
+                write!(f, "the designed injection with sigma = {sigma}")
+            }
+            Design::Held { beta } => write!(f, "the held u = beta e2 with beta = {beta}"),
+        }
+    }
 }
 
 /// The derived quantities of one link (see the module doc).
