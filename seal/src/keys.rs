@@ -40,6 +40,7 @@ pub fn keygen() -> (Identity, Recipient) {
 }
 
 impl Identity {
+    /// The public recipient that files for this identity are sealed to.
     pub fn recipient(&self) -> Recipient {
         Recipient(self.0.to_public())
     }

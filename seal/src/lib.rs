@@ -44,6 +44,8 @@
 //! - [`file`](mod@file): [`open_to_file`], the temporary-then-rename opener.
 //! - [`error`]: the one error type, [`SealError`].
 
+#![warn(missing_docs)]
+
 pub mod error;
 pub mod file;
 pub mod keys;

@@ -27,7 +27,9 @@ pub const V1_HEADER_LINE: &str = "age-encryption.org/v1";
 /// What opens a sealed file.
 #[derive(Clone, Copy)]
 pub enum Key<'a> {
+    /// The receiver's X25519 identity, for a file sealed to its recipient.
     Identity(&'a Identity),
+    /// The passphrase, for a file sealed with one (age's scrypt stanza).
     Passphrase(&'a SecretString),
 }
 
