@@ -11,6 +11,8 @@
 //! - [`mod@verbosity`]: `--quiet` / `--verbose`, flattened into every command.
 //! - [`mod@progress`]: a bar on a terminal, a periodic log line otherwise.
 
+#![warn(missing_docs)]
+
 pub mod progress;
 pub mod verbosity;
 
@@ -29,22 +31,39 @@ pub enum CliError {
     /// A parameter, preset, circuit or key value the core refuses.
     #[error(transparent)]
     Core(#[from] CoreError),
+    /// A `--key` file that does not parse as a key, or whose values the
+    /// core refuses.
     #[error("key file {}", path.display())]
     KeyFile {
+        /// The key file.
         path: PathBuf,
+        /// What the core refused.
         #[source]
         source: CoreError,
     },
+    /// A file (or standard input, `-`) that could not be opened or read.
     #[error("cannot read {}", path.display())]
     Read {
+        /// The file; `-` for standard input.
         path: PathBuf,
+        /// The I/O error.
         #[source]
         source: std::io::Error,
     },
+    /// A text file that is not UTF-8.
     #[error("{} is not UTF-8 text", path.display())]
-    NotText { path: PathBuf },
+    NotText {
+        /// The file; `-` for standard input.
+        path: PathBuf,
+    },
+    /// A file (or standard input) longer than its bound.
     #[error("{} is larger than the {max} bytes accepted", path.display())]
-    TooLarge { path: PathBuf, max: u64 },
+    TooLarge {
+        /// The file; `-` for standard input.
+        path: PathBuf,
+        /// The bound, in bytes.
+        max: u64,
+    },
     /// The key's orbit is not chaotic and the command transmits.
     #[error("{0}")]
     NotChaotic(String),
@@ -68,6 +87,7 @@ pub const VERSION: &str = concat!(
     ")"
 );
 
+/// A result whose error is a [`CliError`] unless told otherwise.
 pub type Result<T, E = CliError> = std::result::Result<T, E>;
 
 /// An error and its causes on one line, `outer: inner: root`, skipping a
@@ -90,6 +110,9 @@ pub fn error_line(e: &dyn std::error::Error) -> String {
 /// Maximum size of a key file (bytes), checked before reading it.
 pub const MAX_KEY_BYTES: u64 = 64 * 1024;
 
+/// Where the oscillator's parameters come from: `--preset`, `--key` or
+/// `--circuit`, flattened into every command that needs a key;
+/// [`ModelArgs::resolve`] turns them into a [`Model`].
 #[derive(Args, Debug, Clone)]
 pub struct ModelArgs {
     /// Parameter preset: default (the paper's circuit with Rv = 80.6k:
@@ -111,23 +134,35 @@ pub struct ModelArgs {
     pub allow_non_chaotic: bool,
 }
 
+/// The resolved key: the parameters and what came with them, from
+/// [`ModelArgs::resolve`].
 #[derive(Clone, Debug)]
 pub struct Model {
+    /// The oscillator's parameters.
     pub params: Params,
+    /// Where they came from, for messages: `preset NAME`, `key file PATH`
+    /// or `circuit SPEC`.
     pub source: String,
     /// Seconds per dimensionless time unit (RC); the paper's circuit unless
     /// `--circuit` says otherwise.
     pub rc: f64,
+    /// The key file's initial state (x1, x2, x3), if it sets one.
     pub initial: Option<[f64; 3]>,
     /// The key file's frequency of x2 at the carrier (cycles per time
     /// unit), if it sets one; else the link uses x2's RMS frequency.
     pub carrier_nu: Option<f64>,
     /// The circuit the parameters came from (`--circuit`), if any.
     pub circuit: Option<Circuit>,
+    /// `--allow-non-chaotic`: [`Model::check_chaotic`] then warns about a
+    /// non-chaotic (but bounded) orbit instead of refusing it.
     pub allow_non_chaotic: bool,
 }
 
 impl ModelArgs {
+    /// The model: from `--key` (the file read with a bound of
+    /// [`MAX_KEY_BYTES`]) if given, else from `--circuit`, else from
+    /// `--preset`. The time unit is the circuit's RC, or the paper's
+    /// circuit's for a key file or a preset.
     pub fn resolve(&self) -> Result<Model> {
         if let Some(path) = &self.key {
             let text = read_bounded(path, MAX_KEY_BYTES)?;
@@ -219,6 +254,8 @@ pub fn read_bounded(path: &Path, max: u64) -> Result<String> {
 }
 
 impl Model {
+    /// One line for the log: the source, the six parameters and the time
+    /// unit RC in seconds.
     pub fn describe(&self) -> String {
         let p = &self.params;
         format!(

@@ -139,6 +139,7 @@ pub struct Ticker {
 }
 
 impl Ticker {
+    /// A ticker with a line due every `every`, the first at `every`.
     pub fn new(every: Duration) -> Self {
         Self {
             every,
