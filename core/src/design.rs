@@ -18,11 +18,15 @@ pub type C64 = [f64; 2];
 
 pub use crate::params::Mode;
 
+/// The stability of one mode's closed-loop matrix.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Verdict {
+    /// Every eigenvalue's real part below -[`MARGINAL_TOL`].
     Hurwitz,
+    /// The largest real part within [`MARGINAL_TOL`] of zero.
     Marginal,
+    /// An eigenvalue with a real part above [`MARGINAL_TOL`].
     Unstable,
 }
 
@@ -70,18 +74,25 @@ pub fn cubic_roots(c: [f64; 3]) -> [C64; 3] {
 /// Eigenvalues and verdict of one mode.
 #[derive(Clone, Debug, Serialize)]
 pub struct ModeReport {
+    /// The mode.
     pub mode: Mode,
+    /// The closed-loop mode matrix, by rows ([`mode_matrix`]).
     pub matrix: [[f64; 3]; 3],
+    /// Its characteristic polynomial as `[p2, p1, p0]` ([`char_poly`]).
     pub char_poly: [f64; 3],
+    /// Its eigenvalues, largest real part first.
     pub eigenvalues: [C64; 3],
     /// Largest real part (negative = stable margin).
     pub max_real: f64,
+    /// Hurwitz, marginal or unstable, from `max_real`.
     pub verdict: Verdict,
 }
 
 /// Real parts within this of zero count as on the imaginary axis.
 pub const MARGINAL_TOL: f64 = 1e-9;
 
+/// The closed-loop matrix of `mode` with gains `k`, its eigenvalues and
+/// verdict.
 pub fn mode_report(p: &Params, k: &Gains, mode: Mode) -> ModeReport {
     let a = mode_matrix(p, k, mode);
     let cp = char_poly(p, k, mode);
@@ -118,13 +129,18 @@ pub fn mode_report(p: &Params, k: &Gains, mode: Mode) -> ModeReport {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Gain {
+    /// The gain on e1.
     Alpha,
+    /// The gain on e2.
     Beta,
+    /// The gain on e3.
     Gamma,
 }
 
 impl Gain {
+    /// The three gains, alpha first.
     pub const ALL: [Gain; 3] = [Gain::Alpha, Gain::Beta, Gain::Gamma];
+    /// `alpha`, `beta` or `gamma`.
     pub fn name(&self) -> &'static str {
         match self {
             Gain::Alpha => "alpha",
@@ -132,6 +148,8 @@ impl Gain {
             Gain::Gamma => "gamma",
         }
     }
+    /// The gain of a name (`alpha`, `beta`, `gamma`), its initial (`a`, `b`,
+    /// `g`) or the error it multiplies (`e1`, `e2`, `e3`).
     pub fn parse(s: &str) -> Option<Gain> {
         match s {
             "alpha" | "a" | "e1" => Some(Gain::Alpha),
@@ -140,6 +158,7 @@ impl Gain {
             _ => None,
         }
     }
+    /// Gains with this one at `v` and the others zero.
     pub fn gains(&self, v: f64) -> Gains {
         let mut g = Gains::default();
         match self {
@@ -155,8 +174,10 @@ impl Gain {
 /// bounds in JSON mean unbounded.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct Interval {
+    /// Lower end (excluded); `-inf` when unbounded.
     #[serde(serialize_with = "ser_bound")]
     pub lo: f64,
+    /// Upper end (excluded); `+inf` when unbounded.
     #[serde(serialize_with = "ser_bound")]
     pub hi: f64,
 }
@@ -170,19 +191,23 @@ fn ser_bound<S: serde::Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
 }
 
 impl Interval {
+    /// The whole real line.
     pub const ALL: Interval = Interval {
         lo: f64::NEG_INFINITY,
         hi: f64::INFINITY,
     };
+    /// Whether no gain lies in it (`lo >= hi`).
     pub fn is_empty(&self) -> bool {
         self.lo >= self.hi
     }
+    /// The gains in both intervals.
     pub fn intersect(&self, o: &Interval) -> Interval {
         Interval {
             lo: self.lo.max(o.lo),
             hi: self.hi.min(o.hi),
         }
     }
+    /// Whether `x` lies strictly inside.
     pub fn contains(&self, x: f64) -> bool {
         x > self.lo && x < self.hi
     }
@@ -210,8 +235,11 @@ impl std::fmt::Display for Interval {
 /// Routh conditions that bound it.
 #[derive(Clone, Debug, Serialize)]
 pub struct GainInterval {
+    /// The gain.
     pub gain: Gain,
+    /// The mode.
     pub mode: Mode,
+    /// The gains (the others zero) that make the mode's matrix Hurwitz.
     pub interval: Interval,
     /// Human-readable Routh conditions, in terms of the gain.
     pub conditions: Vec<String>,
@@ -288,13 +316,21 @@ pub fn gain_interval(p: &Params, gain: Gain, mode: Mode) -> GainInterval {
 /// A0 and A1 intervals of one gain and their intersection.
 #[derive(Clone, Debug, Serialize)]
 pub struct GainDesign {
+    /// The gain.
     pub gain: Gain,
+    /// The interval for A0.
     pub a0: GainInterval,
+    /// The interval for A1.
     pub a1: GainInterval,
+    /// The gains that make both modes Hurwitz: the paper's sufficient
+    /// condition for synchronisation.
     pub both: Interval,
+    /// Why `both` is empty, when it is.
     pub empty_because: Option<String>,
 }
 
+/// The Hurwitz intervals of `gain` (the others zero) for A0 and A1, and
+/// their intersection.
 pub fn gain_design(p: &Params, gain: Gain) -> GainDesign {
     let a0 = gain_interval(p, gain, Mode::A0);
     let a1 = gain_interval(p, gain, Mode::A1);
@@ -330,6 +366,7 @@ pub struct LocusPoint {
     pub k: f64,
     /// The controller gain this K corresponds to.
     pub gain_value: f64,
+    /// The closed-loop poles at this K, largest real part first.
     pub roots: [C64; 3],
 }
 

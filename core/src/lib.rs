@@ -22,6 +22,8 @@
 //! - [`metrics`]: SNR, segmental SNR, correlation, bit errors.
 //! - [`windows`]: synchronisation windows of a gain scan and its threshold.
 
+#![warn(missing_docs)]
+
 pub mod design;
 pub mod eavesdrop;
 pub mod error;

@@ -17,10 +17,16 @@ use crate::system::{ControlLaw, Coupled, Jerk};
 /// Settings shared by the exponent estimators (dimensionless time).
 #[derive(Clone, Copy, Debug)]
 pub struct LyapunovConfig {
+    /// Step of the RK4 versions (time units); the exact versions look at the
+    /// state every `max(h, 0.05)`.
     pub h: f64,
+    /// Time units run before the exponent is measured.
     pub transient: f64,
+    /// Time units the exponent is averaged over.
     pub duration: f64,
+    /// Renormalisation interval, in time units.
     pub renorm_every: f64,
+    /// Initial separation of the RK4 versions' two trajectories.
     pub d0: f64,
 }
 

@@ -19,12 +19,19 @@ use crate::error::CoreError;
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Params {
+    /// Slope of `f` for `x < 0` (the paper's `a`).
     pub a_neg: f64,
+    /// Offset of `f` for `x < 0` (the paper's `u1`).
     pub u_neg: f64,
+    /// Slope of `f` for `x >= 0` (0 in the paper; 0 when a key file leaves it
+    /// out).
     #[serde(default)]
     pub a_pos: f64,
+    /// Offset of `f` for `x >= 0` (the paper's `u0`).
     pub u_pos: f64,
+    /// Coefficient of x' in x'''.
     pub b: f64,
+    /// Coefficient of x'' in x'''.
     pub c: f64,
 }
 
@@ -36,7 +43,9 @@ pub struct Params {
 /// exact flow's mode bits do.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 pub enum Mode {
+    /// The `x1 >= 0` side: slope `a_pos`, offset `u_pos`.
     A0,
+    /// The `x1 < 0` side: slope `a_neg`, offset `u_neg`.
     A1,
 }
 
@@ -83,6 +92,7 @@ impl Mode {
         }
     }
 
+    /// The mode's name with the paper's modes it covers, for printing.
     pub fn label(self) -> &'static str {
         match self {
             Mode::A0 => "A0 (modes I, II)",
@@ -141,6 +151,8 @@ impl Params {
         c: -0.6,
     };
 
+    /// The preset of that name (one of [`PRESETS`]; `linz_sprott` and
+    /// `linzsprott` are accepted too).
     pub fn preset(name: &str) -> Result<Params, CoreError> {
         match name {
             "default" => Ok(Self::DEFAULT),
@@ -209,10 +221,15 @@ impl Params {
 /// and volts.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Circuit {
+    /// R, in ohms: with C, the time unit RC, and c = -R/Rv.
     pub r: f64,
+    /// C, in farads.
     pub c: f64,
+    /// Rv, in ohms: sets c = -R/Rv.
     pub rv: f64,
+    /// R1, in ohms: with R2, a = -R2/R1.
     pub r1: f64,
+    /// R2, in ohms.
     pub r2: f64,
     /// Diode forward drop (V).
     pub vd: f64,
@@ -360,7 +377,9 @@ pub fn parse_engineering(s: &str) -> Result<f64, String> {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Key {
+    /// The oscillator's parameters (the `[params]` table).
     pub params: Params,
+    /// The transmitter's initial state (x1, x2, x3), if the key sets one.
     #[serde(default)]
     pub initial: Option<[f64; 3]>,
     /// The frequency of x2 (cycles per time unit) the link places at its
@@ -371,6 +390,8 @@ pub struct Key {
 }
 
 impl Key {
+    /// Parses and checks a key file: finite parameters and initial state,
+    /// `carrier_nu` in (0, 1) cycles per time unit.
     pub fn from_toml_str(s: &str) -> Result<Key, CoreError> {
         let key: Key = toml::from_str(s).map_err(|e| CoreError::BadKey {
             why: e.message().to_string(),
@@ -393,6 +414,7 @@ impl Key {
         Ok(key)
     }
 
+    /// The key as TOML, as [`Key::from_toml_str`] reads it.
     pub fn to_toml_string(&self) -> String {
         toml::to_string(self).expect("a Key always serialises")
     }

@@ -10,19 +10,30 @@ use crate::params::Params;
 use crate::stepper::rk4_step;
 use crate::system::{ControlLaw, Coupled};
 
+/// The settings of [`run_sync`].
 #[derive(Clone, Debug)]
 pub struct SyncConfig {
+    /// The master's parameters.
     pub master: Params,
+    /// The slave's parameters (different from the master's for a key
+    /// mismatch).
     pub slave: Params,
+    /// The slave's controller.
     pub law: ControlLaw,
+    /// The master's initial state (x1, x2, x3).
     pub x0: [f64; 3],
+    /// The slave's initial state (y1, y2, y3).
     pub y0: [f64; 3],
+    /// Step in time units: the RK4 step, or how often the exact flow's error
+    /// is looked at.
     pub h: f64,
+    /// Length of the run, in time units.
     pub duration: f64,
     /// |E| below this, and staying below, counts as synchronised.
     pub threshold: f64,
     /// Keep every n-th step in the trace.
     pub record_every: usize,
+    /// How master and slave are integrated.
     pub integrator: Integrator,
 }
 
@@ -39,33 +50,54 @@ pub enum Integrator {
     Rk4,
 }
 
+/// One recorded sample of the run.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct TracePoint {
+    /// Time since the control was switched on, in time units.
     pub t: f64,
+    /// The first error state `e1 = y1 - x1`.
     pub e1: f64,
+    /// The error's norm `|E| = |y - x|`.
     pub e_norm: f64,
+    /// The master's x1.
     pub x1: f64,
+    /// The slave's y1.
     pub y1: f64,
 }
 
 /// An exponential `A exp(-t / tau)` fitted to envelope peaks.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct DecayFit {
+    /// The decay time constant, in time units.
     pub tau: f64,
+    /// The fitted `A`: the envelope at T = 0.
     pub amplitude: f64,
     /// Coefficient of determination of the log-linear fit.
     pub r2: f64,
+    /// Number of envelope peaks the fit used.
     pub peaks: usize,
+    /// Time of the first peak fitted (the largest), in time units.
     pub t_from: f64,
+    /// Time of the last peak fitted, in time units.
     pub t_to: f64,
 }
 
+/// The outcome of [`run_sync`].
 #[derive(Clone, Debug, Serialize)]
 pub struct SyncResult {
+    /// The last time `|E|` was at or above the threshold, after which it
+    /// stays below (time units; 0 if it never was), or `None` if it still is
+    /// at the end.
     pub sync_time: Option<f64>,
+    /// `|E|` at the last recorded sample.
     pub final_error: f64,
+    /// The largest `|E|` over the steps after T = 0.
     pub max_error: f64,
+    /// The envelope fit of e1 ([`fit_envelope`]), if at least three peaks
+    /// from the largest decay.
     pub fit: Option<DecayFit>,
+    /// The recorded samples, every `record_every` steps from T = 0 (not
+    /// serialised).
     #[serde(skip)]
     pub trace: Vec<TracePoint>,
 }
@@ -74,6 +106,9 @@ fn norm3(a: &[f64]) -> f64 {
     (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
 }
 
+/// Runs the experiment: master and slave from `x0` and `y0`, the control
+/// on from T = 0, for `duration`. Refuses a step `h` that is not positive
+/// and finite, and fails when `|E|` passes 1e6 or becomes NaN.
 pub fn run_sync(cfg: &SyncConfig) -> Result<SyncResult, CoreError> {
     if !(cfg.h > 0.0 && cfg.h.is_finite()) {
         return Err(CoreError::OutOfRange {

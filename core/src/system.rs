@@ -8,6 +8,7 @@ use crate::params::Params;
 
 /// An autonomous ODE `x' = F(x)` of dimension `N`.
 pub trait System<const N: usize> {
+    /// `F(x)`, written into `dx`.
     fn deriv(&self, x: &[f64; N], dx: &mut [f64; N]);
 }
 
@@ -16,11 +17,14 @@ pub trait System<const N: usize> {
 /// free master).
 #[derive(Clone, Copy, Debug)]
 pub struct Jerk {
+    /// The oscillator's parameters.
     pub p: Params,
+    /// The input added to x3', held constant.
     pub u: f64,
 }
 
 impl Jerk {
+    /// The free oscillator, `u = 0` (the master).
     pub fn free(p: Params) -> Jerk {
         Jerk { p, u: 0.0 }
     }
@@ -39,18 +43,23 @@ impl System<3> for Jerk {
 /// A zero gain means that state is not used.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize, Default)]
 pub struct Gains {
+    /// Gain on e1.
     pub alpha: f64,
+    /// Gain on e2.
     pub beta: f64,
+    /// Gain on e3.
     pub gamma: f64,
 }
 
 impl Gains {
+    /// Only `beta` set, the others zero (the paper's x2 loop).
     pub fn beta(beta: f64) -> Gains {
         Gains {
             beta,
             ..Gains::default()
         }
     }
+    /// The control `alpha e1 + beta e2 + gamma e3` for the error `e`.
     #[inline(always)]
     pub fn apply(&self, e: [f64; 3]) -> f64 {
         self.alpha * e[0] + self.beta * e[1] + self.gamma * e[2]
@@ -82,6 +91,7 @@ pub enum ControlLaw {
 }
 
 impl ControlLaw {
+    /// The gain vector K of either law.
     pub fn gains(&self) -> Gains {
         match *self {
             ControlLaw::Linear(g) | ControlLaw::FeedbackLinearization(g) => g,
@@ -94,9 +104,13 @@ impl ControlLaw {
 /// mismatched) parameters. `on = false` is the uncontrolled pair.
 #[derive(Clone, Copy, Debug)]
 pub struct Coupled {
+    /// The master's parameters.
     pub master: Params,
+    /// The slave's parameters.
     pub slave: Params,
+    /// The control law.
     pub law: ControlLaw,
+    /// Whether the control acts.
     pub on: bool,
 }
 

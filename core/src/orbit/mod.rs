@@ -51,7 +51,10 @@ pub struct SpectrumConfig {
     /// How often the exact flow looks at the state (it does not change
     /// the answer, only the work per crossing).
     pub h: f64,
+    /// Time units run before anything is measured.
     pub transient: f64,
+    /// Time units of the record the exponents are measured over (the
+    /// classification may follow the orbit further, up to `max_duration`).
     pub duration: f64,
     /// QR re-orthonormalisation interval.
     pub renorm: f64,
