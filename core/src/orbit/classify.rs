@@ -18,10 +18,15 @@ use crate::params::Params;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum OrbitClass {
+    /// Settles to a fixed point: no section crossings and no motion at the end.
     Equilibrium,
+    /// Closes on a cycle of the section map.
     Periodic,
+    /// Bounded and aperiodic with its two largest exponents zero (a torus).
     QuasiPeriodic,
+    /// Largest exponent above [`CHAOS_MIN_EXPONENT`], with confidence.
     Chaotic,
+    /// Leaves the bounded region ([`DIVERGENCE_NORM`]) or becomes NaN.
     Unbounded,
     /// Bounded, but within the cap neither a converged cycle, nor chaos
     /// with confidence, nor a torus' two zero exponents.
@@ -44,11 +49,14 @@ impl std::fmt::Display for OrbitClass {
 /// The classification of one orbit from one start.
 #[derive(Clone, Debug, Serialize)]
 pub struct Classification {
+    /// What the orbit does.
     pub class: OrbitClass,
+    /// The initial state (x1, x2, x3).
     pub start: [f64; 3],
     /// Lyapunov spectrum (QR, with saltation) over the record, largest
     /// first; absent when the orbit is unbounded.
     pub lyapunov: Option<[f64; 3]>,
+    /// Sum of the exponents (per time unit); absent when unbounded.
     pub lyapunov_sum: Option<f64>,
     /// Standard error of each exponent from the spread of its block
     /// estimates over the record (blocks of `duration / 8` of the minimum
@@ -56,13 +64,17 @@ pub struct Classification {
     pub lyapunov_stderr: Option<[f64; 3]>,
     /// Blocks the record was measured in.
     pub blocks: usize,
+    /// Kaplan–Yorke dimension, for a chaotic orbit only.
     pub kaplan_yorke: Option<f64>,
     /// Section points recorded after the transient.
     pub section_points: usize,
+    /// The cycle, for a periodic orbit.
     pub periodic: Option<PeriodicOrbit>,
     /// Where the orbit ended (equilibrium: the fixed point).
     pub end: [f64; 3],
+    /// Time units run before the record.
     pub transient: f64,
+    /// Time units of the record.
     pub duration: f64,
     /// One line on how the class was decided.
     pub why: String,
@@ -95,9 +107,11 @@ impl Classification {
         }
     }
 
+    /// Returns to the section per period, for a periodic orbit.
     pub fn period_k(&self) -> Option<usize> {
         self.periodic.as_ref().map(|o| o.k)
     }
+    /// The period in time units, for a periodic orbit.
     pub fn period(&self) -> Option<f64> {
         self.periodic.as_ref().map(|o| o.period)
     }

@@ -14,14 +14,18 @@ use crate::params::Params;
 /// A Floquet multiplier.
 #[derive(Clone, Copy, Debug, Serialize, PartialEq)]
 pub struct Multiplier {
+    /// Real part.
     pub re: f64,
+    /// Imaginary part.
     pub im: f64,
+    /// Modulus.
     pub abs: f64,
 }
 
 /// A periodic orbit of the flow, `k` returns to the section x1 = 0, x2 > 0.
 #[derive(Clone, Debug, Serialize)]
 pub struct PeriodicOrbit {
+    /// Returns to the section in one period.
     pub k: usize,
     /// Period (time units).
     pub period: f64,
@@ -152,8 +156,11 @@ pub fn periodic_orbit(
 /// master runs on `orbit`.
 #[derive(Clone, Debug, Serialize)]
 pub struct ConditionalFloquet {
+    /// The error monodromy's multipliers.
     pub multipliers: Vec<Multiplier>,
+    /// `ln|μ| / T` of each multiplier, per time unit, largest first.
     pub exponents: [f64; 3],
+    /// The master's period, in time units.
     pub period: f64,
 }
 

@@ -30,6 +30,7 @@ impl Superblock {
         }
     }
 
+    /// Data bytes the superblock carries.
     pub fn data_len(&self) -> usize {
         self.data_len
     }
@@ -169,6 +170,7 @@ pub struct Unpacker {
 }
 
 impl Unpacker {
+    /// An empty unpacker of `bits`-bit labels.
     pub fn new(bits: u8) -> Self {
         Self {
             bits: bits as u32,

@@ -96,6 +96,7 @@ impl PayloadDecoder {
         d
     }
 
+    /// The parameters the payload was sent with.
     pub fn params(&self) -> PayloadParams {
         self.params
     }
@@ -110,6 +111,7 @@ impl PayloadDecoder {
         self.expected - self.stats.symbols
     }
 
+    /// What the decode has seen and repaired so far.
     pub fn stats(&self) -> DecodeStats {
         self.stats
     }

@@ -27,6 +27,7 @@ pub struct PayloadEncoder {
 }
 
 impl PayloadEncoder {
+    /// An encoder for a payload with `params`.
     pub fn new(params: PayloadParams) -> Self {
         let depth = params.depth() as usize;
         Self {
@@ -42,6 +43,7 @@ impl PayloadEncoder {
         }
     }
 
+    /// The parameters it encodes with.
     pub fn params(&self) -> PayloadParams {
         self.params
     }
@@ -51,6 +53,7 @@ impl PayloadEncoder {
         self.total
     }
 
+    /// Whether no byte was pushed yet.
     pub fn is_empty(&self) -> bool {
         self.total == 0
     }

@@ -87,36 +87,75 @@ pub const DEFAULT_DEPTH: u16 = 64;
 /// What the payload codec refused.
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum PayloadError {
+    /// Bits per symbol outside 1 to [`MAX_BITS_PER_SYMBOL`].
     #[error("{bits} bits per symbol is out of range (1 to {MAX_BITS_PER_SYMBOL})")]
-    BitsPerSymbol { bits: u8 },
+    BitsPerSymbol {
+        /// The bits per symbol asked for.
+        bits: u8,
+    },
+    /// An interleaver depth outside 1 to [`MAX_DEPTH`].
     #[error("interleaver depth {depth} is out of range (1 to {MAX_DEPTH})")]
-    Depth { depth: u16 },
+    Depth {
+        /// The depth asked for, in codewords.
+        depth: u16,
+    },
+    /// A codeword with more than [`RS_T`] byte errors; the decode ends
+    /// there.
     #[error(
         "payload block beyond repair: superblock {superblock}, codeword {codeword} (data bytes from {offset}) has more than {RS_T} byte errors"
     )]
     Unrepairable {
+        /// The superblock's index, from 0.
         superblock: u64,
+        /// The codeword's index in its superblock, from 0.
         codeword: usize,
+        /// The offset in the payload of the codeword's first data byte.
         offset: u64,
     },
+    /// More symbols pushed than the payload's length calls for.
     #[error("payload has {extra} more symbols than its {expected} (length {len} bytes)")]
     TooManySymbols {
+        /// Symbols past the last one expected.
         extra: usize,
+        /// Symbols the payload has in all.
         expected: u64,
+        /// The payload's length, in bytes.
         len: u64,
     },
+    /// The decode finished before all the payload's symbols arrived.
     #[error("payload incomplete: {missing} of its {expected} symbols missing (length {len} bytes)")]
     Incomplete {
+        /// Symbols that did not arrive.
         missing: u64,
+        /// Symbols the payload has in all.
         expected: u64,
+        /// The payload's length, in bytes.
         len: u64,
     },
+    /// Symbols pushed to a decoder that has already failed.
     #[error("the payload decoder already failed ({why}); nothing more is decoded")]
-    Failed { why: String },
+    Failed {
+        /// The first failure.
+        why: String,
+    },
+    /// Not even one bit per symbol keeps the codeword failure rate at or
+    /// under the target ([`theory::choose_bits_per_symbol`]).
     #[error("no bits per symbol reach a block error of {target:e} at a noise floor of {floor:e}")]
-    NoRateFits { floor: f64, target: f64 },
+    NoRateFits {
+        /// The noise std, on the levels' scale of -1 to +1.
+        floor: f64,
+        /// The codeword failure probability asked for.
+        target: f64,
+    },
+    /// A noise floor or target that is not finite and positive, or a
+    /// margin that is not finite.
     #[error("{what} = {value} is not a finite positive number")]
-    NotPositive { what: &'static str, value: f64 },
+    NotPositive {
+        /// What the value is (`noise floor`, …).
+        what: &'static str,
+        /// The value.
+        value: f64,
+    },
 }
 
 /// The payload's shape: what the link header will carry.
@@ -127,6 +166,8 @@ pub struct PayloadParams {
 }
 
 impl PayloadParams {
+    /// Checks `bits_per_symbol` (1 to [`MAX_BITS_PER_SYMBOL`]) and `depth`
+    /// (1 to [`MAX_DEPTH`] codewords).
     pub fn new(bits_per_symbol: u8, depth: u16) -> Result<Self, PayloadError> {
         if !(1..=MAX_BITS_PER_SYMBOL).contains(&bits_per_symbol) {
             return Err(PayloadError::BitsPerSymbol {
@@ -142,10 +183,12 @@ impl PayloadParams {
         })
     }
 
+    /// Bits carried by each PAM symbol.
     pub fn bits_per_symbol(&self) -> u8 {
         self.bits_per_symbol
     }
 
+    /// Interleaver depth: codewords in a full superblock.
     pub fn depth(&self) -> u16 {
         self.depth
     }

@@ -21,6 +21,8 @@ pub struct Pam {
 }
 
 impl Pam {
+    /// The Gray `2^bits`-level alphabet; `bits` from 1 to
+    /// [`MAX_BITS_PER_SYMBOL`].
     pub fn new(bits: u8) -> Result<Self, PayloadError> {
         if !(1..=MAX_BITS_PER_SYMBOL).contains(&bits) {
             return Err(PayloadError::BitsPerSymbol { bits });
@@ -35,6 +37,7 @@ impl Pam {
         })
     }
 
+    /// Bits per symbol.
     pub fn bits(&self) -> u8 {
         self.bits
     }
