@@ -9,10 +9,13 @@ use crate::params::Params;
 pub struct MasterMap {
     prop: Propagator,
     q: Quant,
+    /// The state `[x1, x2, x3]`, x2 as the wire carries it.
     pub x: [f64; 3],
 }
 
 impl MasterMap {
+    /// The oscillator with parameters `p`, `h` time units per sample, from
+    /// `x0` (its x2 quantised by `q`).
     pub fn new(p: Params, h: f64, q: Quant, x0: [f64; 3]) -> MasterMap {
         let mut x = x0;
         x[1] = q.apply(x[1]);
@@ -37,11 +40,17 @@ pub enum Coupling {
     /// The paper's controller sampled and held: `u = beta e2` on x3' for
     /// the whole sample. Faithful for small dt; diverges once |beta| dt is
     /// large (at dt = 0.4, beta = -10 does).
-    Held { beta: f64 },
+    Held {
+        /// The controller gain on e2.
+        beta: f64,
+    },
     /// Designed on the discrete map: after the free step, `y -= l e2`
     /// (feedback from the same single error state, injected into all three
     /// states); see [`super::design_coupling`].
-    Injection { l: [f64; 3] },
+    Injection {
+        /// The gains on e2 subtracted from y1, y2 and y3.
+        l: [f64; 3],
+    },
 }
 
 impl std::fmt::Display for Coupling {
@@ -65,6 +74,7 @@ pub struct SlaveMap {
     prop: Propagator,
     coupling: Coupling,
     q: Quant,
+    /// The state `[y1, y2, y3]`, y2 as the wire carries it.
     pub y: [f64; 3],
 }
 
@@ -74,6 +84,8 @@ impl SlaveMap {
         SlaveMap::with_coupling(p, Coupling::Held { beta }, h, q, y0)
     }
 
+    /// The oscillator with parameters `p`, `dt` time units per sample and
+    /// `coupling`, from `y0` (its y2 quantised by `q`).
     pub fn with_coupling(
         p: Params,
         coupling: Coupling,
@@ -91,6 +103,7 @@ impl SlaveMap {
         }
     }
 
+    /// How the error corrects this oscillator.
     pub fn coupling(&self) -> Coupling {
         self.coupling
     }
@@ -124,7 +137,9 @@ pub fn coupled_step(m: &mut MasterMap, s: &mut SlaveMap) {
 /// Transmitter: for each message sample, emit `[x2, x_k + m]` and advance.
 #[derive(Clone, Debug)]
 pub struct Transmitter {
+    /// The oscillator.
     pub master: MasterMap,
+    /// The state the message is added to.
     pub mask: MaskState,
 }
 
@@ -156,7 +171,9 @@ impl Transmitter {
 /// advance the slave with the received sync.
 #[derive(Clone, Debug)]
 pub struct Receiver {
+    /// The oscillator.
     pub slave: SlaveMap,
+    /// The state the message was added to.
     pub mask: MaskState,
 }
 

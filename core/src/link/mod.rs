@@ -42,23 +42,28 @@ pub use scale::{
 /// Which state carries the message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum MaskState {
+    /// x1 carries the message.
     X1,
+    /// x3 carries the message.
     X3,
 }
 
 impl MaskState {
+    /// The state's index in `[x1, x2, x3]`.
     pub fn index(&self) -> usize {
         match self {
             MaskState::X1 => 0,
             MaskState::X3 => 2,
         }
     }
+    /// The state's number: 1 or 3.
     pub fn number(&self) -> u8 {
         match self {
             MaskState::X1 => 1,
             MaskState::X3 => 3,
         }
     }
+    /// The state numbered `n` (1 or 3).
     pub fn from_number(n: u8) -> Option<MaskState> {
         match n {
             1 => Some(MaskState::X1),
@@ -66,6 +71,7 @@ impl MaskState {
             _ => None,
         }
     }
+    /// The state named `x1` or `x3` (or `1`, `3`).
     pub fn parse(s: &str) -> Option<MaskState> {
         match s {
             "x1" | "1" => Some(MaskState::X1),
@@ -84,10 +90,16 @@ pub enum Quant {
     F32,
     /// 16-bit PCM: `center + round((v - center) / scale * 32767) * scale / 32767`,
     /// clamped to ±32767 steps.
-    Pcm16 { scale: f64, center: f64 },
+    Pcm16 {
+        /// Full scale: code ±32767 stands for `center ± scale`.
+        scale: f64,
+        /// The value of code 0.
+        center: f64,
+    },
 }
 
 impl Quant {
+    /// `v` as the wire carries it.
     #[inline(always)]
     pub fn apply(&self, v: f64) -> f64 {
         match *self {

@@ -45,29 +45,41 @@ pub fn default_carrier_hz(fs: f64) -> f64 {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Design {
     /// The injection gain designed on the map, error decay `sigma`.
-    Injection { sigma: f64 },
+    Injection {
+        /// The error's designed decay rate, per time unit (poles at
+        /// `exp(-sigma dt)`, …).
+        sigma: f64,
+    },
     /// The paper's held `u = beta e2`.
-    Held { beta: f64 },
+    Held {
+        /// The controller gain on e2.
+        beta: f64,
+    },
 }
 
 /// The derived quantities of one link (see the module doc).
 #[derive(Clone, Debug)]
 pub struct LinkPlan {
+    /// The key's parameters.
     pub params: Params,
     /// Sample rate (Hz).
     pub fs: f64,
+    /// The frequency (Hz) x2's `carrier_nu` is placed at.
     pub carrier_hz: f64,
     /// The frequency of x2 placed at the carrier (cycles per time unit):
     /// [`rms_frequency`], or the key file's `carrier_nu`.
     pub carrier_nu: f64,
     /// Time units per sample.
     pub dt: f64,
+    /// The coupling asked for.
     pub design: Design,
+    /// The receiver's coupling, as built from `design`.
     pub coupling: Coupling,
     /// The receiver map's conditional exponent (per time unit).
     pub cle: f64,
     /// Samples of pure chaos before the message.
     pub lead_in: u64,
+    /// The attractor's statistics on the link's own map.
     pub stats: AttractorStats,
 }
 

@@ -107,6 +107,7 @@ impl Propagator {
         self.n
     }
 
+    /// The oscillator's parameters.
     pub fn params(&self) -> &Params {
         &self.p
     }

@@ -18,8 +18,12 @@ pub const HEADROOM: f64 = 1.25;
 /// these scales are computed.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct FullScale {
+    /// Full scale of the sync signal x2 around 0, with headroom.
     pub sync: f64,
+    /// Centre of the masked signal's range.
     pub masked_center: f64,
+    /// Half-range of the masked signal around `masked_center`: the
+    /// attractor's with headroom, plus the message's peak.
     pub masked: f64,
 }
 
@@ -39,10 +43,15 @@ impl FullScale {
 /// Statistics of the attractor seen through the link's own map.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct AttractorStats {
+    /// Mean of x1, x2, x3.
     pub mean: [f64; 3],
+    /// Standard deviation of x1, x2, x3.
     pub std: [f64; 3],
+    /// RMS of x1, x2, x3.
     pub rms: [f64; 3],
+    /// Smallest x1, x2, x3 seen.
     pub min: [f64; 3],
+    /// Largest x1, x2, x3 seen.
     pub max: [f64; 3],
 }
 
