@@ -73,10 +73,12 @@ impl Fir {
         Ok(Fir { h })
     }
 
+    /// Filter length (odd).
     pub fn taps(&self) -> usize {
         self.h.len()
     }
 
+    /// Group delay in samples, `(taps - 1) / 2`.
     pub fn delay(&self) -> usize {
         (self.h.len() - 1) / 2
     }
@@ -137,6 +139,7 @@ pub struct FirStream {
 }
 
 impl FirStream {
+    /// A stream through `fir`, nothing pushed yet.
     pub fn new(fir: Fir) -> FirStream {
         let n = fir.h.len();
         FirStream {
@@ -160,6 +163,8 @@ impl FirStream {
         dot(&self.hist[self.pos..self.pos + n], &self.fir.h)
     }
 
+    /// Filters the next samples; appends their output, delayed by
+    /// [`Fir::delay`] samples, to `out` (the first `delay` inputs give none).
     pub fn push(&mut self, x: &[f64], out: &mut Vec<f64>) {
         let d = self.fir.delay() as u64;
         for &v in x {
@@ -172,6 +177,8 @@ impl FirStream {
         }
     }
 
+    /// Appends the last `delay` outputs (the input padded with zeros), so the
+    /// output is as long as the input.
     pub fn finish(&mut self, out: &mut Vec<f64>) {
         while self.emitted < self.seen {
             let y = self.one(0.0);

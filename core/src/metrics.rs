@@ -62,12 +62,18 @@ pub struct Scores {
     pub snr_db: Option<f64>,
     /// `None` also when identical (every frame would sit at the clamp).
     pub seg_snr_db: Option<f64>,
+    /// Pearson correlation of the recovery with the reference.
     pub correlation: Option<f64>,
     /// Audio: every sample equals the reference's, bit for bit.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub identical_to_reference: Option<bool>,
+    /// Text or bytes: bits that differ from the reference's
+    /// ([`bit_errors`]).
     pub bit_errors: Option<u64>,
+    /// Text or bytes: bits the errors are counted over.
     pub bits: Option<u64>,
+    /// Text: whether its integrity check passed (the text frame's CRC, or
+    /// a payload's digest).
     pub text_crc_ok: Option<bool>,
 }
 
@@ -101,6 +107,7 @@ impl StreamMetrics {
         m
     }
 
+    /// Adds the next samples of both signals (over their common length).
     pub fn push(&mut self, reference: &[f64], recovered: &[f64]) {
         for (&r, &y) in reference.iter().zip(recovered) {
             self.n += 1;
@@ -134,6 +141,7 @@ impl StreamMetrics {
             bin.1 += 1;
         }
     }
+    /// Samples scored so far.
     pub fn samples(&self) -> u64 {
         self.n
     }
@@ -158,12 +166,14 @@ impl StreamMetrics {
             ..Scores::default()
         }
     }
+    /// As [`snr_db`], over the samples so far.
     pub fn snr_db(&self) -> f64 {
         if self.s == 0.0 {
             return f64::NAN;
         }
         10.0 * (self.s / self.e).log10()
     }
+    /// As [`seg_snr_db`], over the whole frames so far.
     pub fn seg_snr_db(&self) -> f64 {
         if self.frames == 0 || self.bins.is_empty() {
             return f64::NAN;
@@ -179,6 +189,7 @@ impl StreamMetrics {
         }
         sum / n as f64
     }
+    /// As [`correlation`], over the samples so far.
     pub fn correlation(&self) -> f64 {
         let n = self.n as f64;
         if self.n == 0 {

@@ -65,6 +65,8 @@ pub struct Reference {
 }
 
 impl Reference {
+    /// The reference integrator of `p`'s free oscillator (sub-steps of at most
+    /// 0.01 time units).
     pub fn new(p: &Params) -> Reference {
         // The augmented [[A, d], [0, 0]] of each mode.
         let aug = |m: Mode| {

@@ -8,6 +8,8 @@
 
 use crate::error::CoreError;
 
+/// The frame's first 16 bits (sent big-endian, most significant bit
+/// first).
 pub const PREAMBLE: u16 = 0xC3A5;
 /// Longest text accepted (bytes), checked before allocating.
 pub const MAX_TEXT_BYTES: usize = 1 << 20;
@@ -61,6 +63,8 @@ pub struct Symbols {
 }
 
 impl Symbols {
+    /// The symbols of `text`'s frame, `symbol_len` samples a bit; refuses a
+    /// `symbol_len` of 0 and a text longer than [`MAX_TEXT_BYTES`].
     pub fn new(text: &[u8], symbol_len: usize) -> Result<Symbols, CoreError> {
         if symbol_len == 0 {
             return Err(CoreError::BadText {
@@ -79,6 +83,7 @@ impl Symbols {
         self.framed.len() * 8 * self.symbol_len
     }
 
+    /// Whether there are no samples (never, for a frame).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -163,12 +168,16 @@ pub fn demodulate_bits(samples: &[f64], symbol_len: usize) -> Vec<u8> {
     s.bits()
 }
 
+/// A text frame as decoded: its bytes and what checked.
 #[derive(Clone, Debug, PartialEq)]
 pub struct DecodedText {
     /// All framed bytes as received (preamble .. CRC), for bit counting.
     pub raw: Vec<u8>,
+    /// The text's bytes, as many as the length field says.
     pub payload: Vec<u8>,
+    /// Whether the first 16 bits are [`PREAMBLE`].
     pub preamble_ok: bool,
+    /// Whether the CRC-32 over the length and the text matches the frame's.
     pub crc_ok: bool,
 }
 

@@ -181,6 +181,7 @@ pub const COMB_FIT_SAMPLES: usize = 1 << 17;
 pub struct Comb {
     /// Fundamental (cycles per sample).
     pub f0: f64,
+    /// Harmonics of `f0` in the comb.
     pub harmonics: usize,
     /// Fraction of the estimating signal's AC power the comb explains.
     pub explained: f64,

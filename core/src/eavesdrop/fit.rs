@@ -17,6 +17,7 @@ fn fit_failed(why: &str) -> CoreError {
 /// Parameters fitted to a sync signal.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct Fit {
+    /// The fitted parameters.
     pub params: Params,
     /// The integration constant: x1 = ∫x2 dt + offset.
     pub offset: f64,

@@ -52,11 +52,18 @@ pub struct Recording {
     pub dt: f64,
     /// Samples per second.
     pub sample_rate: f64,
+    /// Samples of carrier alone before the message.
     pub lead_in: u64,
+    /// Message samples after the lead-in.
     pub message_len: u64,
+    /// The message's gain: the masked signal is the masked state plus gain ×
+    /// message.
     pub msg_gain: f64,
+    /// The state the message is added to.
     pub mask: MaskState,
+    /// The sync signal x2, one value a sample.
     pub sync: Vec<f64>,
+    /// The masked signal, one value a sample.
     pub masked: Vec<f64>,
 }
 
@@ -69,6 +76,7 @@ impl Recording {
         r[lead..end].iter().map(|v| v / self.msg_gain).collect()
     }
 
+    /// `[sync, masked]` per sample, as a [`Receiver`] takes them.
     pub fn pairs(&self) -> Vec<[f64; 2]> {
         self.sync
             .iter()

@@ -197,11 +197,13 @@ pub const FOUND_REL: f64 = 1e-3;
 /// What [`multi_start`] did.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct MultiStart {
+    /// Seed of the key draws.
     pub seed: u64,
     /// Most keys it would draw (`--fit-starts`).
     pub max_starts: usize,
     /// Keys drawn before it stopped.
     pub starts: usize,
+    /// Batches of up to [`BATCH`] draws run.
     pub batches: usize,
     /// Draws whose receiver gain could not be designed (no lock, unbounded).
     pub undesignable: usize,
@@ -211,7 +213,9 @@ pub struct MultiStart {
     pub found: bool,
     /// RMS of the receiver's sync error with the key found.
     pub sync_error: f64,
+    /// The key with the lowest sync error found.
     pub params: Params,
+    /// Wall-clock seconds the search took.
     pub elapsed_s: f64,
 }
 

@@ -39,7 +39,10 @@ pub const MAX_NORM_STEP: f64 = 4.0;
 /// as for x1 and y1 here.
 #[derive(Clone, Debug)]
 pub struct Pwa<const D: usize> {
+    /// The augmented `D × D` matrix of each mode, indexed by mode bits
+    /// (affine offsets in the last column).
     pub modes: Vec<SMatrix<f64, D, D>>,
+    /// The switching states: bit `j` of a mode is state `switches[j]`'s side.
     pub switches: Vec<usize>,
 }
 
@@ -142,6 +145,7 @@ impl<const D: usize> Pwa<D> {
 /// A located crossing of a switching surface.
 #[derive(Clone, Copy, Debug)]
 pub struct Crossing<const D: usize> {
+    /// When, on the flow's clock (time units).
     pub t: f64,
     /// Index into [`Pwa::switches`].
     pub switch: usize,
@@ -155,7 +159,9 @@ pub struct Crossing<const D: usize> {
 /// in this direction.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StopAt {
+    /// Index into [`Pwa::switches`].
     pub switch: usize,
+    /// From the `< 0` side to the `>= 0` side.
     pub upward: bool,
 }
 
@@ -376,9 +382,11 @@ impl<const D: usize> Flow<D> {
         Ok(self)
     }
 
+    /// The look interval (time units): how far one [`Flow::step`] goes.
     pub fn h(&self) -> f64 {
         self.h
     }
+    /// Time since the start (time units).
     pub fn t(&self) -> f64 {
         self.t
     }
@@ -386,6 +394,7 @@ impl<const D: usize> Flow<D> {
     pub fn state(&self) -> &[f64] {
         &self.z.as_slice()[..D - 1]
     }
+    /// The current mode's bits (see [`Pwa`]).
     pub fn mode(&self) -> usize {
         self.mode
     }
@@ -393,9 +402,12 @@ impl<const D: usize> Flow<D> {
     pub fn crossings(&self) -> u64 {
         self.crossings
     }
+    /// The tangent block's map since the start, saltations included (identity
+    /// without a block).
     pub fn tangent(&self) -> &Matrix3<f64> {
         &self.tangent
     }
+    /// The tangent block, to re-orthonormalise or reset.
     pub fn tangent_mut(&mut self) -> &mut Matrix3<f64> {
         &mut self.tangent
     }
