@@ -46,9 +46,16 @@ pub fn default_carrier_hz(fs: f64) -> f64 {
 pub enum Design {
     /// The injection gain designed on the discrete map with error decay
     /// `sigma` per time unit (`chaomask-rx --sigma`).
-    Injection { sigma: f64 },
+    Injection {
+        /// The error's designed decay rate, per time unit (poles at
+        /// `exp(-sigma dt)`, …).
+        sigma: f64,
+    },
     /// The paper's `u = beta e2`, sampled and held (`chaomask-rx --beta`).
-    Held { beta: f64 },
+    Held {
+        /// The controller gain on e2.
+        beta: f64,
+    },
 }
 
 impl std::fmt::Display for Design {
@@ -65,21 +72,26 @@ impl std::fmt::Display for Design {
 /// The derived quantities of one link (see the module doc).
 #[derive(Clone, Debug)]
 pub struct LinkPlan {
+    /// The key's parameters.
     pub params: Params,
     /// Sample rate (Hz).
     pub fs: f64,
+    /// The frequency (Hz) x2's `carrier_nu` is placed at.
     pub carrier_hz: f64,
     /// The frequency of x2 placed at the carrier (cycles per time unit):
     /// [`rms_frequency`], or the key file's `carrier_nu`.
     pub carrier_nu: f64,
     /// Time units per sample.
     pub dt: f64,
+    /// The coupling asked for.
     pub design: Design,
+    /// The receiver's coupling, as built from `design`.
     pub coupling: Coupling,
     /// The receiver map's conditional exponent (per time unit).
     pub cle: f64,
     /// Samples of pure chaos before the message.
     pub lead_in: u64,
+    /// The attractor's statistics on the link's own map.
     pub stats: AttractorStats,
     /// The key file's initial state: the master starts exactly there.
     /// Without one it starts seeded around [`BASE_STATE`]
