@@ -324,7 +324,8 @@ impl Model {
     }
 }
 
-/// `4.7 us`, `23.5 us`, `1.2 ms`, `3.0 s`.
+/// Three decimals in the largest unit under the value: `4.700 us`,
+/// `23.500 us`, `1.200 ms`, `3.000 s`.
 pub fn fmt_seconds(s: f64) -> String {
     let a = s.abs();
     if !s.is_finite() {

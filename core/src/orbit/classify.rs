@@ -115,7 +115,8 @@ impl Classification {
     pub fn period(&self) -> Option<f64> {
         self.periodic.as_ref().map(|o| o.period)
     }
-    /// `periodic (period-4, T = 25.96)`, `chaotic (λ1 = 0.061)`.
+    /// `periodic (period-4, T = 25.9627 time units)`, `chaotic (largest
+    /// Lyapunov exponent +0.0687 per time unit)`.
     pub fn summary(&self) -> String {
         match (&self.class, &self.periodic, &self.lyapunov) {
             (OrbitClass::Periodic, Some(o), _) => {
