@@ -14,7 +14,9 @@ pub enum CoreError {
         known: String,
     },
     /// A parameter name [`crate::Params::perturbed`] does not know.
-    #[error("unknown parameter `{name}` (known: a_neg or a, a_pos, b, c, u_neg or u1, u_pos or u0)")]
+    #[error(
+        "unknown parameter `{name}` (known: a_neg or a, a_pos, b, c, u_neg or u1, u_pos or u0)"
+    )]
     UnknownParameter {
         /// The name given.
         name: String,

@@ -40,7 +40,7 @@ pub use chaomask_channel::shutdown::os_shutdown;
 pub use error::{Result, RxError};
 use lock::{Crc32Note, LockTracker};
 pub use outcome::{Evidence, Outcome, failed_name};
-pub use report::RxReport;
+pub use report::{RxReport, Trace};
 use report::{format_report, print_stdout};
 use sink::Sink;
 
@@ -134,6 +134,10 @@ pub struct RxArgs {
     /// the stream carries (its name is not the user's).
     #[arg(skip)]
     pub output_is_stdout_spool: bool,
+    /// Keep the receiver's per-sample trace in the report (the report
+    /// command's pictures), not a flag.
+    #[arg(skip)]
+    pub record_trace: bool,
     /// Seed for the slave's initial state (printed).
     #[arg(long, default_value_t = 2)]
     pub seed: u64,
@@ -690,6 +694,7 @@ async fn receive(
     // Samples that arrived again (duplicates, overlaps) and were ignored.
     let mut overlapped = 0u64;
     let mut out = Vec::new();
+    let mut trace = args.record_trace.then(Trace::default);
     let mut e2 = Vec::new();
     let mut end = None;
     loop {
@@ -725,6 +730,10 @@ async fn receive(
                         )));
                     }
                     receiver.skip(gap);
+                    if let Some(t) = trace.as_mut() {
+                        t.unmasked.resize(t.unmasked.len() + gap as usize, f64::NAN);
+                        t.e2.resize(t.e2.len() + gap as usize, f64::NAN);
+                    }
                     sink.gap(expected, gap)?;
                     lock.gap(first);
                     lost += gap;
@@ -748,6 +757,10 @@ async fn receive(
                 out.resize(pairs.len(), 0.0);
                 e2.resize(pairs.len(), 0.0);
                 receiver.process_into(pairs, &mut out, &mut e2);
+                if let Some(t) = trace.as_mut() {
+                    t.unmasked.extend_from_slice(&out);
+                    t.e2.extend_from_slice(&e2);
+                }
                 lock.push(first, &e2);
                 sink.push(first, &out)?;
                 expected = first + pairs.len() as u64;
@@ -963,6 +976,7 @@ async fn receive(
         elapsed_s: elapsed,
         realtime_factor: expected as f64 / fs / elapsed.max(1e-9),
         notes: notes.into_iter().chain(finished.notes).collect(),
+        trace,
     })
 }
 

@@ -60,6 +60,20 @@ pub struct RxReport {
     pub elapsed_s: f64,
     pub realtime_factor: f64,
     pub notes: Vec<String>,
+    /// The receiver's unmasked state and sync error, sample by sample,
+    /// when the caller asked for them (`RxArgs::record_trace`; the report
+    /// plots them). Not part of the JSON.
+    #[serde(skip)]
+    pub trace: Option<Trace>,
+}
+
+/// What the receiver computed at every sample of one run: its unmasked
+/// state (`y_k` less nothing: the message and the residual) and its sync
+/// error e2 = y2 − x2. A gap (UDP loss) is NaN in both.
+#[derive(Debug, Clone, Default)]
+pub struct Trace {
+    pub unmasked: Vec<f64>,
+    pub e2: Vec<f64>,
 }
 
 /// What an audio reception's scores are of: the output as its file holds

@@ -11,7 +11,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use chaomask_channel::{Endpoint, MessageKind, RecvOptions};
-use chaomask_core::link::{Quant, Receiver, SlaveMap, receiver_start};
 use chaomask_rx::{RxArgs, RxReport};
 use clap::Parser;
 
@@ -84,6 +83,8 @@ pub(super) fn receive(
     }
     let mut args = RxArgs::try_parse_from(argv).context("the receiver's flags")?;
     args.model = a.model.clone();
+    // The pictures plot this very run's unmasked state and sync error.
+    args.record_trace = true;
     let endpoint = Endpoint::parse(&from)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -101,22 +102,17 @@ pub(super) fn receive(
         std::future::pending(),
     ))?;
     let file = report.output.as_ref().map(PathBuf::from);
-
-    let (coupling, _) = chaomask_rx::coupling_for(&a.beta, None, h.design, &model.params, h.dt)?;
-    let mut rx = Receiver {
-        slave: SlaveMap::with_coupling(
-            model.params,
-            coupling,
-            h.dt,
-            Quant::None,
-            receiver_start(a.seed),
-        ),
-        mask: t.mask,
-    };
-    let pairs = t.pairs();
-    let mut unmasked = vec![0.0; pairs.len()];
-    let mut e2 = vec![0.0; pairs.len()];
-    rx.process_into(&pairs, &mut unmasked, &mut e2);
+    let mut report = report;
+    let trace = report
+        .trace
+        .take()
+        .context("the receiver kept no trace of its run")?;
+    anyhow::ensure!(
+        trace.e2.len() == t.sync.len(),
+        "the receiver's trace has {} samples, the transmission {}",
+        trace.e2.len(),
+        t.sync.len()
+    );
     Ok(Received {
         // In words, without the gain's values (derived from the key).
         coupling: match a.beta.as_str() {
@@ -125,7 +121,7 @@ pub(super) fn receive(
         },
         report,
         file,
-        e2,
-        unmasked,
+        e2: trace.e2,
+        unmasked: trace.unmasked,
     })
 }
