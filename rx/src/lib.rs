@@ -8,7 +8,9 @@
 //! - [`RxArgs`]: the flags (clap).
 //! - [`sink`]: where recovered samples go: a WAV at the original rate and
 //!   depth (streamed), or decoded text; scoring against a reference.
-//! - [`run`]: the receive loop (tokio, one thread).
+//! - [`run`]: a reception from the flags (tokio, one thread); the steps
+//!   of one (open, set up, frames, end, outcome, publish, report) are in
+//!   `reception`.
 //! - [`outcome`]: what a reception came to and its exit code.
 //! - [`report`]: the measurements, the human summary and the
 //!   "listening" line.
@@ -21,28 +23,24 @@ pub mod error;
 mod lock;
 pub mod outcome;
 pub mod payload;
+mod reception;
 pub mod report;
 pub mod sink;
 
 use std::io::Write;
 use std::path::PathBuf;
-use std::time::Instant;
 
-use chaomask_channel::{
-    Endpoint, Frame, FrameReceiver, Header, LinkDesign, RecvOptions, WireFormat,
-};
+use chaomask_channel::{Endpoint, LinkDesign, RecvOptions, WireFormat};
 use chaomask_cli::ModelArgs;
 use chaomask_core::Params;
-use chaomask_core::link::{Coupling, MaskState, Quant, Receiver, SlaveMap};
+use chaomask_core::link::Coupling;
 use clap::Parser;
 
 pub use chaomask_channel::shutdown::os_shutdown;
 pub use error::{Result, RxError};
-use lock::{Crc32Note, LockTracker};
 pub use outcome::{Evidence, Outcome, failed_name};
 pub use report::{RxReport, Trace};
 use report::{format_report, print_stdout};
-use sink::Sink;
 
 /// Receive and unmask a message.
 #[derive(Parser, Debug, Clone)]
@@ -491,27 +489,6 @@ fn run_to_stdout(args: &RxArgs) -> Result<RxReport> {
     Ok(report)
 }
 
-/// A note when the header's message gain puts the message's full scale
-/// under one step of the wire (16-bit: the masked channel's step; floats:
-/// the rounding of a carrier of unit size, about what x1 and x3 are): the
-/// recovered message is then mostly the wire's rounding. A transmitter of
-/// this project refuses such a level; another one, or a hand-made
-/// header, may not.
-fn gain_under_the_wire(h: &Header) -> Option<String> {
-    let step = match h.wire {
-        WireFormat::Pcm16 { masked_scale, .. } => masked_scale / 32767.0,
-        WireFormat::F32 => f64::from(f32::EPSILON),
-        WireFormat::F64 => f64::EPSILON,
-    };
-    (h.msg_gain.abs() < step).then(|| {
-        format!(
-            "the header's message gain {:e} is under one step of the {} wire ({step:.1e}): the message sits below what the wire resolves, and what comes back is mostly its rounding",
-            h.msg_gain,
-            h.wire.name()
-        )
-    })
-}
-
 /// The receiver's coupling from `--beta` / `--sigma` and the header's
 /// design: by default exactly the coupling the transmitter sized its
 /// lead-in for; any other choice is honoured, with the mismatch named.
@@ -583,407 +560,7 @@ pub async fn receive_until(
     shutdown: impl std::future::Future<Output = String>,
 ) -> Result<RxReport> {
     tokio::select! {
-        r = receive(args, endpoint, opts, params, model, opener) => r,
+        r = reception::receive(args, endpoint, opts, params, model, opener) => r,
         why = shutdown => Err(RxError::Stopped(why)),
-    }
-}
-
-async fn receive(
-    args: &RxArgs,
-    endpoint: &Endpoint,
-    opts: &RecvOptions,
-    params: Params,
-    model: String,
-    opener: Option<payload::Opener>,
-) -> Result<RxReport> {
-    let (mut rxch, bound) = FrameReceiver::bind_with(endpoint, opts, &audio::options(args))
-        .await
-        .map_err(|source| match endpoint {
-            // A file's errors name the file already.
-            Endpoint::File { .. } => RxError::Channel(source),
-            _ => RxError::Endpoint {
-                endpoint: args.from.clone(),
-                source,
-            },
-        })?;
-    // The report names the address actually bound (port 0 asks the OS).
-    let from = match bound {
-        Some(a) => format!("{}://{a}", endpoint.scheme()),
-        None => args.from.clone(),
-    };
-    if bound.is_some() {
-        // On stderr, so that stdout is the report alone (`--json | jq`).
-        report::announce(&from);
-    }
-    audio::announce(&rxch)?;
-    let header: Header = match rxch.recv().await.map_err(RxError::NoStream)? {
-        Some(Frame::Header(h)) => h,
-        Some(other) => {
-            return Err(RxError::protocol(format!(
-                "the stream did not start with a header (got {})",
-                frame_name(&other)
-            )));
-        }
-        None => return Err(RxError::EmptyStream),
-    };
-    // Timed from the header on: waiting for the sender to connect is not
-    // the receiver's work.
-    let t0 = Instant::now();
-    let mask = MaskState::from_number(header.masked_state).ok_or_else(|| {
-        RxError::protocol(format!(
-            "header names masked state {} (expected 1 or 3)",
-            header.masked_state
-        ))
-    })?;
-    let thr = args
-        .sync_threshold
-        .unwrap_or_else(|| default_threshold(&header.wire));
-    let y0 = chaomask_core::link::receiver_start(args.seed);
-    let (coupling, mismatch) =
-        coupling_for(&args.beta, args.sigma, header.design, &params, header.dt)?;
-    args.verbosity.detail(format_args!(
-        "chaomask-rx: stream: {}",
-        report::stream_line(&header, &coupling, thr)
-    ));
-    if let Some(m) = &mismatch
-        && args.verbosity.normal()
-    {
-        eprintln!("warning: {m}");
-    }
-    let mut receiver = Receiver {
-        slave: SlaveMap::with_coupling(params, coupling, header.dt, Quant::None, y0),
-        mask,
-    };
-    let (post, post_note) = match &args.postfilter {
-        Some(band) => {
-            let (fir, note) = sink::parse_band(band, header.sample_rate as f64)?;
-            (Some(fir), note)
-        }
-        None => (None, None),
-    };
-    if let Some(p) = args
-        .output
-        .as_deref()
-        .filter(|_| !args.output_is_stdout_spool)
-    {
-        checks::check_output_for(&header.kind, p)?;
-    }
-    let mut sink = Sink::new(
-        &header,
-        args.output.as_deref(),
-        args.reference.as_deref(),
-        args.force,
-        post,
-        payload::PayloadOptions {
-            opener,
-            keep_ciphertext: args.keep_ciphertext.clone(),
-        },
-    )?;
-    let mut lock = LockTracker {
-        thr,
-        lead_in: header.lead_in,
-        ..LockTracker::default()
-    };
-    let mut crc = Crc32Note::default();
-    let mut running_crc = chaomask_channel::Crc::new();
-    let total = header.lead_in + header.message_len.unwrap_or(0);
-    let (mut expected, mut frames, mut lost) = (0u64, 0u64, 0u64);
-    // Samples that carried data: what silence, CPU and disk are bounded by.
-    let mut received = 0u64;
-    let mut gaps = 0u64;
-    // Samples that arrived again (duplicates, overlaps) and were ignored.
-    let mut overlapped = 0u64;
-    let mut out = Vec::new();
-    let mut trace = args.record_trace.then(Trace::default);
-    let mut e2 = Vec::new();
-    let mut end = None;
-    loop {
-        let next = rxch.recv().await.map_err(|source| RxError::Broken {
-            received: expected,
-            total,
-            source,
-        })?;
-        let Some(frame) = next else { break };
-        match frame {
-            Frame::Header(_) => {
-                return Err(RxError::protocol("a second header arrived mid-stream"));
-            }
-            Frame::End(e) => {
-                end = Some(e);
-                break;
-            }
-            Frame::Data(d) => {
-                frames += 1;
-                let mut pairs: &[[f64; 2]] = &d.pairs;
-                let mut first = d.first_sample;
-                if first > expected && rxch.in_order() {
-                    return Err(RxError::protocol(format!(
-                        "frames out of order: a frame starts at sample {first} where sample {expected} was next (this transport delivers in order: the sender skipped or swapped frames)"
-                    )));
-                }
-                if first > expected {
-                    let gap = first - expected;
-                    if gap > max_gap(received) || first > total {
-                        return Err(RxError::protocol(format!(
-                            "frame claims to start at sample {first}, {gap} samples after the last one (at most {} may be missing after {received} received, of {total} planned)",
-                            max_gap(received).min(total.saturating_sub(expected))
-                        )));
-                    }
-                    receiver.skip(gap);
-                    if let Some(t) = trace.as_mut() {
-                        t.unmasked.resize(t.unmasked.len() + gap as usize, f64::NAN);
-                        t.e2.resize(t.e2.len() + gap as usize, f64::NAN);
-                    }
-                    sink.gap(expected, gap)?;
-                    lock.gap(first);
-                    lost += gap;
-                    gaps += 1;
-                    crc.broken = true;
-                } else if first < expected {
-                    // Overlap (a duplicate the transport let through): keep
-                    // the new part. The stream CRC still covers exactly the
-                    // samples used, in order, so it is still checked: a
-                    // duplicate must not switch it off.
-                    let skip = (expected - first).min(pairs.len() as u64) as usize;
-                    pairs = &pairs[skip..];
-                    first += skip as u64;
-                    overlapped += skip as u64;
-                }
-                if pairs.is_empty() {
-                    continue;
-                }
-                running_crc.update(d.format, pairs);
-                received += pairs.len() as u64;
-                out.resize(pairs.len(), 0.0);
-                e2.resize(pairs.len(), 0.0);
-                receiver.process_into(pairs, &mut out, &mut e2);
-                if let Some(t) = trace.as_mut() {
-                    t.unmasked.extend_from_slice(&out);
-                    t.e2.extend_from_slice(&e2);
-                }
-                lock.push(first, &e2);
-                sink.push(first, &out)?;
-                expected = first + pairs.len() as u64;
-            }
-        }
-    }
-    let mut notes: Vec<String> = mismatch.into_iter().chain(post_note).collect();
-    match end {
-        Some(e) => {
-            if e.total_samples != total {
-                notes.push(format!(
-                    "end frame says {} samples, header planned {total}",
-                    e.total_samples
-                ));
-            }
-            if expected < total {
-                // A lost tail (or a sender that stopped short of its plan).
-                let tail = total - expected;
-                if tail <= max_gap(received) {
-                    sink.gap(expected, tail)?;
-                }
-                lost += tail;
-                crc.broken = true;
-            }
-            if !crc.broken && !matches!(endpoint, Endpoint::File { .. } | Endpoint::Audio { .. }) {
-                crc.ok = Some(running_crc.value() == e.crc32);
-            }
-        }
-        None => {
-            if matches!(endpoint, Endpoint::Udp { .. }) {
-                notes.push(
-                    "the end frame never arrived (lost); stopped after the idle timeout".into(),
-                );
-                if expected < total {
-                    let tail = total - expected;
-                    if tail <= max_gap(received) {
-                        sink.gap(expected, tail)?;
-                    }
-                    lost += tail;
-                }
-            } else {
-                return Err(RxError::Truncated {
-                    received: expected,
-                    total,
-                });
-            }
-        }
-    }
-    if overlapped > 0 {
-        notes.push(format!(
-            "{overlapped} samples arrived again and were ignored (the first copy is used)"
-        ));
-    }
-    if crc.ok == Some(false) {
-        notes.push("CRC mismatch: the samples were altered in transit".into());
-    }
-    // A transmission file's own checksums, per block.
-    let mut file_failed = false;
-    if let Some(fi) = rxch.file_integrity() {
-        if !fi.verified {
-            file_failed = true;
-            notes.push(
-                "the file carries no checksums (written before they existed, or rewritten by another program): its samples cannot be verified".into(),
-            );
-        } else if let Some((from, to)) = fi.first_bad {
-            file_failed = true;
-            notes.push(format!(
-                "{} of {} blocks fail their checksum, the first at samples {from}..{to}: the file was altered",
-                fi.bad_blocks, fi.blocks
-            ));
-        }
-    }
-    let udp = rxch.udp_stats();
-    let mut finished = sink.finish(max_gap(received))?;
-    let elapsed = t0.elapsed().as_secs_f64();
-    let fs = header.sample_rate as f64;
-    let sync_time_s = match lock.last_unlocked_lead {
-        None => Some(0.0),
-        Some(n) if lock.locked_at_message == Some(true) => Some((n + 1) as f64 / fs),
-        Some(_) => None,
-    };
-    if lock.locked_at_message == Some(false) {
-        notes.push(format!(
-            "the receiver had not locked (|e2| >= {thr:e}) when the message started: wrong key, beta, or too short a lead-in"
-        ));
-    }
-    if let Some(note) = gain_under_the_wire(&header) {
-        notes.push(note);
-    }
-    if let Some(n) = lock.diverged_at {
-        notes.push(format!(
-            "the receiver diverged at sample {n} ({:.4} s): |e2| was not finite or above {:e} (a sync signal of infinities, NaN or huge values)",
-            n as f64 / fs,
-            lock::DIVERGED_E2
-        ));
-    }
-    let resync: Vec<f64> = lock.resyncs.iter().map(|&n| n as f64 / fs).collect();
-    let status = Evidence {
-        received,
-        lost,
-        crc_failed: crc.ok == Some(false) || file_failed,
-        text_failed: finished.scores.text_crc_ok == Some(false),
-        locked: lock.locked_at_message == Some(true),
-        diverged: lock.diverged_at.is_some(),
-        payload: finished.payload.as_ref().map(|p| p.verdict),
-    }
-    .outcome();
-    if let Some(p) = &finished.payload
-        && p.verdict == payload::Verdict::Ok
-        && (lost > 0 || crc.ok == Some(false) || file_failed)
-    {
-        notes.push(format!(
-            "the payload decoded whole{} despite the damage above: the error correction repaired it",
-            if p.authenticated == Some(true) {
-                " and age authenticated it"
-            } else {
-                ""
-            }
-        ));
-    }
-    let is_payload = finished.payload.is_some();
-    // The ciphertext, like the output, only from a good reception.
-    let kept_ciphertext = match (finished.ciphertext.take(), &args.keep_ciphertext) {
-        (Some(c), Some(path)) if status == Outcome::Ok => {
-            c.commit(path, args.force)?;
-            Some(path.clone())
-        }
-        _ => None,
-    };
-    if let Some(p) = finished.payload.as_mut()
-        && kept_ciphertext.is_none()
-    {
-        p.ciphertext = None;
-    }
-    // Only a good reception is written under the name asked for.
-    let written = match (finished.output.take(), &args.output) {
-        (Some(o), Some(path)) if status == Outcome::Ok => {
-            o.commit(path, args.force)?;
-            Some(path.clone())
-        }
-        (Some(o), Some(path)) if args.keep_failed && !is_payload => {
-            let kept = failed_name(path);
-            o.commit(&kept, args.force)?;
-            notes.push(format!(
-                "kept the failed reception as {} (--keep-failed)",
-                kept.display()
-            ));
-            Some(kept)
-        }
-        (_, Some(path)) if is_payload => {
-            notes.push(format!(
-                "nothing written to {}: the reception failed ({}); a payload is written only whole (--keep-failed does not apply)",
-                path.display(),
-                status.describe(),
-            ));
-            None
-        }
-        (_, Some(path)) => {
-            notes.push(format!(
-                "nothing written to {}: the reception failed ({}); --keep-failed keeps it as {}",
-                path.display(),
-                status.describe(),
-                failed_name(path).display()
-            ));
-            None
-        }
-        (_, None) => None,
-    };
-    Ok(RxReport {
-        status,
-        exit_code: status.code(),
-        samples_received: received,
-        from,
-        model,
-        beta: match coupling {
-            Coupling::Held { beta } => Some(beta),
-            Coupling::Injection { .. } => None,
-        },
-        coupling: coupling.to_string(),
-        seed: args.seed,
-        kind: header.kind.name().to_string(),
-        masked_state: header.masked_state,
-        sample_rate: header.sample_rate,
-        dt: header.dt,
-        wire: header.wire.name().to_string(),
-        lead_in: header.lead_in,
-        samples: expected,
-        message_samples: header.message_len.unwrap_or(0),
-        frames,
-        frames_lost: udp.map(|u| u.lost_frames).unwrap_or(0),
-        samples_lost: lost,
-        duplicates: udp.map(|u| u.duplicates).unwrap_or(0),
-        reordered: udp.map(|u| u.reordered).unwrap_or(0),
-        ignored_datagrams: udp.map(|u| u.foreign + u.strays).unwrap_or(0),
-        gaps,
-        resync_max_s: resync.iter().copied().reduce(f64::max),
-        resync_mean_s: (!resync.is_empty())
-            .then(|| resync.iter().sum::<f64>() / resync.len() as f64),
-        sync_threshold: thr,
-        sync_time_s,
-        locked_at_message: lock.locked_at_message.unwrap_or(false),
-        residual_e2_rms: if lock.e2_n > 0 {
-            (lock.e2_sum2 / lock.e2_n as f64).sqrt()
-        } else {
-            0.0
-        },
-        residual_e2_max: lock.e2_max,
-        crc_ok: crc.ok,
-        scores: finished.scores,
-        scored: finished.scored,
-        payload: finished.payload,
-        output: written.map(|p| p.display().to_string()),
-        elapsed_s: elapsed,
-        realtime_factor: expected as f64 / fs / elapsed.max(1e-9),
-        notes: notes.into_iter().chain(finished.notes).collect(),
-        trace,
-    })
-}
-
-fn frame_name(f: &Frame) -> &'static str {
-    match f {
-        Frame::Header(_) => "a header",
-        Frame::Data(_) => "a data frame",
-        Frame::End(_) => "an end frame",
     }
 }
