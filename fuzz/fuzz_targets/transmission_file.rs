@@ -38,6 +38,7 @@ fuzz_target!(|data: &[u8]| {
             Frame::Header(h) => {
                 assert_eq!(frames, 1, "a Header after the first frame");
                 h.validate().expect("the reader yields a valid header");
+                crc = Crc::with_header(&h);
             }
             Frame::Data(d) => {
                 assert!(frames > 1, "Data before the Header");
@@ -53,7 +54,7 @@ fuzz_target!(|data: &[u8]| {
                 assert!(frames > 1, "End before the Header");
                 assert_eq!(e.total_samples, samples, "End counts the samples");
                 assert_eq!(e.total_frames, seq, "End counts the Data frames");
-                assert_eq!(e.crc32, crc.value(), "End's CRC covers the samples read");
+                assert_eq!(e.crc32, crc.value(), "End's CRC covers the header and the samples read");
                 ended = true;
             }
         }

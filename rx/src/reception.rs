@@ -243,7 +243,7 @@ impl Stream {
                 ..LockTracker::default()
             },
             crc: Crc32Note::default(),
-            running_crc: Crc::new(),
+            running_crc: Crc::with_header(header),
             total: header.lead_in + header.message_len.unwrap_or(0),
             expected: 0,
             frames: 0,

@@ -174,10 +174,11 @@ fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {
     p
 }
 
-/// `n` samples of sync and masked values, with their stream CRC.
+/// `n` samples of sync and masked values, with the stream CRC they make
+/// under the header `claim(n - 100)`.
 fn samples_and_crc(n: usize, value: f64) -> (Vec<Frame>, u32) {
     let mut frames = Vec::new();
-    let mut crc = Crc::new();
+    let mut crc = Crc::with_header(&claim(n as u64 - 100));
     for (seq, first) in (0..n).step_by(2048).enumerate() {
         let mut f = data(first as u64, 2048.min(n - first));
         if let Frame::Data(d) = &mut f {
@@ -284,6 +285,20 @@ fn altered_or_malformed_streams_exit_5_on_every_transport() {
         stream.extend(frames);
         stream.push(end_with(8192, 4, crc ^ 1));
         crafted(via, &stream, dir.path()).is(via, "stream CRC", 5, Some("integrity"));
+        // The header altered on the way (its message gain, as one flipped
+        // bit does: 0.01 to 1.2e308) and every sample intact: the stream
+        // CRC covers the header too, so this is integrity as well (it
+        // used to be `ok`, with a silent output).
+        let (frames, crc) = samples_and_crc(8192, 0.1);
+        let mut stream = vec![Frame::Header(chaomask_channel::Header {
+            msg_gain: 1.19e308,
+            ..claim(8192 - 100)
+        })];
+        stream.extend(frames);
+        stream.push(end_with(8192, 4, crc));
+        let got = crafted(via, &stream, dir.path());
+        got.is(via, "altered header", 5, Some("integrity"));
+        assert_eq!(got.json["crc_ok"], false, "{via:?}: {}", got.json);
     }
     // Files: a flipped bit in the header chunk, in the checksum chunk, and
     // in a sample (the block checksums).

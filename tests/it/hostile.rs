@@ -244,7 +244,7 @@ fn header_claims_cost_nothing_until_data_backs_them() {
 #[test]
 fn a_duplicated_frame_does_not_switch_the_crc_off() {
     let (a, b) = (data(0, 4096), data(4096, 4096));
-    let mut crc = chaomask_channel::Crc::new();
+    let mut crc = chaomask_channel::Crc::with_header(&claim(8192 - 100));
     for f in [&a, &b] {
         if let Frame::Data(d) = f {
             crc.update(d.format, &d.pairs);
@@ -1429,22 +1429,22 @@ fn a_message_gain_under_the_wires_step_is_noted() {
         Frame::Data(d) => Frame::Data(Data { seq: 1, ..d }),
         f => f,
     };
-    let mut crc = chaomask_channel::Crc::new();
-    for f in [&a, &b] {
-        if let Frame::Data(d) = f {
-            crc.update(d.format, &d.pairs);
-        }
-    }
-    let end = Frame::End(End {
-        total_samples: 8192,
-        total_frames: 2,
-        crc32: crc.value(),
-    });
     for (gain, noted) in [(1e-9, true), (0.01, false)] {
         let h = Header {
             msg_gain: gain,
             ..claim(8192 - 100)
         };
+        let mut crc = chaomask_channel::Crc::with_header(&h);
+        for f in [&a, &b] {
+            if let Frame::Data(d) = f {
+                crc.update(d.format, &d.pairs);
+            }
+        }
+        let end = Frame::End(End {
+            total_samples: 8192,
+            total_frames: 2,
+            crc32: crc.value(),
+        });
         let (_, err, j, _, _) = feed(&raw(&[Frame::Header(h), a.clone(), b.clone(), end.clone()]));
         let notes = j["notes"].to_string();
         assert_eq!(

@@ -296,7 +296,7 @@ fn rx_facing_garbage_wrong_version_or_a_cut_stream_errors_without_panic() {
     let (code, err) = raw_client(b"CMSK\x07\x01\x10\x00\x00\x00");
     assert_eq!(code, Some(5), "{err}");
     assert!(err.contains('7') && err.contains("version"), "{err}");
-    let (code, err) = raw_client(b"CMSK\x03\x02\xff\xff\xff\x7f");
+    let (code, err) = raw_client(b"CMSK\x04\x02\xff\xff\xff\x7f");
     assert_eq!(code, Some(5), "{err}");
     assert!(!err.contains("panicked"), "{err}");
     // A valid header, then the connection closes mid-stream: exit 4

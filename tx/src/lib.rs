@@ -331,7 +331,7 @@ async fn stream(
     let n_frame = args.frame_pairs;
     let mut msg = Vec::with_capacity(n_frame);
     let mut pairs = vec![[0.0; 2]; n_frame];
-    let mut crc = Crc::new();
+    let mut crc = Crc::with_header(&plan.header);
     let (mut sent, mut seq) = (0u64, 0u64);
     let pace = match (args.realtime, args.pace, endpoint) {
         (true, _, _) => Some(1.0),

@@ -364,6 +364,7 @@ impl AnalogDecoder {
             fits: [fl, fr],
         });
         self.frames.push_back(Frame::Header(h.clone()));
+        self.crc = Crc::with_header(&h);
         self.header = Some((h, scale));
         self.state = State::Payload {
             next: start,

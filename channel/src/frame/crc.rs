@@ -1,11 +1,15 @@
-//! [`Crc`]: the running CRC-32 over a stream's pairs that `End::crc32`
-//! carries.
+//! [`Crc`]: the running CRC-32 over a stream's header and pairs that
+//! `End::crc32` carries.
 
-use super::{Data, SampleKind};
+use super::{Data, Frame, Header, SampleKind};
 
-/// Running CRC-32 over a stream's pairs, so `End::crc32` can be checked.
+/// Running CRC-32 over a stream's header and pairs, so `End::crc32` can be
+/// checked.
 ///
-/// Feed it every Data frame in sequence order. Each value is first rounded
+/// Start it from the stream's header ([`Crc::with_header`]: the header
+/// frame's bytes as [`Frame::encode`] writes them, so that a header
+/// altered in transit fails the check too; wire version 4), then feed it
+/// every Data frame in sequence order. Each value is first rounded
 /// to the frame's [`SampleKind`] (exactly what the receiver decodes), then
 /// hashed as its `f64` little-endian bytes, `sync` before `masked`. Because
 /// it hashes values rather than frames, how the stream is chunked does not
@@ -16,8 +20,18 @@ pub struct Crc {
 }
 
 impl Crc {
+    /// A CRC over nothing yet (the transports' tests feed samples alone).
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A stream's CRC, started from its header.
+    pub fn with_header(header: &Header) -> Self {
+        let mut buf = bytes::BytesMut::new();
+        Frame::Header(header.clone()).encode(&mut buf);
+        let mut crc = Self::default();
+        crc.hasher.update(&buf);
+        crc
     }
 
     /// Feeds `pairs` as they look after travelling as `kind`.

@@ -2,7 +2,7 @@
 //! [`Frame::encode`] / [`Frame::decode`] on [`bytes`], shared by the TCP
 //! codec, single UDP datagrams and the WAV file's `cmsk` chunk.
 //!
-//! # Byte layout (version 3, everything little-endian)
+//! # Byte layout (version 4, everything little-endian)
 //!
 //! Every frame is a 10-byte prefix followed by a payload:
 //!
@@ -53,7 +53,9 @@
 //!
 //! Version 2 added `design` (the contract between the transmitter's
 //! lead-in and the receiver's coupling); version 3 the digital payload
-//! (bytes under the chaos, [`PayloadInfo`]).
+//! (bytes under the chaos, [`PayloadInfo`]); version 4 put the header
+//! under the End frame's CRC ([`Crc::with_header`]), so that a header
+//! altered on the way fails it.
 //!
 //! **Data** payload (24 + count · 2 · width bytes):
 //!
@@ -92,7 +94,7 @@ mod tests;
 pub use crc::Crc;
 
 /// The wire version this build speaks.
-pub const VERSION: u8 = 3;
+pub const VERSION: u8 = 4;
 /// Every frame starts with these four bytes.
 pub const MAGIC: [u8; 4] = *b"CMSK";
 /// Bytes before the payload: magic, version, type, payload length.
@@ -413,7 +415,8 @@ pub struct Data {
     pub pairs: Vec<[f64; 2]>,
 }
 
-/// Stream trailer: totals and a CRC over every pair (see [`Crc`]).
+/// Stream trailer: totals and a CRC over the header and every pair (see
+/// [`Crc`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct End {
     pub total_samples: u64,

@@ -242,7 +242,7 @@ fn garbage_is_rejected_at_the_first_byte() {
 
 #[test]
 fn oversize_is_rejected_before_the_payload_arrives() {
-    let mut buf = BytesMut::from(&b"CMSK\x03\x02"[..]);
+    let mut buf = BytesMut::from(&b"CMSK\x04\x02"[..]);
     buf.put_u32_le(u32::MAX);
     assert_eq!(
         Frame::decode(&mut buf),
@@ -255,12 +255,12 @@ fn oversize_is_rejected_before_the_payload_arrives() {
 
 #[test]
 fn unknown_type_and_bad_lengths_are_errors() {
-    let mut buf = BytesMut::from(&b"CMSK\x03\x09"[..]);
+    let mut buf = BytesMut::from(&b"CMSK\x04\x09"[..]);
     assert_eq!(
         Frame::decode(&mut buf),
         Err(FrameError::UnknownFrameType { ty: 9 })
     );
-    let mut buf = BytesMut::from(&b"CMSK\x03\x03"[..]);
+    let mut buf = BytesMut::from(&b"CMSK\x04\x03"[..]);
     buf.put_u32_le(3);
     buf.put_slice(&[0; 3]);
     assert!(matches!(
@@ -509,7 +509,7 @@ proptest! {
         len in any::<u32>(),
         rest in proptest::collection::vec(any::<u8>(), 0..512),
     ) {
-        let mut buf = BytesMut::from(&b"CMSK\x03"[..]);
+        let mut buf = BytesMut::from(&b"CMSK\x04"[..]);
         buf.put_u8(ty);
         buf.put_u32_le(len);
         buf.put_slice(&rest);

@@ -389,12 +389,12 @@ impl FileReceiver {
         Ok(FileReceiver {
             path: path.to_path_buf(),
             input,
+            crc: Crc::with_header(&header),
             pending_header: Some(header),
             wire,
             pairs_left: pairs,
             next_sample: 0,
             seq: 0,
-            crc: Crc::new(),
             done: false,
             raw: Vec::with_capacity(FILE_FRAME_PAIRS * block),
             integrity: FileIntegrity {

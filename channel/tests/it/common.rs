@@ -59,7 +59,7 @@ pub fn data_frames(total: u64, per_frame: usize, format: SampleKind) -> Vec<Data
 /// The whole stream: Header, the Data frames, and an End with their CRC.
 pub fn stream(wire: WireFormat, total: u64, per_frame: usize) -> Vec<Frame> {
     let data = data_frames(total, per_frame, wire.sample_kind());
-    let mut crc = Crc::new();
+    let mut crc = Crc::with_header(&header(wire));
     for d in &data {
         crc.update_frame(d);
     }

@@ -55,7 +55,10 @@ async fn a_stream_round_trips_exactly() {
         let got = timeout(LIMIT, receive_all(&mut rx)).await.unwrap().unwrap();
         sender.await.unwrap().unwrap();
         assert_eq!(got.len(), frames.len());
-        let mut crc = Crc::new();
+        let Some(Frame::Header(h)) = got.first() else {
+            panic!("no Header first")
+        };
+        let mut crc = Crc::with_header(h);
         for (g, f) in got.iter().zip(&frames) {
             match (g, f) {
                 (Frame::Data(g), Frame::Data(f)) => {
@@ -151,7 +154,7 @@ async fn wrong_version_is_rejected_with_both_versions() {
 
 #[tokio::test]
 async fn oversized_frame_is_rejected_before_it_arrives() {
-    let mut bytes = b"CMSK\x03\x02".to_vec();
+    let mut bytes = b"CMSK\x04\x02".to_vec();
     bytes.extend_from_slice(&(64u32 << 20).to_le_bytes());
     let (mut rx, client) = feed_raw(bytes, false).await;
     let err = timeout(LIMIT, rx.recv()).await.unwrap().unwrap_err();

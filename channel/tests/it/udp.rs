@@ -121,7 +121,10 @@ async fn a_stream_round_trips_and_big_frames_are_split() {
         }
     );
     assert_eq!(got.first(), frames.first());
-    let mut crc = Crc::new();
+    let Some(Frame::Header(h)) = got.first() else {
+        panic!("no Header first")
+    };
+    let mut crc = Crc::with_header(h);
     let mut next = 0u64;
     for f in &got[1..got.len() - 1] {
         let Frame::Data(d) = f else { panic!("{f:?}") };

@@ -40,7 +40,10 @@ fn read(path: &Path) -> Result<Vec<Frame>, ChannelError> {
 /// Checks framing and returns all pairs read back.
 fn pairs_of(got: &[Frame], total: u64) -> Vec<[f64; 2]> {
     let mut all = Vec::new();
-    let mut crc = Crc::new();
+    let Some(Frame::Header(h)) = got.first() else {
+        panic!("{:?}", got.first())
+    };
+    let mut crc = Crc::with_header(h);
     for (i, f) in got[1..got.len() - 1].iter().enumerate() {
         let Frame::Data(d) = f else { panic!("{f:?}") };
         assert_eq!(d.seq, i as u64);
