@@ -83,6 +83,14 @@ pub enum RxError {
     Runtime(#[source] std::io::Error),
     #[error("writing the report")]
     Report(#[source] serde_json::Error),
+    /// The report could not be printed on stdout after the output was
+    /// written.
+    #[error("{} was written, but the report could not be printed on stdout", output.display())]
+    ReportNotPrinted {
+        output: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     /// The reception's report could not be written after its output was.
     #[error("{} was written, but not the report {}", output.display(), report.display())]
     ReportAfterOutput {

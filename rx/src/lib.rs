@@ -57,9 +57,10 @@ use report::{format_report, print_stdout};
         5  integrity: a CRC or checksum failed, or a frame broke the protocol\n  \
         6  not locked before the message (wrong key?), or the receiver diverged\n  \
         7  sealed payload: not for this --identity (or a wrong passphrase)\n\
-        On any code but 0 nothing is written to --output (see --keep-failed;\n\
-        a payload's bytes are never written unless they decoded whole and, sealed,\n\
-        age authenticated them)."
+        On codes 2-7 nothing is written to --output (see --keep-failed; a\n\
+        payload's bytes are never written unless they decoded whole and, sealed,\n\
+        age authenticated them). Code 1 after an output was written means only\n\
+        the report could not be written; the error names the output."
 )]
 pub struct RxArgs {
     /// Where to receive: tcp://HOST:PORT (listen), udp://HOST:PORT (bind),
@@ -315,8 +316,14 @@ fn emit(
         };
         if args.output.as_deref() == Some(std::path::Path::new("-")) {
             eprint!("{text}");
-        } else {
-            print_stdout(&text)?;
+        } else if let Err(e) = print_stdout(&text) {
+            return Err(match (&report.output, e) {
+                (Some(output), RxError::Stdout(source)) => RxError::ReportNotPrinted {
+                    output: output.into(),
+                    source,
+                },
+                (_, e) => e,
+            });
         }
     }
     Ok(())

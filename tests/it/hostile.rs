@@ -1454,3 +1454,49 @@ fn a_message_gain_under_the_wires_step_is_noted() {
         );
     }
 }
+
+/// A stdout that fails (a full disk) after the work is done: tx used to
+/// panic (exit 101) after writing its file, rx to exit 1 without saying
+/// that its output was written. Both now exit 1 naming what was made.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_failing_stdout_is_an_error_that_names_what_was_made() {
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    let t = dir.path().join("t.wav");
+    let full = || Stdio::from(std::fs::File::create("/dev/full").unwrap());
+    let o = Command::new(exe())
+        .args(["tx", "--text", "hi", "--to", &format!("file:{}", s(&t))])
+        .stdout(full())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("was made, but the report could not be printed"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(t.exists());
+    let out = dir.path().join("o.txt");
+    let o = Command::new(exe())
+        .args([
+            "rx",
+            "--from",
+            &format!("file:{}", s(&t)),
+            "--output",
+            &s(&out),
+        ])
+        .stdout(full())
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains(&format!(
+            "{} was written, but the report could not be printed",
+            s(&out)
+        )),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(std::fs::read_to_string(&out).unwrap(), "hi");
+}

@@ -72,6 +72,13 @@ pub enum TxError {
     /// input, checking the key): nothing was sent or written.
     #[error("stopped by {0} before the stream started: nothing was sent or written")]
     StoppedBeforeStream(String),
+    /// The transmission was made, but its report could not be printed.
+    #[error("the transmission to {to} was made, but the report could not be printed on stdout")]
+    ReportNotPrinted {
+        to: String,
+        #[source]
+        source: std::io::Error,
+    },
     #[error("starting the async runtime")]
     Runtime(#[source] std::io::Error),
     #[error("writing the report")]

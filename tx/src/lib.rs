@@ -254,11 +254,25 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
             why = &mut stop => Err(TxError::Stopped(why)),
         }
     })?;
-    if args.json {
-        let json = serde_json::to_string_pretty(&report).map_err(TxError::Report)?;
-        println!("{json}");
-    } else if args.verbosity.normal() {
-        print_report(&report);
+    let text = if args.json {
+        Some(serde_json::to_string_pretty(&report).map_err(TxError::Report)? + "\n")
+    } else {
+        args.verbosity.normal().then(|| format_report(&report))
+    };
+    if let Some(text) = text {
+        use std::io::Write as _;
+        // A closed pipe (`| head`) is not an error; a failing stdout is,
+        // after the transmission: say that it was made.
+        let mut out = std::io::stdout().lock();
+        match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+            Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
+                return Err(TxError::ReportNotPrinted {
+                    to: args.to.clone(),
+                    source: e,
+                });
+            }
+            _ => {}
+        }
     }
     Ok(report)
 }
@@ -460,30 +474,38 @@ impl SendBound<'_> {
     }
 }
 
-fn print_report(r: &TxReport) {
-    println!("chaomask-tx -> {}", r.to);
-    println!("  key: {}", r.model);
-    println!(
+/// The human report.
+fn format_report(r: &TxReport) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(s, "chaomask-tx -> {}", r.to);
+    let _ = writeln!(s, "  key: {}", r.model);
+    let _ = writeln!(
+        s,
         "  master x0 = [{:.5}, {:.5}, {:.5}] (seed {}); message under {} at {} dB",
         r.x0[0], r.x0[1], r.x0[2], r.seed, r.mask, r.level_db
     );
-    println!(
+    let _ = writeln!(
+        s,
         "  sample clock {} Hz, dt = {:.6} time units/sample (x2 at {:.6} cycles/unit -> {} Hz)",
         r.sample_rate, r.dt, r.carrier_nu, r.carrier_hz
     );
-    println!(
+    let _ = writeln!(
+        s,
         "  lead-in {} samples = {} (receiver map CLE {:.4}/unit with {})",
         r.lead_in,
         fmt_seconds(r.lead_in_s),
         r.link_cle,
         r.design
     );
-    println!(
+    let _ = writeln!(
+        s,
         "  sent {} samples ({} message) in {} frames, wire {}, crc32 {:08x}",
         r.total_samples, r.message_samples, r.frames, r.wire, r.crc32
     );
     if let Some(p) = &r.payload {
-        println!(
+        let _ = writeln!(
+            s,
             "  payload: {} bytes ({}{}), {} bits per symbol ({}), interleaver depth {}, {:.3} bits per sample",
             p.bytes,
             p.content,
@@ -501,20 +523,26 @@ fn print_report(r: &TxReport) {
             p.trial_symbol_error_rate,
             p.predicted_codeword_failure,
         ) {
-            println!(
+            let _ = writeln!(
+                s,
                 "  floor trial: recovery error RMS {f:.2e}, max {m:.2e} of the level full scale; symbol errors {ser:.1e} at {} bits, codeword failure {fail:.1e} expected",
                 p.bits_per_symbol
             );
         }
     }
     if let Some(id) = &r.stream_id {
-        println!("  UDP stream id {id} (chaomask-rx --stream-id {id} accepts only it)");
+        let _ = writeln!(
+            s,
+            "  UDP stream id {id} (chaomask-rx --stream-id {id} accepts only it)"
+        );
     }
     for n in &r.notes {
-        println!("  note: {n}");
+        let _ = writeln!(s, "  note: {n}");
     }
-    println!(
+    let _ = writeln!(
+        s,
         "  {:.3} s wall, {:.1}x real time",
         r.elapsed_s, r.realtime_factor
     );
+    s
 }
