@@ -246,10 +246,15 @@ fn finite(text: &str, want: &'static str) -> Result<f64, K> {
     }
 }
 
+/// Lowest SNR an `awgn` stage takes: noise 10^6 times the signal's
+/// power. Below it nothing of the signal is left to measure (at
+/// −1000 dB a receiver only scores clipping).
+pub const MIN_SNR_DB: f64 = -60.0;
+
 fn parse_snr(text: &str) -> Result<f64, K> {
-    const WANT: &str = "an SNR in dB (e.g. 30dB) or inf";
+    const WANT: &str = "an SNR in dB from -60dB up (e.g. 30dB), or inf";
     let v = number(strip_unit(text, "dB"), WANT)?;
-    if v == f64::NEG_INFINITY {
+    if v < MIN_SNR_DB {
         return Err(K::BadNumber {
             text: text.to_string(),
             want: WANT,

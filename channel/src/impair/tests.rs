@@ -159,6 +159,14 @@ fn rejects_each_bad_case_naming_the_part() {
     assert!(matches!(kind("gain:nan"), K::BadNumber { .. }));
     assert!(matches!(kind("dc:inf"), K::BadNumber { .. }));
     assert!(matches!(kind("awgn:-inf"), K::BadNumber { .. }));
+    // Noise a million times the signal is the floor: -1000 dB used to be
+    // taken, and the receiver scored pure clipping as `ok`.
+    let e = "awgn:masked=-1000dB".parse::<ImpairSpec>().unwrap_err();
+    assert!(
+        e.to_string().contains("-1000dB") && e.to_string().contains("-60dB"),
+        "{e}"
+    );
+    "awgn:masked=-60dB".parse::<ImpairSpec>().unwrap();
     assert!(matches!(kind("awgn:30dBm"), K::BadNumber { .. }));
     assert!(matches!(kind("quantize:-3"), K::NegativeBits { bits: -3 }));
     assert!(matches!(kind("quantize:33"), K::TooManyBits { bits: 33 }));
