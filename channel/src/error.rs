@@ -72,6 +72,9 @@ pub enum ChannelError {
     },
     #[error("{}: {what}", path.display())]
     Checksum { path: PathBuf, what: String },
+    /// A transmission file of 0 bytes: no stream in it.
+    #[error("{}: the file is empty: no stream in it", path.display())]
+    EmptyFile { path: PathBuf },
     #[error("{path}: WAV data would reach {bytes} bytes, beyond the 4 GiB RIFF limit")]
     WavTooLarge { path: PathBuf, bytes: u64 },
     #[error("{transport} cannot carry {what}")]

@@ -74,6 +74,11 @@ pub(crate) struct Chunks<'r, R> {
     seen: usize,
     /// The chunk last yielded, until its body is read.
     current: Option<Chunk>,
+    /// The file's length as its RIFF header declares it (8 + the size
+    /// field), once the preamble is read: a chunk running past the end of
+    /// a file shorter than this is a truncated file, in a file of this
+    /// length an altered size field.
+    riff_declared: u64,
 }
 
 impl<'r, R: Read + Seek> Chunks<'r, R> {
@@ -87,6 +92,20 @@ impl<'r, R: Read + Seek> Chunks<'r, R> {
             next: 0,
             seen: 0,
             current: None,
+            riff_declared: 0,
+        }
+    }
+
+    /// Why a chunk runs past the end of the file, from the RIFF header's
+    /// own size: cut short (truncated), or a size field altered.
+    fn overrun(&self) -> String {
+        if self.riff_declared > self.file_len {
+            format!(
+                "the file is truncated: its RIFF header declares {} bytes, {} are present",
+                self.riff_declared, self.file_len
+            )
+        } else {
+            "a chunk size was altered (the RIFF header declares the file's own length)".into()
         }
     }
 
@@ -128,8 +147,9 @@ impl<'r, R: Read + Seek> Chunks<'r, R> {
         self.next = self.pos + u64::from(len) + u64::from(len % 2);
         if &chunk.id != b"data" && u64::from(len) > available {
             return Ok(Err(format!(
-                "chunk \"{}\" declares {len} bytes but the file ends {available} bytes later",
-                chunk.name()
+                "chunk \"{}\" declares {len} bytes but the file ends {available} bytes later: {}",
+                chunk.name(),
+                self.overrun()
             )));
         }
         self.current = Some(chunk);
@@ -175,6 +195,8 @@ impl<'r, R: Read + Seek> Chunks<'r, R> {
         let mut riff = [0u8; 12];
         self.r.read_exact(&mut riff)?;
         (self.pos, self.next) = (12, 12);
+        self.riff_declared =
+            8 + u64::from(u32::from_le_bytes([riff[4], riff[5], riff[6], riff[7]]));
         Ok(match (&riff[..4], &riff[8..]) {
             (b"RIFF", b"WAVE") => Ok(()),
             (b"RIFX", _) => Err("big-endian RIFX WAV is not supported".into()),

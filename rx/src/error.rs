@@ -124,6 +124,7 @@ impl RxError {
             RxError::Protocol(_) => Outcome::Integrity,
             // A transmission file that does not open: cut short is
             // incomplete, damaged is integrity, as on the network.
+            RxError::Channel(ChannelError::EmptyFile { .. }) => Outcome::Nothing,
             RxError::Channel(source) if is_truncated(source) => Outcome::Incomplete,
             RxError::Channel(source) if is_malformed(source) => Outcome::Integrity,
             _ => return None,
@@ -157,6 +158,7 @@ fn is_truncated(e: &ChannelError) -> bool {
     match e {
         ChannelError::TruncatedWav { .. } => true,
         ChannelError::BadWav { why, .. } => why.contains("truncated"),
+        ChannelError::Checksum { what, .. } => what.contains("truncated"),
         _ => false,
     }
 }

@@ -255,12 +255,25 @@ fn lost_samples_exit_4_on_every_transport() {
     lossy.extend([&frames[0], &frames[2], &frames[3]].map(Frame::clone));
     lossy.push(end_with(8192, 4, crc));
     crafted(Via::Udp, &lossy, dir.path()).is(Via::Udp, "a lost frame", 4, Some("incomplete"));
-    // A file cut short.
+    // A file cut short, wherever the cut falls (in the preamble, the
+    // header chunk, the samples, the checksum chunk: a cut in the header
+    // chunk used to be integrity, 5); cut to nothing, nothing arrived.
     let speech = s(&sample("speech-16k-mono-s16.wav"));
     for (via, format) in [(Via::FileF32, "f32"), (Via::FilePcm16, "pcm16")] {
         let whole = file_bytes(dir.path(), format, &["--input", &speech]);
-        let cut = write(dir.path(), "cut.wav", &whole[..whole.len() / 2]);
-        rx_file(&cut, &[]).is(via, "truncated", 4, Some("incomplete"));
+        let at = |tag: &[u8]| whole.windows(4).position(|w| w == tag).unwrap();
+        for cut in [
+            5,
+            at(b"cmsk") + 20,
+            whole.len() / 2,
+            at(b"csum") + 12,
+            whole.len() - 1,
+        ] {
+            let f = write(dir.path(), "cut.wav", &whole[..cut]);
+            rx_file(&f, &[]).is(via, &format!("cut at {cut}"), 4, Some("incomplete"));
+        }
+        let f = write(dir.path(), "empty.wav", &[]);
+        rx_file(&f, &[]).is(via, "empty", 3, Some("nothing"));
     }
 }
 
@@ -307,6 +320,7 @@ fn altered_or_malformed_streams_exit_5_on_every_transport() {
         let whole = file_bytes(dir.path(), format, &["--input", &speech]);
         let at = |tag: &[u8]| whole.windows(4).position(|w| w == tag).unwrap();
         for (what, i) in [
+            ("header chunk's size", at(b"cmsk") + 5),
             ("header chunk", at(b"cmsk") + 20),
             ("checksum chunk", at(b"csum") + 12),
             ("a sample", at(b"data") + 8 + 40_000),

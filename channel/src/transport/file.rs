@@ -310,6 +310,11 @@ impl FileReceiver {
             source,
         };
         let (mut input, file_len) = riff::open(path).map_err(file_err)?;
+        if file_len == 0 {
+            return Err(ChannelError::EmptyFile {
+                path: path.to_path_buf(),
+            });
+        }
         let layout = match parse_until_data(&mut input, file_len) {
             Ok(Ok(l)) => l,
             Ok(Err(why)) => {
@@ -550,6 +555,12 @@ fn read_csum<R: Read + Seek>(
     let len = u64::from(u32::from_le_bytes([h[4], h[5], h[6], h[7]]));
     // Bounded by what the data implies, and by the file, before allocating.
     let want = CSUM_FIXED as u64 + 4 * pairs.div_ceil(FILE_FRAME_PAIRS as u64);
+    if len == want && at + 8 + len > file_len {
+        return Ok(Err(format!(
+            "the file is truncated inside its csum chunk ({len} bytes declared, {} left in the file)",
+            file_len.saturating_sub(at + 8)
+        )));
+    }
     if len != want || at + 8 + len > file_len {
         return Ok(Err(format!(
             "the csum chunk declares {len} bytes; {want} expected for {pairs} pairs, {} left in the file",
