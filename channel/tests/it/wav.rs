@@ -206,7 +206,7 @@ fn broken_and_foreign_files_are_rejected() {
     let good = good_file(d);
 
     let err = open_bytes(d, "empty.wav", b"");
-    assert!(matches!(err, ChannelError::BadWav { .. }), "{err}");
+    assert!(matches!(err, ChannelError::EmptyFile { .. }), "{err}");
     let err = open_bytes(d, "text.wav", b"this is not a wav file at all, no");
     assert!(
         err.to_string().contains("not a WAV file")
