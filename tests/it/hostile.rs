@@ -1500,3 +1500,28 @@ fn a_failing_stdout_is_an_error_that_names_what_was_made() {
     );
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "hi");
 }
+
+/// Standard input is named as such in errors, not by the spool's path
+/// (it used to read "/proc/self/fd/9: not a usable message WAV file").
+#[test]
+fn standard_input_is_named_in_errors() {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    let mut child = Command::new(exe())
+        .args(["tx", "--input", "-", "--quiet"])
+        .args(["--to", &format!("file:{}", s(&dir.path().join("t.wav")))])
+        .stdin(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child.stdin.take().unwrap().write_all(b"not a wav").unwrap();
+    let o = wait(child, HANG);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains("standard input: not a usable message WAV file"),
+        "{e}"
+    );
+    assert!(!e.contains("/proc/"), "{e}");
+}

@@ -82,6 +82,10 @@ pub struct TxArgs {
     /// List the sound-card devices (for audio:DEVICE) and exit.
     #[arg(long)]
     pub list_devices: bool,
+    /// What errors call `--input` (standard input, once spooled to a
+    /// file whose path means nothing to the user); not a flag.
+    #[arg(skip)]
+    pub input_name: Option<std::path::PathBuf>,
     #[command(flatten)]
     pub model: ModelArgs,
     /// State that carries the message: x1 or x3.
@@ -287,6 +291,7 @@ fn prepare_run(args: TxArgs) -> Result<(Option<chaomask_cli::Spool>, TxArgs, End
         let s = chaomask_cli::spool_stdin(MAX_STDIN_BYTES)?;
         let a = TxArgs {
             input: Some(s.path().to_path_buf()),
+            input_name: Some("standard input".into()),
             ..args
         };
         spool = Some(s);

@@ -102,7 +102,10 @@ pub fn prepare(args: &TxArgs, text: Option<Vec<u8>>) -> Result<Prepared> {
         .as_deref()
         .ok_or_else(|| TxError::usage("a payload needs --input FILE"))?;
     let input_err = |source| TxError::Input {
-        path: path.to_path_buf(),
+        path: args
+            .input_name
+            .clone()
+            .unwrap_or_else(|| path.to_path_buf()),
         source,
     };
     let mut file = File::open(path).map_err(input_err)?;

@@ -220,8 +220,26 @@ struct AudioScan {
     peak: f64,
 }
 
-fn scan_audio(path: &std::path::Path) -> Result<AudioScan> {
-    let mut r = MessageReader::open(path)?;
+/// The message WAV at `path`, named in errors as the user gave it
+/// (`standard input` for `--input -`).
+fn open_message(args: &TxArgs, path: &std::path::Path) -> Result<MessageReader> {
+    let name = args
+        .input_name
+        .clone()
+        .unwrap_or_else(|| path.to_path_buf());
+    let file =
+        std::fs::File::open(path).map_err(|source| chaomask_channel::ChannelError::File {
+            path: name.clone(),
+            source,
+        })?;
+    Ok(MessageReader::from_reader(
+        std::io::BufReader::with_capacity(64 * 1024, file),
+        name,
+    )?)
+}
+
+fn scan_audio(args: &TxArgs, path: &std::path::Path) -> Result<AudioScan> {
+    let mut r = open_message(args, path)?;
     let info = r.info();
     let mut buf = Vec::with_capacity(1 << 16);
     let (mut s2, mut peak, mut n) = (0.0f64, 0.0f64, 0u64);
@@ -331,7 +349,7 @@ impl TxPlan {
         }
         let (sel, audio) = match (&args.input, &args.text, &args.text_file) {
             (Some(_), None, None) if as_payload => (Sel::Payload, None),
-            (Some(path), None, None) => (Sel::Audio, Some(scan_audio(path)?)),
+            (Some(path), None, None) => (Sel::Audio, Some(scan_audio(args, path)?)),
             (None, Some(_), None) | (None, None, Some(_)) if args.symbol_len.is_some() => {
                 (Sel::Text, None)
             }
@@ -528,7 +546,7 @@ impl TxPlan {
             Sel::Audio => {
                 let a = audio.expect("audio scanned");
                 let path = args.input.as_ref().expect("audio path");
-                let reader = Box::new(MessageReader::open(path)?);
+                let reader = Box::new(open_message(args, path)?);
                 let resampler = if a.info.sample_rate != fs {
                     Some(Resampler::new(a.info.sample_rate, fs)?)
                 } else {
