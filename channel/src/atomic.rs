@@ -38,9 +38,21 @@ pub fn part_file(path: &Path, force: bool) -> Result<NamedTempFile, ChannelError
         use std::os::unix::fs::PermissionsExt;
         b.permissions(std::fs::Permissions::from_mode(0o666));
     }
+    if !dir.is_dir() {
+        // Said plainly: tempfile's own error names its random part file.
+        return Err(ChannelError::File {
+            path: path.to_path_buf(),
+            source: io::Error::new(
+                io::ErrorKind::NotFound,
+                format!("the folder {} does not exist", dir.display()),
+            ),
+        });
+    }
     b.tempfile_in(dir).map_err(|source| ChannelError::File {
         path: path.to_path_buf(),
-        source,
+        // tempfile's message names the random part file; the error's own
+        // kind and text without it.
+        source: io::Error::new(source.kind(), io::Error::from(source.kind()).to_string()),
     })
 }
 

@@ -564,17 +564,30 @@ pub const MAX_TIMEOUT_S: f64 = 604_800.0;
 pub fn timeout(name: &str, v: f64) -> Result<std::time::Duration> {
     if !(v.is_finite() && v > 0.0 && v <= MAX_TIMEOUT_S) {
         return Err(CliError::Flag(format!(
-            "{name} = {v} must be positive and at most {MAX_TIMEOUT_S} s (one week)"
+            "{name} = {} must be positive and at most {MAX_TIMEOUT_S} s (one week)",
+            show(v)
         )));
     }
     Ok(std::time::Duration::from_secs_f64(v))
+}
+
+/// A flag's value as an error shows it: as typed for everyday sizes, in
+/// exponent form beyond them (`1e308`, not 309 digits).
+pub fn show(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 || (1e-4..1e15).contains(&a) || !v.is_finite() {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
 }
 
 /// A finite-number check for flags, naming the flag.
 pub fn finite(name: &str, v: f64) -> Result<f64> {
     if !v.is_finite() {
         return Err(CliError::Flag(format!(
-            "{name} = {v} is not a finite number"
+            "{name} = {} is not a finite number",
+            show(v)
         )));
     }
     Ok(v)
@@ -599,6 +612,19 @@ mod tests {
             let e = timeout("--t", bad).unwrap_err().to_string();
             assert!(e.contains("--t"), "{e}");
         }
+    }
+
+    #[test]
+    fn huge_and_tiny_values_are_shown_in_exponent_form() {
+        assert_eq!(show(1e308), "1e308");
+        assert_eq!(show(-2.5e-9), "-2.5e-9");
+        assert_eq!(show(-30.0), "-30");
+        assert_eq!(show(0.5), "0.5");
+        assert_eq!(show(f64::INFINITY), "inf");
+        let e = timeout("--connect-timeout-s", 1e300)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("= 1e300 must"), "{e}");
     }
 
     #[test]

@@ -354,7 +354,8 @@ fn reception(args: &RxArgs) -> Result<RxReport> {
     if let Some(s) = args.sigma {
         if !(s.is_finite() && s > 0.0) {
             return Err(RxError::usage(format!(
-                "--sigma = {s} must be positive (per time unit)"
+                "--sigma = {} must be positive (per time unit)",
+                chaomask_cli::show(s)
             )));
         }
         if let Some(b) = fixed_beta {

@@ -1525,3 +1525,51 @@ fn standard_input_is_named_in_errors() {
     );
     assert!(!e.contains("/proc/"), "{e}");
 }
+
+/// Flags checked evenly: the payload's flags given with an audio message
+/// are refused (they were silently ignored), a huge value is shown in
+/// exponent form (it was printed with 309 digits), and a missing output
+/// folder is named (the error named tempfile's random part file).
+#[test]
+fn flags_are_checked_evenly_and_shown_plainly() {
+    let dir = tempfile::tempdir().unwrap();
+    let speech = s(&sample("speech-16k-mono-s16.wav"));
+    let to = format!("file:{}", s(&dir.path().join("t.wav")));
+    for (flag, value) in [
+        ("--depth", "0"),
+        ("--bits-per-symbol", "99"),
+        ("--symbol-len", "0"),
+    ] {
+        let o = run(&["tx", "--input", &speech, "--to", &to, flag, value]);
+        assert_eq!(o.status.code(), Some(1), "{flag}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(&format!("{flag} is for a text or a file")),
+            "{}",
+            stderr(&o)
+        );
+    }
+    let o = run(&["tx", "--input", &speech, "--to", &to, "--level-db", "1e308"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("--level-db = 1e308 is outside"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(stderr(&o).len() < 200, "{}", stderr(&o));
+    let missing = dir.path().join("no-such-folder").join("t.wav");
+    let o = run(&[
+        "tx",
+        "--text",
+        "hi",
+        "--to",
+        &format!("file:{}", s(&missing)),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr(&o).contains("no-such-folder does not exist"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!stderr(&o).contains(".part"), "{}", stderr(&o));
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}

@@ -289,7 +289,7 @@ impl TxPlan {
         if args.level_db > 20.0 || args.level_db < -200.0 {
             return Err(TxError::usage(format!(
                 "--level-db = {} is outside [-200, 20] dB",
-                args.level_db
+                chaomask_cli::show(args.level_db)
             )));
         }
         if args.frame_pairs == 0 || args.frame_pairs > 65_534 {
@@ -304,7 +304,8 @@ impl TxPlan {
             && !(x.is_finite() && (MIN_PACE..=MAX_PACE).contains(&x))
         {
             return Err(TxError::usage(format!(
-                "--pace = {x} must be between {MIN_PACE} and {MAX_PACE} times real time"
+                "--pace = {} must be between {MIN_PACE} and {MAX_PACE} times real time",
+                chaomask_cli::show(x)
             )));
         }
         let mask = MaskState::parse(&args.mask)
@@ -360,6 +361,28 @@ impl TxPlan {
                 ));
             }
         };
+        if matches!(sel, Sel::Audio) {
+            // The payload's and the analog text's flags mean nothing for
+            // audio: refused rather than silently ignored.
+            let given = [
+                (args.symbol_len.is_some(), "--symbol-len"),
+                (args.bits_per_symbol != "auto", "--bits-per-symbol"),
+                (
+                    args.depth != chaomask_core::payload::DEFAULT_DEPTH,
+                    "--depth",
+                ),
+            ];
+            if let Some((_, flag)) = given.iter().find(|(set, _)| *set) {
+                return Err(TxError::usage(format!(
+                    "{flag} is for a text or a file sent as a payload (--text, --as-bytes, --seal); the audio message {} takes none",
+                    args.input_name
+                        .as_deref()
+                        .or(args.input.as_deref())
+                        .map(|p| p.display().to_string())
+                        .unwrap_or_default()
+                )));
+            }
+        }
         let fs = match (args.rate, &audio) {
             (Some(r), _) => r,
             (None, Some(a)) => a.info.sample_rate,
@@ -388,7 +411,8 @@ impl TxPlan {
             Some(s) => {
                 if !(0.0..=3600.0).contains(&s) {
                     return Err(TxError::usage(format!(
-                        "--lead-in-s = {s} must be between 0 and 3600"
+                        "--lead-in-s = {} must be between 0 and 3600",
+                        chaomask_cli::show(s)
                     )));
                 }
                 Some((s * fs as f64).round() as u64)
