@@ -299,7 +299,7 @@ pub fn run(a: &DesignArgs) -> Result<()> {
                     held,
                     dt,
                     chaomask_core::link::plan::BASE_STATE,
-                    400.0f64.max(2000.0 * dt),
+                    link::cle_duration(dt),
                 )?,
                 held_spectra: link::discrete_error_spectra(&p, held, dt),
                 designed: c.to_string(),

@@ -78,8 +78,7 @@ pub fn design_coupling(p: &Params, dt: f64, sigma: f64) -> Result<(Coupling, f64
     let coupling = Coupling::Injection {
         l: [l[0], l[1], l[2]],
     };
-    let dur = 400.0f64.max(2000.0 * dt);
-    let cle = link_cle(p, coupling, dt, [0.1, 0.0, 0.0], dur)?;
+    let cle = link_cle(p, coupling, dt, super::plan::BASE_STATE, cle_duration(dt))?;
     if cle.is_nan() || cle >= 0.0 {
         return Err(CoreError::OutOfRange {
             what: "time units per sample".into(),
@@ -90,6 +89,13 @@ pub fn design_coupling(p: &Params, dt: f64, sigma: f64) -> Result<(Coupling, f64
         });
     }
     Ok((coupling, cle))
+}
+
+/// How long (time units) a link's conditional exponent is measured:
+/// 2000 samples, and never under 400 time units. The one rule the
+/// designed injection, the held coupling and `chaomask design` follow.
+pub fn cle_duration(dt: f64) -> f64 {
+    400.0f64.max(2000.0 * dt)
 }
 
 /// Largest conditional Lyapunov exponent of the *discrete* receiver map

@@ -28,7 +28,7 @@ pub mod propagator;
 pub mod scale;
 
 pub use design::{
-    DESIGN_SIGMA, design_coupling, discrete_error_spectra, lead_in_samples, link_cle,
+    DESIGN_SIGMA, cle_duration, design_coupling, discrete_error_spectra, lead_in_samples, link_cle,
     link_conditional_lyapunov, lock_samples, lock_starts,
 };
 pub use maps::{Coupling, MasterMap, Receiver, SlaveMap, Transmitter, coupled_step};

@@ -144,7 +144,7 @@ impl LinkPlan {
             Design::Injection { sigma } => design_coupling(params, dt, sigma)?,
             Design::Held { beta } => (
                 Coupling::Held { beta },
-                link_conditional_lyapunov(params, beta, dt, base, 500.0)?,
+                link_conditional_lyapunov(params, beta, dt, base, super::design::cle_duration(dt))?,
             ),
         };
         let lead_in = match lead_in {
