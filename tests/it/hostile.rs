@@ -875,7 +875,9 @@ fn has_part(dir: &std::path::Path) -> bool {
 fn signals_stop_tx_and_rx_and_leave_no_temporary_file() {
     use std::process::{Command, Stdio};
     let text = sample("message.txt");
-    for sig in ["INT", "TERM", "HUP"] {
+    // QUIT, USR1 and USR2 end a process by default too: they used to
+    // leave its temporary `.part` file behind.
+    for sig in ["INT", "TERM", "HUP", "QUIT", "USR1", "USR2"] {
         // tx writing a transmission file in real time.
         let dir = tempfile::tempdir().unwrap();
         let t = dir.path().join("t.wav");
