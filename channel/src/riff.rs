@@ -96,6 +96,12 @@ impl<'r, R: Read + Seek> Chunks<'r, R> {
         }
     }
 
+    /// The file's length as its RIFF header declares it (0 before the
+    /// preamble is read).
+    pub(crate) fn riff_declared(&self) -> u64 {
+        self.riff_declared
+    }
+
     /// Why a chunk runs past the end of the file, from the RIFF header's
     /// own size: cut short (truncated), or a size field altered.
     fn overrun(&self) -> String {
@@ -127,6 +133,9 @@ impl<'r, R: Read + Seek> Chunks<'r, R> {
         }
         let file_len = self.file_len;
         if self.next + 8 > file_len {
+            if self.riff_declared > file_len {
+                return Ok(Err(self.overrun()));
+            }
             return Ok(Err(format!(
                 "no data chunk before the end of the file at byte {file_len}"
             )));

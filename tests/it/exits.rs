@@ -264,8 +264,12 @@ fn lost_samples_exit_4_on_every_transport() {
         let at = |tag: &[u8]| whole.windows(4).position(|w| w == tag).unwrap();
         for cut in [
             5,
+            at(b"fmt ") + 4,
+            at(b"cmsk"),
             at(b"cmsk") + 20,
+            at(b"data") + 4,
             whole.len() / 2,
+            at(b"csum"),
             at(b"csum") + 12,
             whole.len() - 1,
         ] {
@@ -321,6 +325,7 @@ fn altered_or_malformed_streams_exit_5_on_every_transport() {
         let at = |tag: &[u8]| whole.windows(4).position(|w| w == tag).unwrap();
         for (what, i) in [
             ("header chunk's size", at(b"cmsk") + 5),
+            ("data chunk's size, made larger", at(b"data") + 7),
             ("header chunk", at(b"cmsk") + 20),
             ("checksum chunk", at(b"csum") + 12),
             ("a sample", at(b"data") + 8 + 40_000),

@@ -331,12 +331,36 @@ impl FileReceiver {
             }
             Err(e) => return Err(file_err(e)),
         };
+        // The RIFF header's own size tells a file cut short (it declares
+        // more than is present: incomplete) from a size field altered in
+        // a whole file (integrity).
+        let cut = layout.riff_declared > file_len;
         let available = file_len - layout.data_start;
         if u64::from(layout.data_len) > available {
-            return Err(ChannelError::TruncatedWav {
+            return Err(if cut {
+                ChannelError::TruncatedWav {
+                    path: path.to_path_buf(),
+                    declared: layout.data_len.into(),
+                    available,
+                }
+            } else {
+                ChannelError::BadWav {
+                    path: path.to_path_buf(),
+                    why: format!(
+                        "the data chunk declares {} bytes, more than the {available} the file holds, whose RIFF header declares its own length: a chunk size was altered",
+                        layout.data_len
+                    ),
+                }
+            });
+        }
+        if cut {
+            // Cut after the samples: in or before the checksum chunk.
+            return Err(ChannelError::BadWav {
                 path: path.to_path_buf(),
-                declared: layout.data_len.into(),
-                available,
+                why: format!(
+                    "the file is truncated after its samples: its RIFF header declares {} bytes, {file_len} are present",
+                    layout.riff_declared
+                ),
             });
         }
         let bad_wav = |why: String| ChannelError::BadWav {
@@ -520,6 +544,8 @@ struct Layout {
     fmt: Fmt,
     data_start: u64,
     data_len: u32,
+    /// The file's length as its RIFF header declares it.
+    riff_declared: u64,
 }
 
 /// The Header frame a cmsk chunk holds.
@@ -609,6 +635,7 @@ fn parse_until_data<R: Read + Seek>(
                     fmt,
                     data_start: file_len - chunk.available,
                     data_len: len,
+                    riff_declared: chunks.riff_declared(),
                 }));
             }
             b"fmt " => {

@@ -257,9 +257,14 @@ fn broken_and_foreign_files_are_rejected() {
     let err = open_bytes(d, "ver.wav", &bad_ver);
     assert!(matches!(err, ChannelError::Checksum { .. }), "{err}");
     assert!(err.to_string().contains("header chunk (cmsk)"), "{err}");
-    // A cut csum chunk.
+    // A cut csum chunk: the RIFF header declares more than is there, so
+    // the file was cut (not altered).
     let err = open_bytes(d, "cut.wav", &good[..good.len() - 3]);
-    assert!(matches!(err, ChannelError::Checksum { .. }), "{err}");
+    assert!(matches!(err, ChannelError::BadWav { .. }), "{err}");
+    assert!(
+        err.to_string().contains("truncated after its samples"),
+        "{err}"
+    );
 
     // A plain WAV from another program has no cmsk chunk.
     let plain = d.join("plain.wav");
