@@ -40,17 +40,18 @@ use anyhow::{Context, Result, bail};
 use chaomask_channel::message::read_message;
 use chaomask_channel::{Endpoint, Header, MessageKind};
 use chaomask_core::Params;
+use chaomask_core::eavesdrop::MultiStart;
 use chaomask_core::eavesdrop::search::max_abs_error;
 use chaomask_core::eavesdrop::{
     chaos_band_edge, comb_attack, differentiation_attack, fit_params, highpass, integration_attack,
     integration6_attack, multi_start, no_attack, polish, receive, spectral_attack, sync_error,
 };
-use chaomask_core::link::MaskState;
+use chaomask_core::link::{Coupling, MaskState};
 use chaomask_core::metrics::snr_db;
 use chaomask_core::text;
 use clap::Args;
 
-use crate::model::ModelArgs;
+use crate::model::{Model, ModelArgs};
 use crate::out::OutDir;
 
 mod payload;
@@ -166,6 +167,52 @@ pub(crate) struct Attacked {
 
 /// Every attack on `args.from`, the recovered messages written into `out`.
 pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> Result<Attacked> {
+    let path = transmission_path(args)?;
+    let model = args.model.resolve()?;
+    let t = read_transmission(&path)?;
+    let h = t.header.clone();
+    let fs = h.sample_rate as f64;
+    if args.detrend_hz >= fs / 2.0 {
+        bail!(
+            "--detrend-hz = {} must be below half the sample rate ({} Hz)",
+            args.detrend_hz,
+            fs / 2.0
+        );
+    }
+    let reference = read_reference(args, &h)?;
+    let out = OutDir::open(out, force)?;
+    let sc = Scorer {
+        t: &t,
+        reference,
+        out,
+        payload: PayloadRun::default(),
+    };
+    let y0 = chaomask_core::link::receiver_start(args.seed);
+
+    let t0 = Instant::now();
+    let beta = gain(args, &h, &model.params)?;
+    let mut run = Run {
+        args,
+        t: &t,
+        h,
+        model: &model,
+        sc,
+        y0,
+        beta,
+        rows: Vec::new(),
+    };
+    run.legitimate_rows(t0)?;
+    run.quadrature_rows()?;
+    run.comb_rows()?;
+    let cut = run.spectral_row()?;
+    let fit_report = run.fit_rows()?;
+    let multi = run.multi_start_row()?;
+    let (report, out) = run.into_report(cut, fit_report, multi)?;
+    Ok(Attacked { report, t, out })
+}
+
+/// The transmission file `--from` names, the flags checked that need no file.
+fn transmission_path(args: &AttackArgs) -> Result<PathBuf> {
     let path = match Endpoint::parse(&args.from)? {
         Endpoint::File { path } => path,
         other => bail!(
@@ -181,19 +228,12 @@ pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> R
             args.spectral_margin_db
         );
     }
-    let model = args.model.resolve()?;
-    let t = read_transmission(&path)?;
-    let h = t.header.clone();
-    let mask = t.mask;
-    let fs = h.sample_rate as f64;
-    if args.detrend_hz >= fs / 2.0 {
-        bail!(
-            "--detrend-hz = {} must be below half the sample rate ({} Hz)",
-            args.detrend_hz,
-            fs / 2.0
-        );
-    }
-    let reference = match (&args.reference, h.kind) {
+    Ok(path)
+}
+
+/// The original message `--reference` names, read as the header's kind.
+fn read_reference(args: &AttackArgs, h: &Header) -> Result<Reference> {
+    Ok(match (&args.reference, h.kind) {
         (None, _) => Reference::None,
         (Some(p), MessageKind::Audio) => {
             let (info, x) =
@@ -214,251 +254,323 @@ pub(crate) fn attack(args: &AttackArgs, out: &std::path::Path, force: bool) -> R
         (Some(p), MessageKind::Payload(info)) => {
             Reference::Payload(payload::read_reference(p, &info)?)
         }
-    };
-    let out = OutDir::open(out, force)?;
-    let mut sc = Scorer {
-        t: &t,
-        reference,
-        out,
-        payload: PayloadRun::default(),
-    };
-    let y0 = chaomask_core::link::receiver_start(args.seed);
+    })
+}
 
-    let mut rows = Vec::new();
-    let t0 = Instant::now();
-    // Each receiver's gain is designed from its own key, for the coupling
-    // the (public) header names, exactly as `rx --beta` chooses it.
-    let gain =
-        |p: &Params| chaomask_rx::coupling_for(&args.beta, None, h.design, p, h.dt).map(|(c, _)| c);
-    let beta = gain(&model.params)?;
-    let est = receive(&t, model.params, beta, y0)?;
-    let mut row = sc.score(
-        &format!("legitimate receiver ({})", model.source),
-        "legitimate",
-        &est,
-        t0,
-    )?;
-    row.notes.push("the right key".into());
-    rows.push(row);
+/// A receiver's gain designed from its own key, for the coupling the
+/// (public) header names, exactly as `rx --beta` chooses it.
+fn gain(args: &AttackArgs, h: &Header, p: &Params) -> chaomask_rx::Result<Coupling> {
+    chaomask_rx::coupling_for(&args.beta, None, h.design, p, h.dt).map(|(c, _)| c)
+}
 
-    let t0 = Instant::now();
-    let mut row = sc.score("no attack (s / gain)", "no-attack", &no_attack(&t), t0)?;
-    row.notes.push("for scale".into());
-    rows.push(row);
+/// One attack run: the flags, the public data, the scorer, the
+/// legitimate receiver's start and gain, and the rows so far.
+struct Run<'a> {
+    args: &'a AttackArgs,
+    t: &'a read::Transmission,
+    h: Header,
+    model: &'a Model,
+    sc: Scorer<'a>,
+    y0: [f64; 3],
+    beta: Coupling,
+    rows: Vec<Row>,
+}
 
-    match mask {
-        MaskState::X1 => {
-            let t0 = Instant::now();
-            let est = integration_attack(&t, args.detrend_hz)?;
-            let mut row = sc.score("integration: s - int x2 dt", "integration", &est, t0)?;
-            row.notes.push(if args.detrend_hz > 0.0 {
-                format!(
-                    "constant from the lead-in, drift high-passed at {} Hz",
-                    args.detrend_hz
-                )
-            } else {
-                "constant from the lead-in, no drift filter".into()
-            });
-            rows.push(row);
-        }
-        MaskState::X3 => {
-            let t0 = Instant::now();
-            let est = differentiation_attack(&t);
-            let mut row = sc.score("differentiation: s - dx2/dt", "differentiation", &est, t0)?;
-            row.notes.push("five-point central difference".into());
-            rows.push(row);
-        }
-    }
-    if mask == MaskState::X1 {
-        let t0 = Instant::now();
-        let est = integration6_attack(&t, 0.1);
-        let mut row = sc.score(
-            "integration, 6th order + quadratic detrend",
-            "integration6",
+impl Run<'_> {
+    /// The legitimate receiver with the right key (timed from `t0`), and
+    /// "no attack" (s / gain) for scale.
+    fn legitimate_rows(&mut self, t0: Instant) -> Result<()> {
+        let (t, model) = (self.t, self.model);
+        let est = receive(t, model.params, self.beta, self.y0)?;
+        let mut row = self.sc.score(
+            &format!("legitimate receiver ({})", model.source),
+            "legitimate",
             &est,
             t0,
         )?;
-        row.notes
-            .push("sixth-order quadrature; local quadratic trend over 0.1 s removed".into());
-        rows.push(row);
-    }
-    for (from_sync, label, file) in [
-        (true, "comb fit (fundamental from x2)", "comb-sync"),
-        (
-            false,
-            "comb fit (from the masked signal alone)",
-            "comb-masked",
-        ),
-    ] {
+        row.notes.push("the right key".into());
+        self.rows.push(row);
+
         let t0 = Instant::now();
-        match comb_attack(&t, from_sync) {
-            Ok(c) => {
-                let mut row = sc.score(label, file, &c.estimate, t0)?;
-                row.notes.push(format!(
-                    "fundamental {:.4} Hz ({:.6} cycles per time unit), {} harmonics, explaining {:.2} % of the {} signal's AC power",
-                    c.f0 * fs,
-                    c.f0 / h.dt,
-                    c.harmonics,
-                    100.0 * c.explained,
-                    if from_sync { "sync" } else { "masked" }
-                ));
-                rows.push(row);
+        let mut row = self
+            .sc
+            .score("no attack (s / gain)", "no-attack", &no_attack(t), t0)?;
+        row.notes.push("for scale".into());
+        self.rows.push(row);
+        Ok(())
+    }
+
+    /// The quadrature attacks: integration (and its sixth-order form) on
+    /// x1, differentiation on x3.
+    fn quadrature_rows(&mut self) -> Result<()> {
+        let (args, t, mask) = (self.args, self.t, self.t.mask);
+        match mask {
+            MaskState::X1 => {
+                let t0 = Instant::now();
+                let est = integration_attack(t, args.detrend_hz)?;
+                let mut row =
+                    self.sc
+                        .score("integration: s - int x2 dt", "integration", &est, t0)?;
+                row.notes.push(if args.detrend_hz > 0.0 {
+                    format!(
+                        "constant from the lead-in, drift high-passed at {} Hz",
+                        args.detrend_hz
+                    )
+                } else {
+                    "constant from the lead-in, no drift filter".into()
+                });
+                self.rows.push(row);
             }
-            Err(e) => rows.push(Row {
-                name: file.into(),
-                attack: label.into(),
-                notes: vec![format!("comb fit failed: {e:#}")],
-                ..Row::default()
-            }),
+            MaskState::X3 => {
+                let t0 = Instant::now();
+                let est = differentiation_attack(t);
+                let mut row =
+                    self.sc
+                        .score("differentiation: s - dx2/dt", "differentiation", &est, t0)?;
+                row.notes.push("five-point central difference".into());
+                self.rows.push(row);
+            }
         }
-    }
-
-    let t0 = Instant::now();
-    let cut = chaos_band_edge(&t.sync, &t.masked, mask, h.dt, args.spectral_margin_db) * fs;
-    let est = spectral_attack(&t, cut)?;
-    let mut row = sc.score("spectral: high-pass s", "spectral", &est, t0)?;
-    row.notes.push(format!(
-        "cut {cut:.0} Hz (x{}'s chaos, predicted from the sync spectrum, {} dB under s above it)",
-        mask.number(),
-        args.spectral_margin_db
-    ));
-    if let (Reference::Audio(r), MessageKind::Audio, true) =
-        (&sc.reference, h.kind, cut < h.orig_sample_rate as f64 / 2.0)
-    {
-        let ofs = h.orig_sample_rate as f64;
-        let y = to_original(&t, &est)?;
-        let rb = highpass(r, cut, ofs)?;
-        let b = snr_db(&rb, &y);
-        row.notes.push(format!(
-            "{b:.2} dB against the reference high-passed the same way"
-        ));
-    }
-    rows.push(row);
-
-    let t0 = Instant::now();
-    let fit_report = match fit_params(&t.sync, h.dt, FIT_SAMPLES) {
-        Ok(f) => {
-            // The eavesdropper designs its gain from its own fitted key.
-            let fbeta = gain(&f.params).unwrap_or(beta);
-            let est = receive(&t, f.params, fbeta, y0)?;
-            let mut row = sc.score("parameter fit + receiver", "fitted-key", &est, t0)?;
-            let err = max_abs_error(&f.params, &model.params);
-            row.notes.push(format!(
-                "least squares on {} sync samples; largest parameter error {err:.1e}",
-                t.sync.len().min(FIT_SAMPLES)
-            ));
-            rows.push(row);
-            let t1 = Instant::now();
-            let n = polish_samples(&h, t.sync.len());
-            let e_fit = sync_error(&t.sync, h.dt, f.params, fbeta, y0, n);
-            let (pp, e_pol) = polish(&t.sync, h.dt, f.params, fbeta, y0, n);
-            let est = receive(&t, pp, fbeta, y0)?;
-            let mut row = sc.score(
-                "parameter fit, polished + receiver",
-                "polished-key",
+        if mask == MaskState::X1 {
+            let t0 = Instant::now();
+            let est = integration6_attack(t, 0.1);
+            let mut row = self.sc.score(
+                "integration, 6th order + quadratic detrend",
+                "integration6",
                 &est,
-                t1,
+                t0,
             )?;
-            let perr = max_abs_error(&pp, &model.params);
-            row.notes.push(format!(
-                "fit polished by minimising the receiver's own sync error ({e_fit:.1e} -> {e_pol:.1e} rms over {n} samples); largest parameter error {perr:.1e}"
-            ));
-            rows.push(row);
-            Some(FitReport {
-                fitted: f.params,
-                polished: pp,
-                legitimate: model.params,
-                offset: f.offset,
-                rms_residual: f.rms_residual,
-                segments: f.segments,
-                max_abs_error_fitted: err,
-                max_abs_error_polished: perr,
-                sync_error_fitted: e_fit,
-                sync_error_polished: e_pol,
-                sync_error_legitimate: sync_error(&t.sync, h.dt, model.params, beta, y0, n),
-            })
+            row.notes
+                .push("sixth-order quadrature; local quadratic trend over 0.1 s removed".into());
+            self.rows.push(row);
         }
-        Err(e) => {
-            rows.push(Row {
-                name: "fitted-key".into(),
-                attack: "parameter fit + receiver".into(),
-                notes: vec![format!("fit failed: {e:#}")],
-                ..Row::default()
-            });
-            None
-        }
-    };
+        Ok(())
+    }
 
-    let multi = if args.fit_starts > 0 {
+    /// The comb fits: the carrier's harmonics fitted with the fundamental
+    /// from the sync signal, then from the masked signal alone.
+    fn comb_rows(&mut self) -> Result<()> {
+        let (t, h) = (self.t, &self.h);
+        let fs = h.sample_rate as f64;
+        for (from_sync, label, file) in [
+            (true, "comb fit (fundamental from x2)", "comb-sync"),
+            (
+                false,
+                "comb fit (from the masked signal alone)",
+                "comb-masked",
+            ),
+        ] {
+            let t0 = Instant::now();
+            match comb_attack(t, from_sync) {
+                Ok(c) => {
+                    let mut row = self.sc.score(label, file, &c.estimate, t0)?;
+                    row.notes.push(format!(
+                        "fundamental {:.4} Hz ({:.6} cycles per time unit), {} harmonics, explaining {:.2} % of the {} signal's AC power",
+                        c.f0 * fs,
+                        c.f0 / h.dt,
+                        c.harmonics,
+                        100.0 * c.explained,
+                        if from_sync { "sync" } else { "masked" }
+                    ));
+                    self.rows.push(row);
+                }
+                Err(e) => self.rows.push(Row {
+                    name: file.into(),
+                    attack: label.into(),
+                    notes: vec![format!("comb fit failed: {e:#}")],
+                    ..Row::default()
+                }),
+            }
+        }
+        Ok(())
+    }
+
+    /// The spectral attack: s high-passed above the chaos's band; the cut (Hz).
+    fn spectral_row(&mut self) -> Result<f64> {
+        let (args, t, h, mask) = (self.args, self.t, &self.h, self.t.mask);
+        let fs = h.sample_rate as f64;
         let t0 = Instant::now();
-        let n = polish_samples(&h, t.sync.len());
-        let progress = chaomask_cli::Progress::new(
-            "attack: key search",
-            "keys",
-            args.fit_starts as u64,
-            args.verbosity,
-        );
-        let ms = multi_start(
-            &t.sync,
-            h.dt,
-            y0,
-            n,
-            args.fit_starts,
-            args.fit_keep.max(1),
-            args.fit_seed,
-            &|drawn| progress.set(drawn as u64),
-        );
-        progress.finish();
-        let mbeta = gain(&ms.params).unwrap_or(beta);
-        let est = receive(&t, ms.params, mbeta, y0)?;
-        let mut row = sc.score(
-            "multi-start key search + receiver",
-            "multi-start-key",
-            &est,
-            t0,
-        )?;
+        let cut = chaos_band_edge(&t.sync, &t.masked, mask, h.dt, args.spectral_margin_db) * fs;
+        let est = spectral_attack(t, cut)?;
+        let mut row = self
+            .sc
+            .score("spectral: high-pass s", "spectral", &est, t0)?;
         row.notes.push(format!(
-            "{} of at most {} keys drawn (seed {}, {} batches, {} without a lockable gain, {} polished), {}: sync error {:.1e} rms over {n} samples; largest parameter error {:.1e}",
-            ms.starts,
-            ms.max_starts,
-            ms.seed,
-            ms.batches,
-            ms.undesignable,
-            ms.polished,
-            if ms.found { "found" } else { "not found" },
-            ms.sync_error,
-            max_abs_error(&ms.params, &model.params)
+            "cut {cut:.0} Hz (x{}'s chaos, predicted from the sync spectrum, {} dB under s above it)",
+            mask.number(),
+            args.spectral_margin_db
         ));
-        rows.push(row);
-        Some(ms)
-    } else {
-        None
-    };
+        if let (Reference::Audio(r), MessageKind::Audio, true) = (
+            &self.sc.reference,
+            h.kind,
+            cut < h.orig_sample_rate as f64 / 2.0,
+        ) {
+            let ofs = h.orig_sample_rate as f64;
+            let y = to_original(t, &est)?;
+            let rb = highpass(r, cut, ofs)?;
+            let b = snr_db(&rb, &y);
+            row.notes.push(format!(
+                "{b:.2} dB against the reference high-passed the same way"
+            ));
+        }
+        self.rows.push(row);
+        Ok(cut)
+    }
 
-    let payload = sc.payload_report(&mut rows)?;
-    let report = AttackReport {
-        from: args.from.clone(),
-        kind: h.kind.name().into(),
-        masked_state: h.masked_state,
-        wire: wire_name(&h.wire).into(),
-        sample_rate: h.sample_rate,
-        orig_sample_rate: h.orig_sample_rate,
-        dt: h.dt,
-        lead_in: h.lead_in,
-        message_len: h.message_len.unwrap_or(0),
-        msg_gain: h.msg_gain,
-        reference: args.reference.as_ref().map(|p| p.display().to_string()),
-        legitimate_key: model.source.clone(),
-        coupling: beta.to_string(),
-        seed: args.seed,
-        spectral_cut_hz: cut,
-        spectral_margin_db: args.spectral_margin_db,
-        detrend_hz: args.detrend_hz,
-        fit: fit_report,
-        multi_start: multi,
-        payload,
-        rows,
-    };
-    let out = sc.out;
-    Ok(Attacked { report, t, out })
+    /// The parameter fit on the sync signal, then polished on the
+    /// receiver's own sync error, each with a receiver holding that key.
+    fn fit_rows(&mut self) -> Result<Option<FitReport>> {
+        let (t, h, model) = (self.t, &self.h, self.model);
+        let (beta, y0) = (self.beta, self.y0);
+        let t0 = Instant::now();
+        Ok(match fit_params(&t.sync, h.dt, FIT_SAMPLES) {
+            Ok(f) => {
+                // The eavesdropper designs its gain from its own fitted key.
+                let fbeta = gain(self.args, h, &f.params).unwrap_or(beta);
+                let est = receive(t, f.params, fbeta, y0)?;
+                let mut row = self
+                    .sc
+                    .score("parameter fit + receiver", "fitted-key", &est, t0)?;
+                let err = max_abs_error(&f.params, &model.params);
+                row.notes.push(format!(
+                    "least squares on {} sync samples; largest parameter error {err:.1e}",
+                    t.sync.len().min(FIT_SAMPLES)
+                ));
+                self.rows.push(row);
+                let t1 = Instant::now();
+                let n = polish_samples(h, t.sync.len());
+                let e_fit = sync_error(&t.sync, h.dt, f.params, fbeta, y0, n);
+                let (pp, e_pol) = polish(&t.sync, h.dt, f.params, fbeta, y0, n);
+                let est = receive(t, pp, fbeta, y0)?;
+                let mut row = self.sc.score(
+                    "parameter fit, polished + receiver",
+                    "polished-key",
+                    &est,
+                    t1,
+                )?;
+                let perr = max_abs_error(&pp, &model.params);
+                row.notes.push(format!(
+                    "fit polished by minimising the receiver's own sync error ({e_fit:.1e} -> {e_pol:.1e} rms over {n} samples); largest parameter error {perr:.1e}"
+                ));
+                self.rows.push(row);
+                Some(FitReport {
+                    fitted: f.params,
+                    polished: pp,
+                    legitimate: model.params,
+                    offset: f.offset,
+                    rms_residual: f.rms_residual,
+                    segments: f.segments,
+                    max_abs_error_fitted: err,
+                    max_abs_error_polished: perr,
+                    sync_error_fitted: e_fit,
+                    sync_error_polished: e_pol,
+                    sync_error_legitimate: sync_error(&t.sync, h.dt, model.params, beta, y0, n),
+                })
+            }
+            Err(e) => {
+                self.rows.push(Row {
+                    name: "fitted-key".into(),
+                    attack: "parameter fit + receiver".into(),
+                    notes: vec![format!("fit failed: {e:#}")],
+                    ..Row::default()
+                });
+                None
+            }
+        })
+    }
+
+    /// The multi-start key search (`--fit-starts`), with a receiver holding
+    /// the key it found; `None` when off.
+    fn multi_start_row(&mut self) -> Result<Option<MultiStart>> {
+        let (args, t, h, model) = (self.args, self.t, &self.h, self.model);
+        let (beta, y0) = (self.beta, self.y0);
+        Ok(if args.fit_starts > 0 {
+            let t0 = Instant::now();
+            let n = polish_samples(h, t.sync.len());
+            let progress = chaomask_cli::Progress::new(
+                "attack: key search",
+                "keys",
+                args.fit_starts as u64,
+                args.verbosity,
+            );
+            let ms = multi_start(
+                &t.sync,
+                h.dt,
+                y0,
+                n,
+                args.fit_starts,
+                args.fit_keep.max(1),
+                args.fit_seed,
+                &|drawn| progress.set(drawn as u64),
+            );
+            progress.finish();
+            let mbeta = gain(args, h, &ms.params).unwrap_or(beta);
+            let est = receive(t, ms.params, mbeta, y0)?;
+            let mut row = self.sc.score(
+                "multi-start key search + receiver",
+                "multi-start-key",
+                &est,
+                t0,
+            )?;
+            row.notes.push(format!(
+                "{} of at most {} keys drawn (seed {}, {} batches, {} without a lockable gain, {} polished), {}: sync error {:.1e} rms over {n} samples; largest parameter error {:.1e}",
+                ms.starts,
+                ms.max_starts,
+                ms.seed,
+                ms.batches,
+                ms.undesignable,
+                ms.polished,
+                if ms.found { "found" } else { "not found" },
+                ms.sync_error,
+                max_abs_error(&ms.params, &model.params)
+            ));
+            self.rows.push(row);
+            Some(ms)
+        } else {
+            None
+        })
+    }
+
+    /// The payload's examination, then the whole report; the output folder back.
+    fn into_report(
+        self,
+        cut: f64,
+        fit_report: Option<FitReport>,
+        multi: Option<MultiStart>,
+    ) -> Result<(AttackReport, OutDir)> {
+        let Run {
+            args,
+            h,
+            model,
+            mut sc,
+            beta,
+            mut rows,
+            ..
+        } = self;
+        let payload = sc.payload_report(&mut rows)?;
+        let report = AttackReport {
+            from: args.from.clone(),
+            kind: h.kind.name().into(),
+            masked_state: h.masked_state,
+            wire: wire_name(&h.wire).into(),
+            sample_rate: h.sample_rate,
+            orig_sample_rate: h.orig_sample_rate,
+            dt: h.dt,
+            lead_in: h.lead_in,
+            message_len: h.message_len.unwrap_or(0),
+            msg_gain: h.msg_gain,
+            reference: args.reference.as_ref().map(|p| p.display().to_string()),
+            legitimate_key: model.source.clone(),
+            coupling: beta.to_string(),
+            seed: args.seed,
+            spectral_cut_hz: cut,
+            spectral_margin_db: args.spectral_margin_db,
+            detrend_hz: args.detrend_hz,
+            fit: fit_report,
+            multi_start: multi,
+            payload,
+            rows,
+        };
+        Ok((report, sc.out))
+    }
 }
