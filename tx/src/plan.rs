@@ -787,10 +787,10 @@ fn scan_audio(args: &TxArgs, path: &std::path::Path) -> Result<AudioScan> {
 
 impl TxPlan {
     /// Plans a transmission from the flags, in steps: the flags checked
-    /// ([`Checked::of`]), the message chosen ([`select_message`]), the
-    /// sample clock ([`sample_rate`]), the link planned ([`plan_link`]),
-    /// the message prepared ([`Message`]), its level checked against the
-    /// wire ([`check_level`]), and the header.
+    /// (`Checked::of`), the message chosen (`select_message`), the
+    /// sample clock (`sample_rate`), the link planned (`plan_link`),
+    /// the message prepared (`Message`), its level checked against the
+    /// wire (`check_level`), and the header.
     pub fn new(args: &TxArgs, endpoint: &Endpoint) -> Result<TxPlan> {
         let checked = Checked::of(args, endpoint)?;
         let model = args.model.resolve()?;
