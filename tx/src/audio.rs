@@ -27,7 +27,7 @@ pub fn prepare(args: &TxArgs, endpoint: &Endpoint) -> Result<TxArgs> {
 /// masked state's attractor range (centred, so an AC-coupled path loses no
 /// DC step) with 25 % headroom, plus the message's peak.
 pub fn scale(plan: &TxPlan) -> AnalogScale {
-    let f = chaomask_core::link::FullScale::of(&plan.stats, plan.tx.mask, plan.msg_peak);
+    let f = plan.link.full_scale(plan.tx.mask, plan.msg_peak);
     AnalogScale {
         sync_scale: f.sync,
         masked_center: f.masked_center,

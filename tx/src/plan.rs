@@ -189,14 +189,10 @@ pub struct TxPlan {
     pub header: Header,
     pub tx: Transmitter,
     pub x0: [f64; 3],
-    pub carrier_nu: f64,
-    /// Where x2's frequency `carrier_nu` sits in the audio band (Hz).
-    pub carrier_hz: f64,
-    pub link_cle: f64,
-    /// The receiver coupling the lead-in was designed for.
-    pub design: chaomask_core::link::Coupling,
+    /// The link: time scale, carrier, statistics, the receiver coupling
+    /// the lead-in was designed for and its exponent, the lead-in.
+    pub link: LinkPlan,
     pub notes: Vec<String>,
-    pub stats: AttractorStats,
     /// Largest |scaled message sample| (for the sound card's headroom).
     pub msg_peak: f64,
     pub impair_spec: Option<chaomask_channel::ImpairSpec>,
@@ -831,16 +827,12 @@ impl TxPlan {
             payload: payload_report,
             connect_timeout: checked.connect_timeout,
             send_timeout: checked.send_timeout,
-            stats: link.stats,
             msg_peak: message.orig.peak,
             model,
             header,
             tx,
             x0,
-            carrier_nu: link.carrier_nu,
-            carrier_hz: link.carrier_hz,
-            link_cle: link.cle,
-            design: link.coupling,
+            link,
             notes,
             source: message.source,
             gain: message.gain,
@@ -858,7 +850,7 @@ impl TxPlan {
         };
         build_impairments(
             spec,
-            &self.stats,
+            &self.link.stats,
             self.tx.mask,
             self.msg_peak,
             self.header.sample_rate,
