@@ -42,6 +42,8 @@
 //! assert_eq!(Frame::decode(&mut buf).unwrap(), None); // nothing left
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod analog;
 pub mod atomic;
 pub mod codec;

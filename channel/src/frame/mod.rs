@@ -122,43 +122,84 @@ const DATA_FIXED_LEN: usize = 24;
 /// Why bytes could not be decoded into a frame (or a frame is not fit to send).
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum FrameError {
+    /// The prefix does not start with `b"CMSK"`.
     #[error("not a chaomask frame: expected magic \"CMSK\", got {got:02x?}")]
-    BadMagic { got: Vec<u8> },
+    BadMagic {
+        /// The bytes found instead.
+        got: Vec<u8>,
+    },
+    /// A frame of another wire version.
     #[error(
         "peer speaks wire version {got}, this build speaks {expected}; run the same chaomask version on both ends"
     )]
-    VersionMismatch { got: u8, expected: u8 },
+    VersionMismatch {
+        /// The peer's wire version.
+        got: u8,
+        /// This build's, [`VERSION`].
+        expected: u8,
+    },
+    /// A payload length over [`MAX_FRAME_BYTES`].
     #[error("frame payload of {len} bytes exceeds the limit of {max} bytes")]
-    FrameTooLarge { len: usize, max: usize },
+    FrameTooLarge {
+        /// The declared payload length, in bytes.
+        len: usize,
+        /// The limit, in bytes.
+        max: usize,
+    },
+    /// A frame type byte other than 1, 2 or 3.
     #[error("unknown frame type {ty} (known: 1 Header, 2 Data, 3 End)")]
-    UnknownFrameType { ty: u8 },
+    UnknownFrameType {
+        /// The type byte found.
+        ty: u8,
+    },
+    /// A payload whose length does not fit its frame type.
     #[error("{frame} frame payload is {len} bytes, expected {expected}")]
     BadLength {
+        /// The frame type, e.g. "Header".
         frame: &'static str,
+        /// The payload length, in bytes.
         len: usize,
+        /// The length its type requires, in bytes.
         expected: usize,
     },
+    /// A Data frame with more pairs than [`SampleKind::max_pairs`].
     #[error("data frame carries {count} pairs, at most {max} fit in one {kind:?} frame")]
     TooManyPairs {
+        /// Pairs in the frame.
         count: usize,
+        /// Most pairs allowed for `kind`.
         max: usize,
+        /// The frame's sample kind.
         kind: SampleKind,
     },
+    /// A header sample rate outside [`SAMPLE_RATE_RANGE`].
     #[error("sample rate {rate} Hz is outside 1..=1000000 Hz")]
-    BadSampleRate { rate: u32 },
+    BadSampleRate {
+        /// The rate, in Hz.
+        rate: u32,
+    },
+    /// A header field outside its bounds.
     #[error("header field {field} = {value} is invalid: {why}")]
     BadField {
+        /// The field's name.
         field: &'static str,
+        /// Its value, formatted.
         value: String,
+        /// Why it is invalid.
         why: String,
     },
+    /// Any other structural fault in a payload.
     #[error("malformed frame: {what}")]
-    Malformed { what: String },
+    Malformed {
+        /// What is wrong.
+        what: String,
+    },
 }
 
 /// What the message samples encode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum MessageKind {
+    /// Audio samples (from a message WAV file).
     Audio,
     /// Text as analog ±1 symbols of `symbol_len` samples a bit (the
     /// original text mode, `chaomask-tx --symbol-len`).
@@ -195,6 +236,7 @@ pub struct PayloadInfo {
     pub depth: u16,
     /// Bytes carried (for a sealed payload, the age file's).
     pub len: u64,
+    /// What the bytes are.
     pub content: PayloadContent,
 }
 
@@ -206,14 +248,17 @@ pub const PAYLOAD_DIGEST_LEN: u64 = 32;
 pub struct PayloadDigest(sha2::Sha256);
 
 impl PayloadDigest {
+    /// A digest of no bytes yet.
     pub fn new() -> Self {
         Self::default()
     }
 
+    /// Feeds the next `bytes`.
     pub fn update(&mut self, bytes: &[u8]) {
         sha2::Digest::update(&mut self.0, bytes);
     }
 
+    /// The SHA-256 of every byte fed.
     pub fn finish(self) -> [u8; PAYLOAD_DIGEST_LEN as usize] {
         let mut out = [0u8; PAYLOAD_DIGEST_LEN as usize];
         out.copy_from_slice(&sha2::Digest::finalize(self.0));
@@ -270,7 +315,9 @@ impl PayloadContent {
 /// How a Data frame stores each value.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SampleKind {
+    /// 32-bit float (4 bytes a value).
     F32,
+    /// 64-bit float (8 bytes a value).
     F64,
 }
 
@@ -313,12 +360,17 @@ impl SampleKind {
 /// How the two signals are represented on the wire.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum WireFormat {
+    /// 32-bit float values.
     F32,
+    /// 64-bit float values (lossless).
     F64,
     /// 16-bit PCM (WAV file transport only); see [`pcm16_quantize`].
     Pcm16 {
+        /// Sync value at full scale (code 32767); the sync is centred on 0.
         sync_scale: f64,
+        /// Masked value at code 0.
         masked_center: f64,
+        /// Masked distance from `masked_center` at full scale (code 32767).
         masked_scale: f64,
     },
 }
@@ -368,6 +420,7 @@ impl WireFormat {
 pub struct Header {
     /// Simulation / sample clock in Hz (1..=1 000 000).
     pub sample_rate: u32,
+    /// What the message samples encode.
     pub kind: MessageKind,
     /// Which oscillator state carries the message: 1 (x1) or 3 (x3).
     pub masked_state: u8,
@@ -379,6 +432,7 @@ pub struct Header {
     pub dt: f64,
     /// Gain the transmitter applied to the message (the receiver divides by it).
     pub msg_gain: f64,
+    /// How the two signals are represented on the wire.
     pub wire: WireFormat,
     /// Original audio rate (for the output WAV); 0 for text.
     pub orig_sample_rate: u32,
@@ -410,6 +464,7 @@ pub struct Data {
     pub seq: u64,
     /// Index of `pairs[0]` in the whole stream.
     pub first_sample: u64,
+    /// How each value is stored.
     pub format: SampleKind,
     /// `[sync, masked]`.
     pub pairs: Vec<[f64; 2]>,
@@ -419,16 +474,22 @@ pub struct Data {
 /// [`Crc`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct End {
+    /// Sample pairs sent in all Data frames.
     pub total_samples: u64,
+    /// Data frames sent.
     pub total_frames: u64,
+    /// CRC-32 over the header and every pair (see [`Crc`]).
     pub crc32: u32,
 }
 
 /// One unit on the wire.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Frame {
+    /// Stream parameters, sent first.
     Header(Header),
+    /// A run of sample pairs.
     Data(Data),
+    /// The trailer: totals and CRC, sent last.
     End(End),
 }
 
