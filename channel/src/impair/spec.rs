@@ -17,67 +17,179 @@ const NAMES: &str = "awgn, quantize, gain, dc, delay, lowpass, loss, reorder, du
 /// Why a spec or one of its parts was rejected.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ImpairError {
+    /// One `;`-separated part is bad.
     #[error("bad impairment {part:?}: {kind}")]
-    Part { part: String, kind: ImpairErrorKind },
+    Part {
+        /// The part as written.
+        part: String,
+        /// What is wrong with it.
+        kind: ImpairErrorKind,
+    },
+    /// An empty part (a doubled, leading or trailing `;`).
     #[error(
         "impairment spec {spec:?} has an empty part at position {index} (a doubled, leading or trailing `;`); write parts as name:args separated by `;`, or `none`"
     )]
-    EmptyPart { spec: String, index: usize },
+    EmptyPart {
+        /// The whole spec.
+        spec: String,
+        /// The empty part's position among the parts, from 0.
+        index: usize,
+    },
+    /// A spec longer than [`MAX_SPEC_LEN`].
     #[error("impairment spec is {len} bytes long; at most {max} are accepted")]
-    TooLong { len: usize, max: usize },
+    TooLong {
+        /// The spec's length, in bytes.
+        len: usize,
+        /// The limit, in bytes.
+        max: usize,
+    },
+    /// More sample impairments than [`MAX_STAGES`].
     #[error("impairment spec has {count} sample impairments; at most {max} are accepted")]
-    TooManyStages { count: usize, max: usize },
+    TooManyStages {
+        /// Sample impairments in the spec.
+        count: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// Packet impairment rates that add up to more than 100%.
     #[error(
         "loss + reorder + duplicate is {total}%; they are exclusive fates of one datagram, so they must add up to at most 100%"
     )]
-    PacketTotal { total: f64 },
+    PacketTotal {
+        /// The sum, in percent.
+        total: f64,
+    },
 }
 
 /// The reason inside [`ImpairError::Part`].
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum ImpairErrorKind {
+    /// A name that is no impairment.
     #[error("unknown impairment {name:?}; known: {NAMES}")]
-    UnknownName { name: String },
+    UnknownName {
+        /// The name as written.
+        name: String,
+    },
+    /// An impairment written without its value.
     #[error("needs a value, e.g. {example}")]
-    MissingValue { example: &'static str },
+    MissingValue {
+        /// A valid example of the part.
+        example: &'static str,
+    },
+    /// A key other than `sync`, `masked` or `both`.
     #[error("unknown key {key:?}; use sync=, masked= or both=")]
-    UnknownKey { key: String },
+    UnknownKey {
+        /// The key as written.
+        key: String,
+    },
+    /// A signal given a value twice.
     #[error("{key} is given twice (both= sets sync and masked); give each signal once")]
-    DuplicateKey { key: &'static str },
+    DuplicateKey {
+        /// The signal, `sync` or `masked`.
+        key: &'static str,
+    },
+    /// An item in a key list that is not `key=value`.
     #[error("expected key=value, got {item:?}")]
-    ExpectedKeyValue { item: String },
+    ExpectedKeyValue {
+        /// The item as written.
+        item: String,
+    },
+    /// A value that does not parse as what the impairment takes.
     #[error("{text:?} is not {want}")]
-    BadNumber { text: String, want: &'static str },
+    BadNumber {
+        /// The value as written.
+        text: String,
+        /// What was expected, e.g. "a whole number of bits from 2 to 32 (or off)".
+        want: &'static str,
+    },
+    /// A `quantize` bit count below 1.
     #[error("bits must be positive, got {bits}")]
-    NegativeBits { bits: i64 },
+    NegativeBits {
+        /// The bit count given.
+        bits: i64,
+    },
+    /// A `quantize` bit count above 32.
     #[error("{bits} bits is more than the maximum of 32")]
-    TooManyBits { bits: i64 },
+    TooManyBits {
+        /// The bit count given.
+        bits: i64,
+    },
+    /// A `quantize` bit count of 1 (a mid-tread quantiser needs 2).
     #[error("{bits} bits is too few; a mid-tread quantiser needs at least 2")]
-    TooFewBits { bits: i64 },
+    TooFewBits {
+        /// The bit count given.
+        bits: i64,
+    },
+    /// A `gain` of 0 or less.
     #[error("gain must be greater than 0, got {gain}")]
-    NonPositiveGain { gain: f64 },
+    NonPositiveGain {
+        /// The gain given.
+        gain: f64,
+    },
+    /// A negative `delay`.
     #[error("delay must be at least 0 samples, got {samples}")]
-    NegativeDelay { samples: f64 },
+    NegativeDelay {
+        /// The delay given, in samples.
+        samples: f64,
+    },
+    /// A `delay` over [`MAX_DELAY_SAMPLES`].
     #[error("delay of {samples} samples is longer than the maximum of {max}")]
-    DelayTooLong { samples: f64, max: f64 },
+    DelayTooLong {
+        /// The delay given, in samples.
+        samples: f64,
+        /// The limit, in samples.
+        max: f64,
+    },
+    /// A `lowpass` cutoff of 0 Hz or less.
     #[error("cutoff must be greater than 0 Hz, got {hz} Hz")]
-    NonPositiveCutoff { hz: f64 },
+    NonPositiveCutoff {
+        /// The cutoff given, in Hz.
+        hz: f64,
+    },
+    /// A `lowpass` cutoff at or above half the sample rate.
     #[error(
         "cutoff {hz} Hz must be below half the sample rate ({nyquist} Hz); lower it or drop the lowpass"
     )]
-    CutoffAboveNyquist { hz: f64, nyquist: f64 },
+    CutoffAboveNyquist {
+        /// The cutoff given, in Hz.
+        hz: f64,
+        /// Half the sample rate, in Hz.
+        nyquist: f64,
+    },
+    /// A packet rate written without its `%`.
     #[error("{name} takes a percentage, e.g. {name}:2%")]
-    MissingPercent { name: &'static str },
+    MissingPercent {
+        /// The impairment, e.g. `loss`.
+        name: &'static str,
+    },
+    /// A packet rate outside 0..=100%.
     #[error("{name} must be between 0% and 100%, got {percent}%")]
-    PercentOutOfRange { name: &'static str, percent: f64 },
+    PercentOutOfRange {
+        /// The impairment, e.g. `loss`.
+        name: &'static str,
+        /// The rate given, in percent.
+        percent: f64,
+    },
+    /// A packet impairment given per-signal keys.
     #[error("{name} applies to whole datagrams; give one value, e.g. {name}:2%")]
-    PerSignalPacket { name: &'static str },
+    PerSignalPacket {
+        /// The impairment, e.g. `loss`.
+        name: &'static str,
+    },
+    /// A packet impairment given twice.
     #[error("{name} is given twice; give it once")]
-    Repeated { name: &'static str },
+    Repeated {
+        /// The impairment, e.g. `loss`.
+        name: &'static str,
+    },
+    /// An [`ImpairContext`](super::ImpairContext) field that the chain cannot use.
     #[error("needs context.{field} to be {want}, got {value}")]
     BadContext {
+        /// The context field, e.g. `sample_rate`.
         field: &'static str,
+        /// Its value.
         value: f64,
+        /// What the chain needs, e.g. "finite and > 0".
         want: &'static str,
     },
 }
