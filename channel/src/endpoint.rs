@@ -15,16 +15,28 @@ use crate::error::ChannelError;
 #[non_exhaustive]
 pub enum Endpoint {
     /// `tcp://HOST:PORT`. The sender connects; the receiver listens.
-    Tcp { addr: String },
+    Tcp {
+        /// `HOST:PORT`.
+        addr: String,
+    },
     /// `udp://HOST:PORT`. The sender sends datagrams there; the receiver binds it.
-    Udp { addr: String },
+    Udp {
+        /// `HOST:PORT`.
+        addr: String,
+    },
     /// `file:PATH.wav`: a stereo WAV file (left = sync, right = masked).
-    File { path: PathBuf },
+    File {
+        /// The WAV file's path.
+        path: PathBuf,
+    },
     /// `audio` or `audio:DEVICE`: the sound card's default (or named)
     /// output for a sender, input for a receiver (left = sync, right =
     /// masked). DEVICE is a cpal device id such as `alsa:pulse` (see
     /// `--list-devices`) or a part of a device's name.
-    Audio { device: Option<String> },
+    Audio {
+        /// The device id or name part; `None` for the default device.
+        device: Option<String>,
+    },
 }
 
 impl Endpoint {

@@ -15,7 +15,9 @@ use crate::frame::{Crc, Data, End, Frame, Header, SampleKind};
 /// Gain and DC of one channel: received = gain · sent + dc.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChannelFit {
+    /// Received amplitude per sent amplitude.
     pub gain: f64,
+    /// Received offset, in device full-scale units.
     pub dc: f64,
     /// Normalised correlation of the received preamble with the sent one.
     pub rho: f64,
@@ -42,6 +44,7 @@ enum State {
 pub struct Lock {
     /// Absolute capture sample where the preamble starts.
     pub preamble_at: u64,
+    /// The fits of the two channels: sync (left), masked (right).
     pub fits: [ChannelFit; 2],
 }
 
@@ -72,6 +75,7 @@ pub struct AnalogDecoder {
 }
 
 impl AnalogDecoder {
+    /// A decoder for a capture at `fs` Hz, searching for the preamble.
     pub fn new(fs: u32) -> AnalogDecoder {
         AnalogDecoder {
             fs,
@@ -119,6 +123,7 @@ impl AnalogDecoder {
         !matches!(self.state, State::Search)
     }
 
+    /// Whether the End frame has been produced.
     pub fn is_done(&self) -> bool {
         matches!(self.state, State::Done)
     }

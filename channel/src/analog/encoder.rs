@@ -20,6 +20,7 @@ pub struct AnalogEncoder {
 }
 
 impl AnalogEncoder {
+    /// An encoder for a device at `fs` Hz.
     pub fn new(fs: u32) -> AnalogEncoder {
         AnalogEncoder {
             fs,
@@ -30,6 +31,7 @@ impl AnalogEncoder {
         }
     }
 
+    /// Where each part of the transmission lies at this rate.
     pub fn layout(&self) -> Layout {
         self.layout
     }

@@ -6,7 +6,9 @@ use super::CLIP_LEVEL;
 /// Peak and RMS of both channels over one block (linear, full scale 1).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Levels {
+    /// Largest |sample| of each channel.
     pub peak: [f64; 2],
+    /// RMS of each channel.
     pub rms: [f64; 2],
     /// Samples at or above [`CLIP_LEVEL`] in the block.
     pub clipped: u64,

@@ -82,6 +82,7 @@ pub struct AnalogScale {
     pub sync_scale: f64,
     /// Right = (masked − masked_center) / masked_scale.
     pub masked_center: f64,
+    /// Masked distance from `masked_center` that maps to full scale (±1).
     pub masked_scale: f64,
 }
 
@@ -142,15 +143,22 @@ pub fn m_sequence() -> Vec<f64> {
 /// Where each part of a transmission lies, relative to the preamble's first sample.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Layout {
+    /// Samples per chip.
     pub chip: usize,
+    /// Samples of silence before the preamble.
     pub silence: usize,
+    /// Length of the preamble, in samples.
     pub preamble: usize,
+    /// Offset of the in-band header, in samples.
     pub header_at: usize,
+    /// Length of the in-band header, in samples.
     pub header_len: usize,
+    /// Offset of the first payload sample, in samples.
     pub payload_at: usize,
 }
 
 impl Layout {
+    /// The layout at a device rate of `fs` Hz.
     pub fn new(fs: u32) -> Layout {
         let chip = chip_len(fs);
         let preamble = PRE_CHIPS * chip;

@@ -149,7 +149,9 @@ pub const FRACTIONAL_DELAY_TAPS: usize = 6;
 /// One value for each of the two signals.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PerSignal<T> {
+    /// The sync signal's value.
     pub sync: T,
+    /// The masked signal's value.
     pub masked: T,
 }
 
@@ -190,6 +192,7 @@ pub enum SampleImpairment {
 pub struct ImpairSpec {
     /// Sample impairments, applied in this order.
     pub samples: Vec<SampleImpairment>,
+    /// Datagram impairments (UDP only).
     pub packet: PacketImpairments,
 }
 
@@ -218,6 +221,7 @@ pub struct ImpairContext {
     pub sync_full_scale: f64,
     /// The masked quantiser covers `masked_center ± masked_full_scale`.
     pub masked_center: f64,
+    /// Half the span of the masked quantiser; see `masked_center`.
     pub masked_full_scale: f64,
 }
 

@@ -52,8 +52,11 @@ impl PacketImpairments {
 /// What a sender should do with one datagram.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PacketFate {
+    /// Send it now.
     Deliver,
+    /// Do not send it (loss).
     Drop,
+    /// Send it now, twice (duplication).
     DeliverTwice,
     /// Send it after the next `n` datagrams (1..=[`MAX_REORDER_DELAY`]).
     Delay(u32),
@@ -107,6 +110,7 @@ pub struct PacketScheduler<T> {
 }
 
 impl<T: Clone> PacketScheduler<T> {
+    /// A scheduler drawing fates for `imp` from a PRNG seeded with `seed`.
     pub fn new(imp: PacketImpairments, seed: u64) -> Result<Self, ImpairError> {
         Ok(PacketScheduler {
             fates: PacketImpairer::new(imp, seed)?,
