@@ -102,12 +102,15 @@ impl std::fmt::Debug for AudioOptions {
 pub struct AudioDeviceInfo {
     /// Pass this as `audio:ID`.
     pub id: String,
+    /// The device's name, as its host reports it.
     pub name: String,
     /// Default input config, e.g. `2 ch 48000 Hz F32`, if it can capture.
     pub input: Option<String>,
     /// Default output config, if it can play.
     pub output: Option<String>,
+    /// It is its host's default input device.
     pub default_input: bool,
+    /// It is its host's default output device.
     pub default_output: bool,
 }
 
@@ -222,9 +225,13 @@ impl Default for RecvOptions {
 /// The sending side of any transport.
 #[derive(Debug)]
 pub enum FrameSender {
+    /// A TCP connection (`tcp://`).
     Tcp(TcpSender),
+    /// UDP datagrams (`udp://`).
     Udp(UdpSender),
+    /// A transmission WAV file (`file:`).
     File(FileSender),
+    /// A sound card's output (`audio`).
     #[cfg(feature = "audio")]
     Audio(audio::AudioSender),
 }
@@ -270,6 +277,7 @@ impl FrameSender {
         }
     }
 
+    /// Sends one frame.
     pub async fn send(&mut self, frame: &Frame) -> Result<(), ChannelError> {
         match self {
             FrameSender::Tcp(s) => s.send(frame).await,
@@ -302,10 +310,13 @@ impl FrameSender {
 /// The receiving side of any transport.
 #[derive(Debug)]
 pub enum FrameReceiver {
+    /// A TCP listener's connection (`tcp://`).
     Tcp(TcpReceiver),
+    /// A bound UDP socket (`udp://`).
     Udp(Box<UdpReceiver>),
     /// The file read on a thread of its own (see [`FileStream`]).
     File(FileStream),
+    /// A sound card's input (`audio`).
     #[cfg(feature = "audio")]
     Audio(Box<audio::AudioReceiver>),
 }
