@@ -19,22 +19,30 @@ pub enum TxError {
     /// The message WAV holds only zeros.
     #[error("{0} is silent: there is no message to hide")]
     SilentMessage(std::path::PathBuf),
+    /// The channel layer: an endpoint's address, a frame, the wire.
     #[error(transparent)]
     Channel(#[from] ChannelError),
     /// Opening or finishing the endpoint.
     #[error("{during} {endpoint}")]
     Endpoint {
+        /// What was being done: `opening`, `finishing`, `opening for playback`.
         during: &'static str,
+        /// The endpoint as the user named it (`--to`).
         endpoint: String,
+        /// Why it failed.
         #[source]
         source: ChannelError,
     },
     /// A frame could not be sent.
     #[error("sending to {endpoint} after {sent} of {total} samples")]
     Send {
+        /// The endpoint as the user named it (`--to`).
         endpoint: String,
+        /// Samples sent before the failure.
         sent: u64,
+        /// Samples the stream was to carry (lead-in and message).
         total: u64,
+        /// Why the send failed.
         #[source]
         source: ChannelError,
     },
@@ -43,11 +51,16 @@ pub enum TxError {
         "{endpoint} took no data for {after_s} s after {sent} of {total} samples (is the receiver stopped? see --send-timeout-s)"
     )]
     SendTimeout {
+        /// The endpoint as the user named it (`--to`).
         endpoint: String,
+        /// How long the send waited (seconds, `--send-timeout-s`).
         after_s: f64,
+        /// Samples sent before the stall.
         sent: u64,
+        /// Samples the stream was to carry (lead-in and message).
         total: u64,
     },
+    /// An `--impair` specification or its impairments.
     #[error(transparent)]
     Impair(#[from] ImpairError),
     /// The numerics refused (text too long, a start state that diverged).
@@ -56,11 +69,15 @@ pub enum TxError {
     /// The link plan (time scale, statistics, coupling design, lead-in).
     #[error("planning the link for the receiver coupling {design} at {fs} Hz")]
     Plan {
+        /// The receiver coupling the lead-in is designed for.
         design: String,
+        /// The sample clock (Hz).
         fs: u32,
+        /// Why the plan failed.
         #[source]
         source: CoreError,
     },
+    /// The stream header could not be built from the plan.
     #[error("building the stream header")]
     Header(#[source] FrameError),
     /// Stopped by a signal before the stream ended.
@@ -75,12 +92,16 @@ pub enum TxError {
     /// The transmission was made, but its report could not be printed.
     #[error("the transmission to {to} was made, but the report could not be printed on stdout")]
     ReportNotPrinted {
+        /// The endpoint the transmission went to (`--to`).
         to: String,
+        /// Why stdout could not be written.
         #[source]
         source: std::io::Error,
     },
+    /// The tokio runtime could not be started.
     #[error("starting the async runtime")]
     Runtime(#[source] std::io::Error),
+    /// The report could not be serialised as JSON.
     #[error("writing the report")]
     Report(#[source] serde_json::Error),
     /// Sealing, a recipient or a passphrase file.
@@ -89,19 +110,29 @@ pub enum TxError {
     /// The payload codec's parameters (bits per symbol, depth).
     #[error(transparent)]
     Payload(#[from] chaomask_core::payload::PayloadError),
+    /// The message or payload file could not be opened or read.
     #[error("{path}")]
     Input {
+        /// The file, as errors name it (`--input`, or standard input's name).
         path: std::path::PathBuf,
+        /// Why it could not be read.
         #[source]
         source: std::io::Error,
     },
+    /// No temporary file could be made for the sealed payload.
     #[error("creating a temporary file for the sealed payload")]
     Spool(#[source] std::io::Error),
+    /// The payload's bytes could not be read while streaming.
     #[error("reading the payload")]
     PayloadRead(#[source] std::io::Error),
     /// The stream ended short of its plan (a bug, not a user error).
     #[error("sent {sent} samples but planned {planned}")]
-    Shortfall { sent: u64, planned: u64 },
+    Shortfall {
+        /// Samples sent.
+        sent: u64,
+        /// Samples the plan called for.
+        planned: u64,
+    },
 }
 
 impl TxError {
@@ -111,4 +142,5 @@ impl TxError {
     }
 }
 
+/// `Result` with [`TxError`] as its default error.
 pub type Result<T, E = TxError> = std::result::Result<T, E>;

@@ -8,6 +8,8 @@
 //!   decided before the first sample.
 //! - [`run`]: the streaming loop (tokio, one thread).
 
+#![warn(missing_docs)]
+
 pub mod audio;
 pub mod error;
 pub mod payload;
@@ -86,6 +88,8 @@ pub struct TxArgs {
     /// file whose path means nothing to the user); not a flag.
     #[arg(skip)]
     pub input_name: Option<std::path::PathBuf>,
+    /// The model and key flags, shared with the receiver (clap ignores a
+    /// doc comment on a flattened field).
     #[command(flatten)]
     pub model: ModelArgs,
     /// State that carries the message: x1 or x3.
@@ -161,6 +165,7 @@ pub struct TxArgs {
     /// Print the summary as JSON on stdout (one document).
     #[arg(long)]
     pub json: bool,
+    /// `-v`/`-q` (clap ignores a doc comment on a flattened field).
     #[command(flatten)]
     pub verbosity: chaomask_cli::Verbosity,
 }
@@ -172,38 +177,66 @@ pub const MAX_STDIN_BYTES: u64 = 1 << 32;
 /// What was sent.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct TxReport {
+    /// The endpoint sent to (`--to`).
     pub to: String,
+    /// The oscillator model and its parameters, described.
     pub model: String,
+    /// The key's seed.
     pub seed: u64,
+    /// The master's start state `[x1, x2, x3]`.
     pub x0: [f64; 3],
+    /// The state that carries the message: `x1` or `x3`.
     pub mask: String,
+    /// The sample clock (Hz).
     pub sample_rate: u32,
+    /// Oscillator time units per sample.
     pub dt: f64,
+    /// Where the chaos (x2's spectral peak) sits on the sample clock (Hz).
     pub carrier_hz: f64,
+    /// x2's spectral peak in the model's own time (cycles per time unit).
     pub carrier_nu: f64,
+    /// Message RMS relative to the masked state's AC RMS (dB, `--level-db`).
     pub level_db: f64,
+    /// Gain applied to the message (the receiver divides by it).
     pub msg_gain: f64,
+    /// Samples of pure chaos before the message.
     pub lead_in: u64,
+    /// The lead-in in seconds on the sample clock.
     pub lead_in_s: f64,
+    /// The receiver map's conditional exponent with `design` (per time unit;
+    /// negative: it synchronises).
     pub link_cle: f64,
+    /// The receiver coupling the lead-in was designed for.
     pub design: String,
+    /// Message samples after the lead-in.
     pub message_samples: u64,
+    /// Samples sent in all (lead-in and message).
     pub total_samples: u64,
+    /// Data frames sent.
     pub frames: u64,
+    /// CRC-32 of the stream, as sent in its end frame.
     pub crc32: u32,
+    /// The wire format's name.
     pub wire: String,
     /// The UDP session's stream id (16 hex digits).
     pub stream_id: Option<String>,
+    /// The `--impair` specification applied, if any.
     pub impair: Option<String>,
+    /// Seed of the impairments' randomness (`--impair-seed`).
     pub impair_seed: u64,
     /// The digital payload's shape and rate (payloads only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub payload: Option<plan::PayloadPlan>,
+    /// What the plan noted for the user (downmixing, resampling, ...).
     pub notes: Vec<String>,
+    /// Wall time of the run (seconds).
     pub elapsed_s: f64,
+    /// Stream seconds sent per wall second.
     pub realtime_factor: f64,
 }
 
+/// Transmit as the flags ask (or list the sound-card devices) and report
+/// what was sent.
 pub fn run(args: &TxArgs) -> Result<TxReport> {
     let t0 = Instant::now();
     if args.list_devices {

@@ -66,11 +66,16 @@ pub const AUDIO_AUTO_BITS: u8 = 5;
 
 /// What a payload carries and where its bytes come from.
 pub struct Prepared {
+    /// What the payload holds (text, a file, or an age-sealed file).
     pub content: PayloadContent,
+    /// Bytes to send (the sealed file's when sealed).
     pub len: u64,
+    /// Where those bytes are read from.
     pub reader: Box<dyn Read + Send>,
     /// Bytes of the file before sealing (equal to `len` unsealed).
     pub plain_len: u64,
+    /// What the payload was sealed to (an age recipient or passphrase), if
+    /// sealed.
     pub sealed_with: Option<&'static str>,
 }
 
@@ -220,6 +225,7 @@ pub struct PayloadSource {
 }
 
 impl PayloadSource {
+    /// A source of `prepared`'s bytes encoded as levels with `params`.
     pub fn new(prepared: Prepared, params: PayloadParams) -> PayloadSource {
         PayloadSource {
             reader: prepared.reader,
@@ -275,15 +281,23 @@ impl PayloadSource {
 
 /// The link a floor trial runs.
 pub struct Trial<'a> {
+    /// The model's parameters.
     pub params: Params,
+    /// Oscillator time units per sample.
     pub dt: f64,
+    /// The master's start state `[x1, x2, x3]`.
     pub x0: [f64; 3],
+    /// The state that carries the levels.
     pub mask: MaskState,
+    /// The receiver coupling.
     pub coupling: Coupling,
+    /// Samples of pure chaos before the levels.
     pub lead_in: u64,
     /// Level full scale on the masked state (the payload's `msg_gain`).
     pub gain: f64,
+    /// The wire format the samples cross.
     pub wire: &'a WireFormat,
+    /// The channel impairments, if any (none: a clean link).
     pub impairments: Option<Impairments>,
     /// Seed of the trial's random levels.
     pub seed: u64,

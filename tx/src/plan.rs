@@ -28,8 +28,11 @@ pub const MAX_PACE: f64 = 1e6;
 pub enum MessageSource {
     /// A WAV, streamed (and resampled when the simulation rate differs).
     Audio {
+        /// The WAV's reader (mono).
         reader: Box<MessageReader>,
+        /// Resampling to the simulation rate, when it differs.
         resampler: Option<Resampler>,
+        /// The reader has reached the WAV's end.
         done: bool,
     },
     /// Text symbols, produced as they are sent.
@@ -50,19 +53,24 @@ enum Sel {
 /// What the transmitter chose for a payload (in its report).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct PayloadPlan {
+    /// Bits per level symbol (1 to 16).
     pub bits_per_symbol: u8,
     /// `auto` (from the measured floor) or `set` (--bits-per-symbol N).
     pub chosen: &'static str,
+    /// Interleaver depth (codewords).
     pub depth: u16,
     /// Bytes sent (the sealed file's when sealed).
     pub bytes: u64,
     /// Bytes of the input before sealing.
     pub plain_bytes: u64,
+    /// What the payload holds: `payload-text`, `payload-file` or `sealed`.
     pub content: &'static str,
+    /// What the payload was sealed to, if sealed.
     pub sealed_with: Option<&'static str>,
     /// The floor trial's recovered-level error RMS and maximum (level
     /// units, full scale ±1); none on the sound card.
     pub noise_floor: Option<f64>,
+    /// The floor trial's largest recovered-level error (level units).
     pub noise_max: Option<f64>,
     /// The trial's symbol error rate at the chosen bits per symbol (with
     /// zero errors, the rule-of-three bound 3/n).
@@ -184,22 +192,31 @@ impl PayloadChoice<'_> {
     }
 }
 
+/// A transmission planned from the flags: everything decided before the
+/// first sample, and the message source it streams from.
 pub struct TxPlan {
+    /// The oscillator model.
     pub model: Model,
+    /// The stream header sent to the receiver.
     pub header: Header,
+    /// The transmitter: master oscillator and masked state.
     pub tx: Transmitter,
+    /// The master's start state `[x1, x2, x3]`.
     pub x0: [f64; 3],
     /// The link: time scale, carrier, statistics, the receiver coupling
     /// the lead-in was designed for and its exponent, the lead-in.
     pub link: LinkPlan,
+    /// What the plan noted for the user (downmixing, resampling, ...).
     pub notes: Vec<String>,
     /// Largest |scaled message sample| (for the sound card's headroom).
     pub msg_peak: f64,
+    /// The `--impair` specification, parsed.
     pub impair_spec: Option<chaomask_channel::ImpairSpec>,
     /// What the payload carries and at what rate (payloads only).
     pub payload: Option<PayloadPlan>,
-    /// `--connect-timeout-s` and `--send-timeout-s`, validated.
+    /// `--connect-timeout-s`, validated.
     pub connect_timeout: std::time::Duration,
+    /// `--send-timeout-s`, validated.
     pub send_timeout: std::time::Duration,
     source: MessageSource,
     gain: f64,
@@ -858,6 +875,7 @@ impl TxPlan {
         )
     }
 
+    /// Samples the stream carries: the lead-in and the message.
     pub fn total_samples(&self) -> u64 {
         self.header.lead_in + self.header.message_len.unwrap_or(0)
     }
