@@ -21,33 +21,49 @@ pub enum RxError {
     /// The key, a key file, the reference text or the key's orbit check.
     #[error(transparent)]
     Key(#[from] CliError),
+    /// The channel layer: an endpoint's address, a frame, the wire.
     #[error(transparent)]
     Channel(#[from] ChannelError),
     /// Opening the endpoint.
     #[error("opening {endpoint}")]
     Endpoint {
+        /// The endpoint as the user named it (`--from`).
         endpoint: String,
+        /// Why it could not be opened.
         #[source]
         source: ChannelError,
     },
     /// The numerics refused (the coupling design, the text frame).
     #[error(transparent)]
     Core(#[from] CoreError),
+    /// The `--postfilter` band could not be designed.
     #[error("--postfilter {band}")]
     Postfilter {
+        /// The band as given (`LOW-HIGH`, Hz).
         band: String,
+        /// Why the filter design refused it.
         #[source]
         source: CoreError,
     },
     /// The reference message is at another rate than the one sent.
     #[error("reference {} is at {rate} Hz but the message was sent from {sent} Hz", path.display())]
-    ReferenceRate { path: PathBuf, rate: u32, sent: u32 },
+    ReferenceRate {
+        /// The reference file (`--reference`).
+        path: PathBuf,
+        /// Its sample rate (Hz).
+        rate: u32,
+        /// The rate the message was sent from (Hz).
+        sent: u32,
+    },
     /// A temporary file of the payload (its spool, its output's part file).
     #[error("a temporary file for the payload")]
     Spool(#[source] std::io::Error),
+    /// The reference message could not be read.
     #[error("reference {}", path.display())]
     Reference {
+        /// The reference file (`--reference`).
         path: PathBuf,
+        /// Why it could not be read.
         #[source]
         source: std::io::Error,
     },
@@ -66,36 +82,52 @@ pub enum RxError {
     /// The channel failed mid-stream.
     #[error("the stream broke after {received} samples ({})", broken_of(*.received, *.total))]
     Broken {
+        /// Samples received before the break.
         received: u64,
+        /// Samples the header planned.
         total: u64,
+        /// Why the channel failed.
         #[source]
         source: ChannelError,
     },
     /// The stream closed before its end frame (TCP, files, audio).
     #[error("the stream closed after {received} of {total} samples without an end frame")]
-    Truncated { received: u64, total: u64 },
+    Truncated {
+        /// Samples received.
+        received: u64,
+        /// Samples the header planned.
+        total: u64,
+    },
     /// Stopped by a signal before the stream ended.
     #[error("stopped by {0} before the stream ended: nothing was written")]
     Stopped(String),
+    /// Stdout could not be written.
     #[error("writing to stdout")]
     Stdout(#[source] std::io::Error),
+    /// The tokio runtime could not be started.
     #[error("starting the async runtime")]
     Runtime(#[source] std::io::Error),
+    /// The report could not be serialised as JSON.
     #[error("writing the report")]
     Report(#[source] serde_json::Error),
     /// The report could not be printed on stdout after the output was
     /// written.
     #[error("{} was written, but the report could not be printed on stdout", output.display())]
     ReportNotPrinted {
+        /// The output that was written.
         output: PathBuf,
+        /// Why stdout could not be written.
         #[source]
         source: std::io::Error,
     },
     /// The reception's report could not be written after its output was.
     #[error("{} was written, but not the report {}", output.display(), report.display())]
     ReportAfterOutput {
+        /// The output that was written.
         output: PathBuf,
+        /// The report file that was not (`--metrics-json`).
         report: PathBuf,
+        /// Why it could not be written.
         #[source]
         source: ChannelError,
     },
@@ -174,4 +206,5 @@ fn is_malformed(e: &ChannelError) -> bool {
     )
 }
 
+/// `Result` with [`RxError`] as its default error.
 pub type Result<T, E = RxError> = std::result::Result<T, E>;

@@ -17,6 +17,8 @@
 //! - `checks`: flag checks made before any work (loopback, output names).
 //! - [`error`]: why a reception could not run or broke off.
 
+#![warn(missing_docs)]
+
 pub mod audio;
 mod checks;
 pub mod error;
@@ -83,6 +85,8 @@ pub struct RxArgs {
     /// standard output (the report then goes to standard error).
     #[arg(long)]
     pub output: Option<PathBuf>,
+    /// The model and key flags, shared with the transmitter (clap ignores
+    /// a doc comment on a flattened field).
     #[command(flatten)]
     pub model: ModelArgs,
     /// Receiver coupling from e2 = y2 - x2. `auto` (default): a gain
@@ -163,6 +167,7 @@ pub struct RxArgs {
     #[arg(long)]
     pub json: bool,
     // --quiet keeps the listening line on stderr: a parent waits for it.
+    /// `-v`/`-q` (clap ignores a doc comment on a flattened field).
     #[command(flatten)]
     pub verbosity: chaomask_cli::Verbosity,
 }

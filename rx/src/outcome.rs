@@ -35,12 +35,19 @@ use serde::Serialize;
 #[serde(rename_all = "kebab-case")]
 pub enum Outcome {
     #[default]
+    /// The message arrived whole, locked, every check passed (exit 0).
     Ok,
+    /// No stream arrived, or one with no samples (exit 3).
     Nothing,
+    /// Samples or the end of the stream were lost (exit 4).
     Incomplete,
+    /// What arrived was altered or malformed (exit 5).
     Integrity,
+    /// The receiver never locked before the message (exit 6).
     NotLocked,
+    /// The receiver's state became non-finite or left any attractor (exit 6).
     Diverged,
+    /// A sealed payload is not for this identity or passphrase (exit 7).
     WrongKey,
 }
 
@@ -48,6 +55,7 @@ pub enum Outcome {
 pub const EXIT_ERROR: i32 = 1;
 
 impl Outcome {
+    /// The exit code that says this status (see the module's table).
     pub fn code(self) -> i32 {
         match self {
             Outcome::Ok => 0,
@@ -72,6 +80,7 @@ impl Outcome {
         }
     }
 
+    /// The status in words, for the human report.
     pub fn describe(self) -> &'static str {
         match self {
             Outcome::Ok => "ok",

@@ -21,7 +21,9 @@ use crate::{Result, RxError};
 
 /// What opens a sealed payload.
 pub enum Opener {
+    /// An age X25519 identity (`--identity`).
     Identity(Identity),
+    /// An age passphrase (`--passphrase-file`).
     Passphrase(SecretString),
 }
 
@@ -55,32 +57,42 @@ pub enum Verdict {
 /// The payload's part of the receiver's report.
 #[derive(Clone, Debug, Serialize)]
 pub struct PayloadReport {
+    /// What the payload holds: `payload-text`, `payload-file` or `sealed`.
     pub content: &'static str,
+    /// Bits per level symbol.
     pub bits_per_symbol: u8,
+    /// Interleaver depth (codewords).
     pub depth: u16,
     /// Bytes carried (the age file's when sealed).
     pub bytes: u64,
+    /// Level symbols received (the message samples).
     pub symbols: u64,
     /// Payload bytes · 8 per sample, code and padding included.
     pub bits_per_sample: f64,
+    /// How the payload came out.
     pub verdict: Verdict,
     /// Why, in words, when the verdict is not `ok`.
     pub why: Option<String>,
+    /// Codewords decoded.
     pub codewords: u64,
-    /// Wrong PAM decisions, bytes and bits the error correction repaired.
+    /// Wrong PAM decisions the error correction repaired.
     pub symbols_corrected: u64,
+    /// Bytes the error correction repaired.
     pub bytes_corrected: u64,
+    /// Bits the error correction repaired.
     pub bits_corrected: u64,
     /// Most bytes repaired in one codeword (of the 16 it can).
     pub worst_codeword: usize,
     /// Of the decisions before the repair (exact while everything
     /// decoded: every wrong decision was found and repaired).
     pub uncoded_symbol_error_rate: f64,
+    /// The bit error rate before the repair (exact in the same way).
     pub uncoded_bit_error_rate: f64,
     /// RMS distance of the recovered samples from their nearest level
     /// (level units, full scale ±1): the link's noise floor as seen here
     /// (an underestimate once decisions go wrong).
     pub noise_floor: f64,
+    /// The payload is an age file.
     pub sealed: bool,
     /// age authenticated the whole file (sealed payloads that were opened).
     pub authenticated: Option<bool>,
@@ -92,10 +104,14 @@ pub struct PayloadReport {
 
 /// Options the payload's end needs beyond the header.
 pub struct PayloadOptions {
+    /// What opens a sealed payload (`--identity`, `--passphrase-file`).
     pub opener: Option<Opener>,
+    /// Where to write the recovered age file (`--keep-ciphertext`).
     pub keep_ciphertext: Option<PathBuf>,
 }
 
+/// The sink of a digital payload: decides levels, decodes and repairs
+/// the codewords, checks the digest and opens a sealed file.
 pub struct PayloadSink {
     pub(crate) lead_in: u64,
     pub(crate) msg_len: u64,
@@ -121,6 +137,9 @@ pub struct PayloadSink {
 }
 
 impl PayloadSink {
+    /// A payload sink for the header's `info`, its lead-in and message length
+    /// (samples) and gain; `output`, `reference`, `force` and `opts` from the
+    /// flags. Refuses a sealed payload with nothing to open or keep it.
     #[allow(clippy::too_many_arguments)] // each is one of the header's or the flags' facts
     pub fn new(
         info: PayloadInfo,
@@ -214,6 +233,8 @@ impl PayloadSink {
         Ok(())
     }
 
+    /// Decode what is left, check the digest, open a sealed file; the
+    /// payload's report and its output, not yet in place.
     pub fn finish(mut self) -> Result<Finished> {
         if let Some(dec) = self.decoder.take() {
             match dec.finish() {

@@ -12,39 +12,66 @@ use crate::{Outcome, Result, RxError};
 pub struct RxReport {
     /// What the reception came to (see [`crate::outcome`]); its exit code.
     pub status: Outcome,
+    /// The exit code that `status` gives.
     pub exit_code: i32,
+    /// The endpoint received from (`--from`).
     pub from: String,
+    /// The oscillator model and its parameters, described.
     pub model: String,
     /// The held gain, when `--beta` is a number.
     pub beta: Option<f64>,
     /// The coupling used, in words.
     pub coupling: String,
+    /// The slave's seed for its start state.
     pub seed: u64,
+    /// The message kind (`audio`, `text`, `payload-text`, ...).
     pub kind: String,
+    /// The state that carried the message: 1 (x1) or 3 (x3).
     pub masked_state: u8,
+    /// The sample clock (Hz).
     pub sample_rate: u32,
+    /// Oscillator time units per sample.
     pub dt: f64,
+    /// The wire format's name.
     pub wire: String,
+    /// Samples of pure chaos before the message.
     pub lead_in: u64,
+    /// Samples the stream covered (lead-in and message, gaps included).
     pub samples: u64,
     /// Samples that arrived with data (`samples` counts gaps too).
     pub samples_received: u64,
+    /// Message samples after the lead-in (from the header).
     pub message_samples: u64,
+    /// Data frames received.
     pub frames: u64,
+    /// UDP frames lost.
     pub frames_lost: u64,
+    /// Samples lost (never arrived).
     pub samples_lost: u64,
+    /// UDP frames received more than once.
     pub duplicates: u64,
+    /// UDP frames received out of order.
     pub reordered: u64,
     /// UDP datagrams ignored: another stream, another peer, not a frame.
     pub ignored_datagrams: u64,
+    /// Gaps in the sample stream (runs of lost samples).
     pub gaps: u64,
+    /// Longest time to re-lock after a gap (seconds); none without gaps.
     pub resync_max_s: Option<f64>,
+    /// Mean time to re-lock after a gap (seconds); none without gaps.
     pub resync_mean_s: Option<f64>,
+    /// |e2| below this counts as locked.
     pub sync_threshold: f64,
+    /// Time to lock in the lead-in (seconds); none when not locked when
+    /// the message started.
     pub sync_time_s: Option<f64>,
+    /// The receiver was locked when the message started.
     pub locked_at_message: bool,
+    /// RMS of |e2| over the message samples.
     pub residual_e2_rms: f64,
+    /// Largest |e2| over the message samples.
     pub residual_e2_max: f64,
+    /// The stream CRC matched; none when it could not be checked.
     pub crc_ok: Option<bool>,
     /// Scores of the output as its file holds it (after the output
     /// format's rounding and clipping, mono), whether or not it is written.
@@ -56,9 +83,13 @@ pub struct RxReport {
     /// A digital payload's decoding, repair and opening (payloads only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub payload: Option<crate::payload::PayloadReport>,
+    /// Where the recovered message was written, if it was.
     pub output: Option<String>,
+    /// Wall time of the reception (seconds).
     pub elapsed_s: f64,
+    /// Stream seconds received per wall second.
     pub realtime_factor: f64,
+    /// What the reception noted for the user.
     pub notes: Vec<String>,
     /// The receiver's unmasked state and sync error, sample by sample,
     /// when the caller asked for them (`RxArgs::record_trace`; the report
@@ -72,7 +103,9 @@ pub struct RxReport {
 /// error e2 = y2 − x2. A gap (UDP loss) is NaN in both.
 #[derive(Debug, Clone, Default)]
 pub struct Trace {
+    /// The unmasked state, one value per sample.
     pub unmasked: Vec<f64>,
+    /// The sync error e2 = y2 − x2, one value per sample.
     pub e2: Vec<f64>,
 }
 
@@ -86,10 +119,12 @@ pub struct Scored {
     /// The recovered signal's SNR before the output format's rounding
     /// (what an in-process `chaomask sweep` scores).
     pub signal_snr_db: Option<f64>,
+    /// The recovered signal's segmental SNR before that rounding (dB).
     pub signal_seg_snr_db: Option<f64>,
     /// The reference's channels; the output is mono, so a reference of
     /// more is scored through its downmix (`downmixed`).
     pub reference_channels: Option<u16>,
+    /// The reference was downmixed to mono to score it.
     pub downmixed: Option<bool>,
 }
 

@@ -25,11 +25,14 @@ use crate::{Result, RxError};
 pub struct Finished {
     /// Of the output as its file holds it (written or not).
     pub scores: Scores,
+    /// What the scores are of.
     pub scored: Scored,
+    /// What the sink noted for the user.
     pub notes: Vec<String>,
     /// Message samples (at the original rate) padded with silence at the
     /// end because they never arrived.
     pub padded: u64,
+    /// The recovered message, complete but not yet in place.
     pub output: Option<Output>,
     /// A payload's decoding, repair and opening.
     pub payload: Option<crate::payload::PayloadReport>,
@@ -41,7 +44,9 @@ pub struct Finished {
 /// where: its name on success, a `.failed` name when asked to keep a
 /// failed reception, or nowhere (dropping it removes the temporary).
 pub enum Output {
+    /// A WAV, streamed to a temporary beside the destination.
     Audio(MessageWriter),
+    /// Decoded text, held in memory.
     Text(Vec<u8>),
     /// A finished temporary file beside the destination.
     Part(tempfile::NamedTempFile),
@@ -65,12 +70,18 @@ impl Output {
     }
 }
 
+/// Where recovered samples go: by the header's message kind.
 pub enum Sink {
+    /// A WAV at the original rate and depth.
     Audio(Box<AudioSink>),
+    /// Text.
     Text(TextSink),
+    /// A digital payload.
     Payload(Box<PayloadSink>),
 }
 
+/// The sink of an audio message: post-filter, resampling back to the
+/// original rate, the output WAV and its scores against a reference.
 pub struct AudioSink {
     lead_in: u64,
     msg_len: u64,
@@ -96,6 +107,8 @@ pub struct AudioSink {
     resampled: Vec<f64>,
 }
 
+/// The sink of a text message: each bit symbol's samples summed, then
+/// decided and checked against the text's CRC and a reference.
 pub struct TextSink {
     lead_in: u64,
     /// Each symbol's recovered samples summed as they arrive: memory by
@@ -144,6 +157,8 @@ fn max_text_symbols(symbol_len: usize) -> u64 {
 }
 
 impl Sink {
+    /// The sink the header `h` calls for, with the flags' output,
+    /// reference, `--force`, post-filter and payload options.
     pub fn new(
         h: &Header,
         output: Option<&Path>,
