@@ -123,7 +123,7 @@ const DATA_FIXED_LEN: usize = 24;
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum FrameError {
     /// The prefix does not start with `b"CMSK"`.
-    #[error("not a chaomask frame: expected magic \"CMSK\", got {got:02x?}")]
+    #[error("not a chaomask frame: expected magic \"CMSK\", got \"{}\"", got.escape_ascii())]
     BadMagic {
         /// The bytes found instead.
         got: Vec<u8>,

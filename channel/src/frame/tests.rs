@@ -229,10 +229,13 @@ fn version_mismatch_names_both_versions() {
 #[test]
 fn garbage_is_rejected_at_the_first_byte() {
     let mut buf = BytesMut::from(&b"GET / HTTP/1.1\r\n"[..]);
-    assert!(matches!(
-        Frame::decode(&mut buf),
-        Err(FrameError::BadMagic { .. })
-    ));
+    let e = Frame::decode(&mut buf).unwrap_err();
+    assert!(matches!(e, FrameError::BadMagic { .. }));
+    // Shown as the bytes read, escaped (it was a list of hex numbers).
+    assert_eq!(
+        e.to_string(),
+        r#"not a chaomask frame: expected magic "CMSK", got "GET ""#
+    );
     let mut buf = BytesMut::from(&b"X"[..]);
     assert!(matches!(
         Frame::decode(&mut buf),
