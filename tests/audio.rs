@@ -121,15 +121,6 @@ fn text_comes_back_with_zero_bit_errors() {
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&text).unwrap());
 }
 
-/// A fresh age identity in `dir/key`; its public recipient.
-fn keygen(dir: &std::path::Path) -> (std::path::PathBuf, String) {
-    let key = dir.join("key");
-    let o = run(&["keygen", "--out", &s(&key)]);
-    assert!(o.status.success(), "keygen: {}", stderr(&o));
-    let recipient = std::fs::read_to_string(key.join("recipient.txt")).unwrap();
-    (key.join("identity.txt"), recipient.trim().to_string())
-}
-
 /// The rx report's `.payload` fields this file checks, printed.
 fn payload_summary(j: &serde_json::Value) -> String {
     let p = &j["payload"];
@@ -152,7 +143,7 @@ fn payload_summary(j: &serde_json::Value) -> String {
 #[test]
 fn a_sealed_sample_comes_back_byte_identical_at_the_auto_rate() {
     let dir = tempfile::tempdir().unwrap();
-    let (identity, recipient) = keygen(dir.path());
+    let (identity, recipient) = keygen(dir.path(), "key");
     let speech = sample("speech-16k-mono-s16.wav");
     let out = dir.path().join("speech.wav");
     let j = through_the_loopback(
@@ -265,24 +256,13 @@ fn the_sound_card_exits_as_the_other_transports_do() {
     assert_eq!(j["status"], "nothing", "{j}");
 
     let dir = tempfile::tempdir().unwrap();
-    let key = dir.path().join("wrong.toml");
-    let mut p = chaomask_core::Params::DEFAULT;
-    p.c *= 1.10;
-    let k = chaomask_core::Key {
-        params: p,
-        initial: None,
-        carrier_nu: None,
-    };
-    std::fs::write(&key, k.to_toml_string()).unwrap();
+    let key = write_wrong_key(dir.path(), 1.10);
     let speech = s(&sample("speech-16k-mono-s16.wav"));
     let j = through_the_loopback_expect(&["--key", &s(&key)], &["--input", &speech], 6);
     assert_eq!(j["status"], "not-locked", "{j}");
 
-    for d in ["a", "b"] {
-        std::fs::create_dir(dir.path().join(d)).unwrap();
-    }
-    let (_, recipient) = keygen(&dir.path().join("a"));
-    let (other, _) = keygen(&dir.path().join("b"));
+    let (_, recipient) = keygen(dir.path(), "a");
+    let (other, _) = keygen(dir.path(), "b");
     let msg = s(&sample("message.txt"));
     let j = through_the_loopback_expect(
         &["--identity", &s(&other)],

@@ -50,9 +50,9 @@ pub fn part_file(path: &Path, force: bool) -> Result<NamedTempFile, ChannelError
     }
     b.tempfile_in(dir).map_err(|source| ChannelError::File {
         path: path.to_path_buf(),
-        // tempfile's message names the random part file; the error's own
-        // kind and text without it.
-        source: io::Error::new(source.kind(), io::Error::from(source.kind()).to_string()),
+        // tempfile's message names the random part file: keep its kind
+        // alone.
+        source: io::Error::from(source.kind()),
     })
 }
 

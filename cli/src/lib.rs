@@ -571,6 +571,17 @@ pub fn timeout(name: &str, v: f64) -> Result<std::time::Duration> {
     Ok(std::time::Duration::from_secs_f64(v))
 }
 
+/// Writes `text` to standard output and flushes it. A closed pipe
+/// (`| head`) is not an error; any other failure (a full disk) is.
+pub fn write_stdout(text: &str) -> std::io::Result<()> {
+    use std::io::Write as _;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e),
+        _ => Ok(()),
+    }
+}
+
 /// A flag's value as an error shows it: as typed for everyday sizes, in
 /// exponent form beyond them (`1e308`, not 309 digits).
 pub fn show(v: f64) -> String {

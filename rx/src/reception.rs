@@ -53,7 +53,7 @@ pub(crate) async fn receive(
             Some(Frame::Data(d)) => stream.data(&mut sink, &d, rxch.in_order())?,
         }
     };
-    let mut notes: Vec<String> = setup.notes.clone();
+    let mut notes = std::mem::take(&mut setup.notes);
     stream.end(&mut sink, end, endpoint, &mut notes)?;
     let file_failed = stream.integrity_notes(&rxch, &mut notes);
     let udp = rxch.udp_stats();
@@ -442,11 +442,11 @@ impl Stream {
                 lock::DIVERGED_E2
             ));
         }
-        let damaged = self.lost > 0 || self.crc.ok == Some(false) || file_failed;
+        let crc_failed = self.crc.ok == Some(false) || file_failed;
         let status = Evidence {
             received: self.received,
             lost: self.lost,
-            crc_failed: self.crc.ok == Some(false) || file_failed,
+            crc_failed,
             text_failed: finished.scores.text_crc_ok == Some(false),
             locked: lock.locked_at_message == Some(true),
             diverged: lock.diverged_at.is_some(),
@@ -455,7 +455,7 @@ impl Stream {
         .outcome();
         if let Some(p) = &finished.payload
             && p.verdict == payload::Verdict::Ok
-            && damaged
+            && (self.lost > 0 || crc_failed)
         {
             notes.push(format!(
                 "the payload decoded whole{} despite the damage above: the error correction repaired it",

@@ -137,11 +137,7 @@ fn opt(v: Option<f64>, unit: &str) -> String {
 /// the usual way a script reads the listening line) is not an error: the
 /// reception and its files are done by now.
 pub(crate) fn print_stdout(text: &str) -> Result<()> {
-    let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(RxError::Stdout(e)),
-        _ => Ok(()),
-    }
+    chaomask_cli::write_stdout(text).map_err(RxError::Stdout)
 }
 
 /// The human report.

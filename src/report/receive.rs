@@ -92,7 +92,7 @@ pub(super) fn receive(
         .context("starting the receiver's runtime")?;
     // Nothing stops it but the end of the file: no signal handlers are
     // installed in this process (the command stays interruptible).
-    let report = rt.block_on(chaomask_rx::receive_until(
+    let mut report = rt.block_on(chaomask_rx::receive_until(
         &args,
         &endpoint,
         &RecvOptions::default(),
@@ -102,7 +102,6 @@ pub(super) fn receive(
         std::future::pending(),
     ))?;
     let file = report.output.as_ref().map(PathBuf::from);
-    let mut report = report;
     let trace = report
         .trace
         .take()

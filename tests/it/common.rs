@@ -216,3 +216,28 @@ pub fn rx_from_file_expect(path: &Path, args: &[&str], code: i32) -> serde_json:
     assert_eq!(o.status.code(), Some(code), "rx: {}", stderr(&o));
     serde_json::from_slice(&o.stdout).expect("rx JSON")
 }
+
+/// A key file `dir/wrong.toml`: the default preset (what tx uses) with
+/// `c` scaled by `factor` (1.01 is +1 %).
+pub fn write_wrong_key(dir: &Path, factor: f64) -> PathBuf {
+    let key = dir.join("wrong.toml");
+    let mut p = chaomask_core::Params::DEFAULT;
+    p.c *= factor;
+    let k = chaomask_core::Key {
+        params: p,
+        initial: None,
+        carrier_nu: None,
+    };
+    std::fs::write(&key, k.to_toml_string()).unwrap();
+    key
+}
+
+/// `chaomask keygen --out DIR/NAME`: (identity file, recipient).
+pub fn keygen(dir: &Path, name: &str) -> (PathBuf, String) {
+    let out = dir.join(name);
+    let o = run(&["keygen", "--out", &s(&out), "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = String::from_utf8(o.stdout).unwrap().trim().to_string();
+    assert!(r.starts_with("age1"), "{r}");
+    (out.join("identity.txt"), r)
+}

@@ -15,7 +15,6 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Duration;
 
 use chaomask_channel::transport::FileSender;
@@ -363,19 +362,7 @@ fn altered_or_malformed_streams_exit_5_on_every_transport() {
 #[test]
 fn a_receiver_that_never_locks_or_diverges_exits_6_on_every_transport() {
     let dir = tempfile::tempdir().unwrap();
-    let key = dir.path().join("wrong.toml");
-    let mut p = chaomask_core::Params::DEFAULT;
-    p.c *= 1.10;
-    std::fs::write(
-        &key,
-        chaomask_core::Key {
-            params: p,
-            initial: None,
-            carrier_nu: None,
-        }
-        .to_toml_string(),
-    )
-    .unwrap();
+    let key = write_wrong_key(dir.path(), 1.10);
     let speech = s(&sample("speech-16k-mono-s16.wav"));
     for via in ALL {
         // The key's UDP stream id differs with the key: name the sender's.
@@ -416,16 +403,4 @@ fn a_sealed_payload_for_another_identity_exits_7_on_every_transport() {
         )
         .is(via, "another identity", 7, Some("wrong-key"));
     }
-}
-
-/// A fresh age identity in `dir/name`; its path and its recipient.
-fn keygen(dir: &Path, name: &str) -> (PathBuf, String) {
-    let key = dir.join(name);
-    let o = Command::new(exe())
-        .args(["keygen", "--out", &s(&key)])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "keygen: {}", stderr(&o));
-    let recipient = std::fs::read_to_string(key.join("recipient.txt")).unwrap();
-    (key.join("identity.txt"), recipient.trim().to_string())
 }

@@ -82,28 +82,10 @@ fn text_over_tcp_has_no_bit_errors() {
     assert_eq!(std::fs::read(&out).unwrap(), std::fs::read(&text).unwrap());
 }
 
-/// A key file holding the default preset (what tx uses) with `c` off by +1 %.
-fn write_wrong_key(dir: &std::path::Path) -> std::path::PathBuf {
-    let key = dir.join("wrong.toml");
-    let mut p = chaomask_core::Params::DEFAULT;
-    p.c *= 1.01;
-    std::fs::write(
-        &key,
-        chaomask_core::Key {
-            params: p,
-            initial: None,
-            carrier_nu: None,
-        }
-        .to_toml_string(),
-    )
-    .unwrap();
-    key
-}
-
 #[test]
 fn a_wrong_key_does_much_worse_than_the_right_one() {
     let dir = tempfile::tempdir().unwrap();
-    let key = write_wrong_key(dir.path());
+    let key = write_wrong_key(dir.path(), 1.01);
     let speech = sample("speech-16k-mono-s16.wav");
     // Exit 6: never locked (wrong key?), and the output is not written.
     let out = dir.path().join("rec.wav");
@@ -134,7 +116,7 @@ fn at_minus_80_db_on_an_f64_wire_a_one_percent_wrong_key_does_not_recover() {
     // fluctuation at c + 1 %), so a message 80 dB under it is buried, while
     // the right key's floor on an f64 wire is rounding (~-330 dB of x1).
     let dir = tempfile::tempdir().unwrap();
-    let key = write_wrong_key(dir.path());
+    let key = write_wrong_key(dir.path(), 1.01);
     let speech = sample("speech-16k-mono-s16.wav");
     let tx = [
         "--input",

@@ -3,20 +3,10 @@
 //! under the chaos, arrives byte for byte over every wire; and every way
 //! it can go wrong is refused with nothing written.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 use crate::common::*;
-
-/// `chaomask keygen --out DIR/NAME`: (identity file, recipient).
-fn keygen(dir: &Path, name: &str) -> (PathBuf, String) {
-    let out = dir.join(name);
-    let o = run(&["keygen", "--out", &s(&out), "--quiet"]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let r = String::from_utf8(o.stdout).unwrap().trim().to_string();
-    assert!(r.starts_with("age1"), "{r}");
-    (out.join("identity.txt"), r)
-}
 
 /// Seeded pseudo-random bytes (splitmix64).
 fn random_bytes(len: usize, seed: u64) -> Vec<u8> {

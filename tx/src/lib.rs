@@ -297,19 +297,11 @@ pub fn run(args: &TxArgs) -> Result<TxReport> {
         args.verbosity.normal().then(|| format_report(&report))
     };
     if let Some(text) = text {
-        use std::io::Write as _;
-        // A closed pipe (`| head`) is not an error; a failing stdout is,
-        // after the transmission: say that it was made.
-        let mut out = std::io::stdout().lock();
-        match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-            Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => {
-                return Err(TxError::ReportNotPrinted {
-                    to: args.to.clone(),
-                    source: e,
-                });
-            }
-            _ => {}
-        }
+        // A failing stdout comes after the transmission: say it was made.
+        chaomask_cli::write_stdout(&text).map_err(|source| TxError::ReportNotPrinted {
+            to: args.to.clone(),
+            source,
+        })?;
     }
     Ok(report)
 }
